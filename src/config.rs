@@ -1,0 +1,350 @@
+//! TOML configuration: every key known (an unknown key is an error that names it), every
+//! value validated, errors naming the file and the key.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{dynamic::DynamicFunction, Environment};
+use crate::gp::Hyperparams;
+use crate::planner::{horizon_for, ExplorationConstant, SearchSettings};
+use crate::rollout::{RewardKind, RewardSpec};
+
+/// A configuration error, with the file it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("invalid config file {path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("invalid config file {path}: key `{key}`: {message}")]
+    Value {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+}
+
+/// The whole configuration of an episode.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Seed of the planner's random rollouts (overridden by `--seed`).
+    #[serde(default)]
+    pub seed: u64,
+    pub environment: EnvironmentConfig,
+    pub gp: GpConfig,
+    #[serde(default)]
+    pub reward: RewardConfig,
+    #[serde(default)]
+    pub planner: PlannerConfig,
+    #[serde(default)]
+    pub episode: EpisodeConfig,
+    /// Where the config was read from (not a key; filled in by [`Config::from_path`]).
+    #[serde(skip)]
+    pub source: Option<PathBuf>,
+}
+
+/// Which environment to sample.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum EnvironmentConfig {
+    /// The paper's dynamic function (eq. 2).
+    Dynamic,
+}
+
+/// GP hyperparameters, in workspace units.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GpConfig {
+    pub mean: f64,
+    pub outputscale: f64,
+    /// One lengthscale for every input dimension (isotropic RBF)...
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lengthscale: Option<f64>,
+    /// ...or one per dimension (x, y, third axis).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lengthscales: Option<[f64; 3]>,
+    /// Observation-noise variance.
+    pub noise: f64,
+}
+
+/// The reward of a visited cell.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RewardConfig {
+    #[serde(default)]
+    pub kind: RewardKind,
+    /// Exploration weight c.
+    #[serde(default = "default_c")]
+    pub c: f64,
+}
+
+fn default_c() -> f64 {
+    10.0
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            kind: RewardKind::default(),
+            c: default_c(),
+        }
+    }
+}
+
+/// `exploration = 3.5` or `exploration = "observed"`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum ExplorationSpec {
+    Fixed(f64),
+    Named(String),
+}
+
+/// The tree search.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Discount γ.
+    #[serde(default = "default_gamma")]
+    pub gamma: f64,
+    /// Steps per simulation; when absent, the smallest d with γ^d < `horizon_threshold`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<u32>,
+    #[serde(default = "default_threshold")]
+    pub horizon_threshold: f64,
+    /// b of UCB1: a number, or "observed".
+    #[serde(default = "default_exploration")]
+    pub exploration: ExplorationSpec,
+}
+
+fn default_gamma() -> f64 {
+    0.8
+}
+fn default_threshold() -> f64 {
+    0.005
+}
+fn default_exploration() -> ExplorationSpec {
+    ExplorationSpec::Named("observed".into())
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            gamma: default_gamma(),
+            horizon: None,
+            horizon_threshold: default_threshold(),
+            exploration: default_exploration(),
+        }
+    }
+}
+
+/// How rollouts are spread over an episode.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case")]
+pub enum AllocationConfig {
+    /// total_rollouts / steps at every planning call.
+    Fixed,
+}
+
+/// The episode loop.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Step budget; the loop runs while more than one step is left, so `steps − 1`
+    /// actions are executed and `steps` samples taken.
+    #[serde(default = "default_steps")]
+    pub steps: u32,
+    /// Total simulations of the episode.
+    #[serde(default = "default_total")]
+    pub total_rollouts: u32,
+    #[serde(default = "default_allocation")]
+    pub allocation: AllocationConfig,
+}
+
+fn default_steps() -> u32 {
+    200
+}
+fn default_total() -> u32 {
+    30_000
+}
+fn default_allocation() -> AllocationConfig {
+    AllocationConfig::Fixed
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            steps: default_steps(),
+            total_rollouts: default_total(),
+            allocation: default_allocation(),
+        }
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut cfg = Self::from_toml(&text, path)?;
+        cfg.source = Some(path.to_path_buf());
+        Ok(cfg)
+    }
+
+    /// Parses and validates TOML text; `path` names it in errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate(path)?;
+        Ok(cfg)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let err = |key: &str, message: String| ConfigError::Value {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            message,
+        };
+        let g = &self.gp;
+        match (g.lengthscale, g.lengthscales) {
+            (Some(_), Some(_)) => {
+                return Err(err(
+                    "gp.lengthscale",
+                    "give either `lengthscale` or `lengthscales`, not both".into(),
+                ))
+            }
+            (None, None) => {
+                return Err(err(
+                    "gp.lengthscale",
+                    "missing: give `lengthscale` (isotropic) or `lengthscales` (per dimension)"
+                        .into(),
+                ))
+            }
+            _ => {}
+        }
+        self.hyperparams().validate().map_err(|e| match e {
+            crate::gp::GpError::BadHyperparameter {
+                name,
+                expected,
+                value,
+            } => {
+                let key = match (name, g.lengthscales.is_some()) {
+                    ("lengthscale", true) => "gp.lengthscales".to_string(),
+                    (n, _) => format!("gp.{n}"),
+                };
+                err(&key, format!("must be {expected}, got {value}"))
+            }
+            other => err("gp", other.to_string()),
+        })?;
+        if !(self.reward.c.is_finite() && self.reward.c >= 0.0) {
+            return Err(err(
+                "reward.c",
+                format!("must be finite and >= 0, got {}", self.reward.c),
+            ));
+        }
+        let p = &self.planner;
+        if !(p.gamma > 0.0 && p.gamma < 1.0) {
+            return Err(err(
+                "planner.gamma",
+                format!("must lie in (0, 1), got {}", p.gamma),
+            ));
+        }
+        if !(p.horizon_threshold > 0.0 && p.horizon_threshold < 1.0) {
+            return Err(err(
+                "planner.horizon_threshold",
+                format!("must lie in (0, 1), got {}", p.horizon_threshold),
+            ));
+        }
+        if p.horizon == Some(0) {
+            return Err(err("planner.horizon", "must be >= 1, got 0".into()));
+        }
+        match &p.exploration {
+            ExplorationSpec::Fixed(b) if !(b.is_finite() && *b >= 0.0) => {
+                return Err(err(
+                    "planner.exploration",
+                    format!("must be a number >= 0 or \"observed\", got {b}"),
+                ))
+            }
+            ExplorationSpec::Named(s) if s != "observed" => {
+                return Err(err(
+                    "planner.exploration",
+                    format!("must be a number >= 0 or \"observed\", got \"{s}\""),
+                ))
+            }
+            _ => {}
+        }
+        let e = &self.episode;
+        if e.steps < 2 {
+            return Err(err(
+                "episode.steps",
+                format!("must be >= 2 (one action needs two steps of budget), got {}", e.steps),
+            ));
+        }
+        if e.total_rollouts < e.steps {
+            return Err(err(
+                "episode.total_rollouts",
+                format!(
+                    "must be at least episode.steps ({}) so every planning call gets a simulation, got {}",
+                    e.steps, e.total_rollouts
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The GP hyperparameters.
+    pub fn hyperparams(&self) -> Hyperparams {
+        let g = &self.gp;
+        Hyperparams {
+            mean: g.mean,
+            outputscale: g.outputscale,
+            lengthscales: g
+                .lengthscales
+                .unwrap_or([g.lengthscale.unwrap_or(f64::NAN); 3]),
+            noise: g.noise,
+        }
+    }
+
+    /// The reward function.
+    pub fn reward_spec(&self) -> RewardSpec {
+        RewardSpec {
+            kind: self.reward.kind,
+            c: self.reward.c,
+        }
+    }
+
+    /// The tree-search settings.
+    pub fn search_settings(&self) -> SearchSettings {
+        let p = &self.planner;
+        SearchSettings {
+            gamma: p.gamma,
+            horizon: p
+                .horizon
+                .unwrap_or_else(|| horizon_for(p.gamma, p.horizon_threshold)),
+            exploration: match p.exploration {
+                ExplorationSpec::Fixed(b) => ExplorationConstant::Fixed(b),
+                ExplorationSpec::Named(_) => ExplorationConstant::Observed,
+            },
+        }
+    }
+
+    /// The environment the config names.
+    pub fn environment(&self) -> Box<dyn Environment> {
+        match self.environment {
+            EnvironmentConfig::Dynamic => Box::new(DynamicFunction::new()),
+        }
+    }
+
+    /// The config as TOML (recorded in every summary).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a validated config serialises")
+    }
+}

@@ -1,0 +1,93 @@
+//! Environments: a grid state space, its actions, a start cell and a ground-truth field.
+//!
+//! Nothing here knows about POMCP; the planner and the rollout backends only read the
+//! [`Grid`] (to move) and the episode reads [`Environment::truth`] (to sample).
+
+pub mod dynamic;
+
+/// Linear index of a grid cell: `ix + nx * (iy + ny * iz)`.
+pub type CellId = u32;
+
+/// A regular 3-D grid with a finite action set.
+///
+/// A 2-D environment uses `dims[2] == 1`; a time-varying one advances its time axis with
+/// every action (the action offsets say so explicitly).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// Number of cells along each axis.
+    pub dims: [u32; 3],
+    /// Coordinates (workspace units) of cell (0, 0, 0).
+    pub origin: [f64; 3],
+    /// Distance between neighbouring cells along each axis.
+    pub step: [f64; 3],
+    /// Cell offset of each action; action 0 must be "stay" (the fallback of off-grid moves).
+    pub actions: Vec<[i32; 3]>,
+}
+
+impl Grid {
+    /// Number of actions K.
+    pub fn num_actions(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Number of cells.
+    pub fn num_cells(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    /// The id of the cell at integer coordinates `c` (which must lie on the grid).
+    pub fn cell(&self, c: [u32; 3]) -> CellId {
+        debug_assert!((0..3).all(|i| c[i] < self.dims[i]));
+        c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2])
+    }
+
+    /// Integer coordinates of `cell`.
+    pub fn coords(&self, cell: CellId) -> [u32; 3] {
+        let ix = cell % self.dims[0];
+        let rest = cell / self.dims[0];
+        [ix, rest % self.dims[1], rest / self.dims[1]]
+    }
+
+    /// Workspace coordinates of the centre of `cell` (the GP's input space).
+    pub fn point(&self, cell: CellId) -> [f64; 3] {
+        let c = self.coords(cell);
+        std::array::from_fn(|i| self.origin[i] + self.step[i] * c[i] as f64)
+    }
+
+    fn offset(&self, cell: CellId, off: [i32; 3]) -> Option<CellId> {
+        let c = self.coords(cell);
+        let mut out = [0u32; 3];
+        for i in 0..3 {
+            let v = c[i] as i64 + off[i] as i64;
+            if v < 0 || v >= self.dims[i] as i64 {
+                return None;
+            }
+            out[i] = v as u32;
+        }
+        Some(self.cell(out))
+    }
+
+    /// The cell reached by taking `action` in `cell`.
+    ///
+    /// A move that would leave the grid becomes "stay" (action 0), as in the paper. If even
+    /// "stay" would leave the grid (the time axis past its last slice, which the planner
+    /// never asks for because simulations end with the episode's budget) the robot keeps
+    /// its cell, so the function is total.
+    pub fn transition(&self, cell: CellId, action: usize) -> CellId {
+        self.offset(cell, self.actions[action])
+            .or_else(|| self.offset(cell, self.actions[0]))
+            .unwrap_or(cell)
+    }
+}
+
+/// A sampling environment: where the robot can go and what it measures there.
+pub trait Environment: Send + Sync {
+    /// A short name for summaries.
+    fn name(&self) -> &str;
+    /// The state space and its actions.
+    fn grid(&self) -> &Grid;
+    /// The cell the robot starts in.
+    fn start(&self) -> CellId;
+    /// The ground-truth field value at `cell` (what a real sample measures).
+    fn truth(&self, cell: CellId) -> f64;
+}

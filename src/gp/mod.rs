@@ -1,0 +1,257 @@
+//! The Gaussian-process belief: constant mean + outputscale × RBF + Gaussian noise.
+//!
+//! Real data X (n points), y. K = k(X, X) + s² I = L Lᵀ and β = L⁻¹ (y − m), so that for a
+//! point x with v_x = L⁻¹ k(X, x):
+//!
+//! - μ(x) = m + v_x · β (equal to m + k_xᵀ K⁻¹ (y − m)),
+//! - var(x) = k(x, x) − v_x · v_x (latent; + s² for the predictive variance),
+//! - kn(a, b) = k(a, b) − v_a · v_b (posterior covariance).
+//!
+//! Appending a real sample adds one row to L and one entry to β in O(n²); the factor is
+//! never recomputed. Repeated samples at one point stay factorisable because the noise
+//! variance s² is required to be positive (at least [`MIN_NOISE_RATIO`] × outputscale),
+//! which bounds every new pivot below by s²; no extra jitter is added, so the factor is
+//! exactly that of K.
+
+pub mod cache;
+pub mod fantasy;
+pub mod fit;
+
+use serde::{Deserialize, Serialize};
+
+/// The smallest accepted noise variance relative to the outputscale. Below it the
+/// factor of a GP with repeated or near-repeated samples loses most of its digits.
+pub const MIN_NOISE_RATIO: f64 = 1e-8;
+
+/// Kernel and likelihood hyperparameters, in workspace units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Hyperparams {
+    /// Constant prior mean m.
+    pub mean: f64,
+    /// Kernel variance (outputscale).
+    pub outputscale: f64,
+    /// RBF lengthscale per input dimension (all equal for the isotropic kernel).
+    pub lengthscales: [f64; 3],
+    /// Gaussian observation-noise variance s².
+    pub noise: f64,
+}
+
+/// Errors of the GP layer.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GpError {
+    #[error("hyperparameter `{name}` must be {expected}, got {value}")]
+    BadHyperparameter {
+        name: &'static str,
+        expected: &'static str,
+        value: f64,
+    },
+    #[error("non-finite sample value {value} at point {point:?}")]
+    NonFiniteSample { point: [f64; 3], value: f64 },
+    #[error("the kernel matrix lost positive definiteness at sample {index} (pivot² = {pivot2:e})")]
+    NotPositiveDefinite { index: usize, pivot2: f64 },
+}
+
+impl Hyperparams {
+    /// Checks every value; returns the first offending one by name.
+    pub fn validate(&self) -> Result<(), GpError> {
+        let bad = |name, expected, value| {
+            Err(GpError::BadHyperparameter {
+                name,
+                expected,
+                value,
+            })
+        };
+        if !self.mean.is_finite() {
+            return bad("mean", "finite", self.mean);
+        }
+        if !(self.outputscale.is_finite() && self.outputscale > 0.0) {
+            return bad("outputscale", "finite and > 0", self.outputscale);
+        }
+        for &l in &self.lengthscales {
+            if !(l.is_finite() && l > 0.0) {
+                return bad("lengthscale", "finite and > 0", l);
+            }
+        }
+        if !(self.noise.is_finite() && self.noise >= MIN_NOISE_RATIO * self.outputscale) {
+            return bad("noise", "finite and >= 1e-8 × outputscale", self.noise);
+        }
+        Ok(())
+    }
+}
+
+/// The RBF kernel with its lengthscales folded into per-dimension factors.
+#[derive(Debug, Clone, Copy)]
+pub struct Kernel {
+    outputscale: f64,
+    /// −1 / (2 l_i²), so that k = s · exp(Σ_i neg_half_inv_l2[i] · d_i²).
+    neg_half_inv_l2: [f64; 3],
+}
+
+impl Kernel {
+    pub fn new(h: &Hyperparams) -> Self {
+        Self {
+            outputscale: h.outputscale,
+            neg_half_inv_l2: h.lengthscales.map(|l| -0.5 / (l * l)),
+        }
+    }
+
+    /// k(a, b).
+    #[inline]
+    pub fn eval(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
+        let mut e = 0.0;
+        for i in 0..3 {
+            let d = a[i] - b[i];
+            e += self.neg_half_inv_l2[i] * d * d;
+        }
+        self.outputscale * e.exp()
+    }
+
+    /// k(x, x).
+    pub fn diag(&self) -> f64 {
+        self.outputscale
+    }
+}
+
+/// Dot product with four independent accumulators, so the compiler can vectorise it
+/// (a single accumulator forces strict left-to-right order).
+#[inline]
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        let i = 4 * c;
+        acc[0] += a[i] * b[i];
+        acc[1] += a[i + 1] * b[i + 1];
+        acc[2] += a[i + 2] * b[i + 2];
+        acc[3] += a[i + 3] * b[i + 3];
+    }
+    let mut tail = 0.0;
+    for i in 4 * chunks..n {
+        tail += a[i] * b[i];
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// An exact GP posterior over real samples, grown one sample at a time.
+#[derive(Debug, Clone)]
+pub struct Gp {
+    hyp: Hyperparams,
+    kernel: Kernel,
+    x: Vec<[f64; 3]>,
+    y: Vec<f64>,
+    /// Lower Cholesky factor of K, packed by rows: row i starts at i(i+1)/2, length i+1.
+    l: Vec<f64>,
+    /// β = L⁻¹ (y − m).
+    beta: Vec<f64>,
+}
+
+impl Gp {
+    /// An empty GP (the prior) with validated hyperparameters.
+    pub fn new(hyp: Hyperparams) -> Result<Self, GpError> {
+        hyp.validate()?;
+        Ok(Self {
+            hyp,
+            kernel: Kernel::new(&hyp),
+            x: Vec::new(),
+            y: Vec::new(),
+            l: Vec::new(),
+            beta: Vec::new(),
+        })
+    }
+
+    pub fn hyperparams(&self) -> &Hyperparams {
+        &self.hyp
+    }
+
+    pub fn kernel(&self) -> &Kernel {
+        &self.kernel
+    }
+
+    /// Number of real samples n.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// The training inputs.
+    pub fn inputs(&self) -> &[[f64; 3]] {
+        &self.x
+    }
+
+    /// Row i of L (entries 0..=i).
+    pub fn factor_row(&self, i: usize) -> &[f64] {
+        let start = i * (i + 1) / 2;
+        &self.l[start..start + i + 1]
+    }
+
+    /// β = L⁻¹ (y − m).
+    pub fn beta(&self) -> &[f64] {
+        &self.beta
+    }
+
+    /// Appends a real sample: one new row of L and one entry of β, O(n²).
+    pub fn push(&mut self, x: [f64; 3], y: f64) -> Result<(), GpError> {
+        if !y.is_finite() || x.iter().any(|c| !c.is_finite()) {
+            return Err(GpError::NonFiniteSample { point: x, value: y });
+        }
+        let n = self.x.len();
+        let mut row = Vec::with_capacity(n + 1);
+        for (i, xi) in self.x.iter().enumerate() {
+            let li = self.factor_row(i);
+            let r = (self.kernel.eval(xi, &x) - dot(&li[..i], &row[..i])) / li[i];
+            row.push(r);
+        }
+        let pivot2 = self.kernel.diag() + self.hyp.noise - dot(&row, &row);
+        if pivot2.is_nan() || pivot2 <= 0.0 {
+            return Err(GpError::NotPositiveDefinite { index: n, pivot2 });
+        }
+        let d = pivot2.sqrt();
+        let b = ((y - self.hyp.mean) - dot(&row, &self.beta)) / d;
+        row.push(d);
+        self.l.extend_from_slice(&row);
+        self.beta.push(b);
+        self.x.push(x);
+        self.y.push(y);
+        Ok(())
+    }
+
+    /// v = L⁻¹ k(X, x), by forward substitution.
+    pub fn solve_v(&self, x: &[f64; 3]) -> Vec<f64> {
+        let mut v = Vec::with_capacity(self.len());
+        self.extend_v(x, &mut v);
+        v
+    }
+
+    /// Extends v = L⁻¹ k(X, x) computed for the first `v.len()` samples to all n samples.
+    ///
+    /// Because L only ever gains rows, the entries already in `v` stay valid; each new
+    /// entry costs one dot product. This is what lets per-cell caches survive new samples.
+    pub fn extend_v(&self, x: &[f64; 3], v: &mut Vec<f64>) {
+        for i in v.len()..self.len() {
+            let li = self.factor_row(i);
+            let r = (self.kernel.eval(&self.x[i], x) - dot(&li[..i], &v[..i])) / li[i];
+            v.push(r);
+        }
+    }
+
+    /// Posterior mean μ(x).
+    pub fn mean(&self, x: &[f64; 3]) -> f64 {
+        self.hyp.mean + dot(&self.solve_v(x), &self.beta)
+    }
+
+    /// Latent posterior variance k(x, x) − v·v, clamped at 0.
+    pub fn latent_var(&self, x: &[f64; 3]) -> f64 {
+        let v = self.solve_v(x);
+        (self.kernel.diag() - dot(&v, &v)).max(0.0)
+    }
+
+    /// Predictive variance: latent variance plus the noise variance.
+    pub fn predictive_var(&self, x: &[f64; 3]) -> f64 {
+        self.latent_var(x) + self.hyp.noise
+    }
+}

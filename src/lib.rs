@@ -1,0 +1,25 @@
+//! gpomcp: online adaptive sampling with POMCP over a Gaussian-process belief.
+//!
+//! The crate implements *Adaptive Sampling using POMDPs with Domain-Specific
+//! Considerations* (Salhotra et al., ICRA 2021). Layers, top to bottom:
+//!
+//! - [`episode`]: plan → execute → sample the ground truth → update the belief.
+//! - [`planner`]: the POMCP tree (flat arrays), UCB1, the episode-level state.
+//! - [`rollout`]: the batched simulation boundary and its CPU backend.
+//! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting.
+//! - [`env`]: grids, actions and ground-truth fields; knows nothing of the planner.
+//!
+//! ```no_run
+//! use gpomcp::config::Config;
+//! let cfg = Config::from_path("configs/dynamic-baseline.toml".as_ref()).unwrap();
+//! let result = gpomcp::episode::run_episode(&cfg, 0).unwrap();
+//! println!("accumulated reward {}", result.summary.accumulated_reward);
+//! ```
+
+pub mod config;
+pub mod env;
+pub mod episode;
+pub mod gp;
+pub mod planner;
+pub mod results;
+pub mod rollout;

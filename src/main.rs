@@ -1,0 +1,236 @@
+//! The `gpomcp` command line. Thin by design: parsing, progress and messages live here;
+//! everything else is in the library.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+use gpomcp::config::Config;
+use gpomcp::env::dynamic::DynamicFunction;
+use gpomcp::episode::{run_episode_with, EpisodeResult};
+use gpomcp::gp::fit::{fit, FitOptions};
+use gpomcp::results::{write_atomic, write_episode, Aggregate};
+use gpomcp::rollout::cpu::CpuBackend;
+
+/// The built-in default: the paper's baseline planner on the dynamic function.
+const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
+
+#[derive(Parser)]
+#[command(name = "gpomcp", version, about = "POMCP with a Gaussian-process belief for adaptive sampling")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run episodes of a config and write steps.csv and summary.json.
+    Run {
+        /// TOML config (default: the built-in dynamic-function baseline).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Seed (overrides the config's `seed`).
+        #[arg(long, conflicts_with = "seeds")]
+        seed: Option<u64>,
+        /// Range of seeds A..B (B excluded, as Rust ranges: 0..5 = seeds 0-4), run in parallel.
+        #[arg(long)]
+        seeds: Option<String>,
+        /// Output directory (default: runs/<config name>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Threads for running seeds in parallel (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// Fit GP hyperparameters by maximum marginal likelihood on an environment's oracle
+    /// grid and print them as a `[gp]` TOML block.
+    Fit {
+        /// Environment whose oracle grid to fit (the reference procedure: a 10 × 10 × 10
+        /// grid of the function over its workspace).
+        #[arg(long, default_value = "dynamic")]
+        env: String,
+        /// Points per axis of the oracle grid.
+        #[arg(long, default_value_t = 10)]
+        points: usize,
+        /// One lengthscale per dimension.
+        #[arg(long)]
+        per_dimension: bool,
+    },
+}
+
+fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--seeds {s:?}: expected a range A..B such as 0..5"))?;
+    let a: u64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--seeds {s:?}: start {a:?} is not a non-negative integer"))?;
+    let b: u64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--seeds {s:?}: end {b:?} is not a non-negative integer"))?;
+    if b <= a {
+        bail!("--seeds {s:?}: the range is empty (the end is excluded)");
+    }
+    Ok((a..b).collect())
+}
+
+fn progress(total: u64) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({per_sec}, eta {eta})")
+            .expect("the template is valid"),
+    );
+    pb
+}
+
+fn run(
+    config: Option<PathBuf>,
+    seed: Option<u64>,
+    seeds: Option<String>,
+    out: Option<PathBuf>,
+    threads: usize,
+) -> Result<()> {
+    let (cfg, stem) = match &config {
+        Some(p) => (
+            Config::from_path(p)?,
+            p.file_stem().and_then(|s| s.to_str()).unwrap_or("run").to_string(),
+        ),
+        None => (
+            Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in dynamic-baseline.toml>"))?,
+            "dynamic-baseline".to_string(),
+        ),
+    };
+    let seed_list = match &seeds {
+        Some(s) => parse_seeds(s)?,
+        None => vec![seed.unwrap_or(cfg.seed)],
+    };
+    let out = out.unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from(format!("runs/{stem}-{secs}"))
+    });
+    let steps_per_episode = (cfg.episode.steps - 1) as u64;
+    let pb = progress(steps_per_episode * seed_list.len() as u64);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the thread pool")?;
+    let multi = seeds.is_some();
+    let results: Vec<Result<EpisodeResult>> = pool.install(|| {
+        seed_list
+            .par_iter()
+            .map(|&s| {
+                let mut backend = CpuBackend::new(1);
+                let r = run_episode_with(&cfg, s, &mut backend, |_| pb.inc(1))?;
+                // Each episode's files are written as soon as it ends, so a later failure
+                // cannot take finished results with it.
+                let dir = if multi { out.join(format!("seed-{s}")) } else { out.clone() };
+                write_episode(&dir, &r)?;
+                Ok(r)
+            })
+            .collect()
+    });
+    pb.finish_and_clear();
+    let mut done = Vec::new();
+    for r in results {
+        done.push(r?);
+    }
+    for r in &done {
+        let s = &r.summary;
+        println!(
+            "seed {:>3}: accumulated reward {:.4}, {} steps, {} rollouts, {:.2} s",
+            s.seed, s.accumulated_reward, s.steps, s.total_rollouts, s.wall_seconds
+        );
+    }
+    if multi {
+        let summaries: Vec<_> = done.iter().map(|r| r.summary.clone()).collect();
+        let agg = Aggregate::of(&summaries);
+        write_atomic(
+            &out.join("summary.json"),
+            &serde_json::to_vec_pretty(&agg).expect("aggregates serialise"),
+        )?;
+        println!(
+            "{} runs: accumulated reward {:.4} ± {:.4} (std), mean rollouts {:.0}",
+            agg.runs, agg.mean_accumulated_reward, agg.std_accumulated_reward, agg.mean_total_rollouts
+        );
+    }
+    println!("results in {}", out.display());
+    Ok(())
+}
+
+fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
+    if env != "dynamic" {
+        bail!("--env {env:?}: unknown environment (known: dynamic)");
+    }
+    if points < 2 {
+        bail!("--points {points}: need at least 2 points per axis");
+    }
+    let axis: Vec<f64> = (0..points).map(|i| 30.0 * i as f64 / (points - 1) as f64).collect();
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    for &t in &axis {
+        for &py in &axis {
+            for &px in &axis {
+                x.push([px, py, t]);
+                y.push(DynamicFunction::value(px, py, t));
+            }
+        }
+    }
+    let opts = FitOptions {
+        per_dimension,
+        ..FitOptions::default()
+    };
+    let r = fit(&x, &y, opts)?;
+    let h = r.hyperparams;
+    println!("# maximum marginal likelihood on a {points}^3 oracle grid of the dynamic function over [0,30]^3");
+    println!("# (`gpomcp fit --env dynamic --points {points}`), log marginal likelihood {:.4}", r.log_marginal_likelihood);
+    println!("[gp]");
+    println!("mean = {:.6e}", h.mean);
+    println!("outputscale = {:.6e}", h.outputscale);
+    if per_dimension {
+        println!(
+            "lengthscales = [{:.6e}, {:.6e}, {:.6e}]",
+            h.lengthscales[0], h.lengthscales[1], h.lengthscales[2]
+        );
+    } else {
+        println!("lengthscale = {:.6e}", h.lengthscales[0]);
+    }
+    println!("noise = {:.6e}", h.noise);
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.command {
+        Command::Run {
+            config,
+            seed,
+            seeds,
+            out,
+            threads,
+        } => run(config, seed, seeds, out, threads),
+        Command::Fit {
+            env,
+            points,
+            per_dimension,
+        } => fit_oracle(&env, points, per_dimension),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,193 @@
+//! The CPU rollout backend (f64): the reference numbers every other backend is held to.
+//!
+//! Requests of different beliefs run in parallel on a rayon pool; the requests of one
+//! belief run in order on one thread, because they share that belief's per-cell cache.
+
+use rayon::prelude::*;
+
+use super::{walk_cells, BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
+use crate::env::{CellId, Grid};
+use crate::gp::cache::PosteriorCache;
+use crate::gp::fantasy::PathConditioner;
+use crate::gp::{dot, Gp, Hyperparams};
+
+/// One episode's belief: the real-data GP and its per-cell cache.
+#[derive(Debug)]
+struct CpuBelief {
+    grid: Grid,
+    gp: Gp,
+    cache: PosteriorCache,
+    reward: RewardSpec,
+    /// Scratch reused across simulations.
+    scratch: Scratch,
+}
+
+#[derive(Debug, Default)]
+struct Scratch {
+    cells: Vec<CellId>,
+    slots: Vec<u32>,
+    kn: Vec<f64>,
+    path: PathConditioner,
+}
+
+impl CpuBelief {
+    /// Per-step rewards of one simulation (see [`crate::gp::fantasy`] for the math).
+    fn simulate(&mut self, req: &SimRequest, out: &mut Vec<f64>) {
+        out.clear();
+        let s = &mut self.scratch;
+        walk_cells(&self.grid, req, &mut s.cells);
+        s.slots.clear();
+        for &c in &s.cells {
+            s.slots.push(self.cache.slot(&self.gp, &self.grid, c));
+        }
+        s.path.clear();
+        let kernel = *self.gp.kernel();
+        let noise = self.gp.hyperparams().noise;
+        for j in 0..s.slots.len() {
+            let pj = self.cache.get(s.slots[j]);
+            s.kn.clear();
+            for &sa in &s.slots[..j] {
+                let pa = self.cache.get(sa);
+                s.kn.push(kernel.eval(&pa.point, &pj.point) - dot(&pa.v, &pj.v));
+            }
+            let var = s.path.push(&s.kn, pj.var, noise);
+            out.push(self.reward.reward(pj.mean, var + noise));
+        }
+    }
+}
+
+/// The CPU backend.
+pub struct CpuBackend {
+    beliefs: Vec<Option<CpuBelief>>,
+    pool: Option<rayon::ThreadPool>,
+    threads: usize,
+}
+
+impl CpuBackend {
+    /// A backend on `threads` threads (1 = the calling thread only; 0 = all cores).
+    pub fn new(threads: usize) -> Self {
+        let threads = if threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            threads
+        };
+        let pool = (threads > 1).then(|| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a rayon pool of a positive size builds")
+        });
+        Self {
+            beliefs: Vec::new(),
+            pool,
+            threads,
+        }
+    }
+
+    fn belief_mut(&mut self, id: BeliefId) -> Result<&mut CpuBelief, BackendError> {
+        self.beliefs
+            .get_mut(id.0 as usize)
+            .and_then(Option::as_mut)
+            .ok_or(BackendError::UnknownBelief(id.0))
+    }
+
+    /// The real-data GP of a belief (for tests and diagnostics).
+    pub fn gp(&self, id: BeliefId) -> Option<&Gp> {
+        self.beliefs.get(id.0 as usize)?.as_ref().map(|b| &b.gp)
+    }
+}
+
+impl RolloutBackend for CpuBackend {
+    fn name(&self) -> String {
+        format!("cpu ({} thread{})", self.threads, if self.threads == 1 { "" } else { "s" })
+    }
+
+    fn open_belief(
+        &mut self,
+        grid: &Grid,
+        hyp: Hyperparams,
+        reward: RewardSpec,
+    ) -> Result<BeliefId, BackendError> {
+        let belief = CpuBelief {
+            grid: grid.clone(),
+            gp: Gp::new(hyp)?,
+            cache: PosteriorCache::new(),
+            reward,
+            scratch: Scratch::default(),
+        };
+        let slot = self.beliefs.iter().position(Option::is_none);
+        let id = match slot {
+            Some(i) => {
+                self.beliefs[i] = Some(belief);
+                i
+            }
+            None => {
+                self.beliefs.push(Some(belief));
+                self.beliefs.len() - 1
+            }
+        };
+        Ok(BeliefId(id as u32))
+    }
+
+    fn observe(&mut self, id: BeliefId, cell: CellId, value: f64) -> Result<(), BackendError> {
+        let b = self.belief_mut(id)?;
+        let p = b.grid.point(cell);
+        b.gp.push(p, value)?;
+        Ok(())
+    }
+
+    fn close_belief(&mut self, id: BeliefId) {
+        if let Some(b) = self.beliefs.get_mut(id.0 as usize) {
+            *b = None;
+        }
+    }
+
+    fn begin_call(&mut self, id: BeliefId) {
+        if let Ok(b) = self.belief_mut(id) {
+            b.cache.begin_call();
+        }
+    }
+
+    fn simulate(&mut self, requests: &[SimRequest], out: &mut [Vec<f64>]) {
+        assert_eq!(requests.len(), out.len(), "one output per request");
+        let one_belief = requests.windows(2).all(|w| w[0].belief == w[1].belief);
+        if self.pool.is_none() || one_belief {
+            for (req, o) in requests.iter().zip(out.iter_mut()) {
+                let b = self.beliefs[req.belief as usize]
+                    .as_mut()
+                    .expect("requests name open beliefs");
+                b.simulate(req, o);
+            }
+            return;
+        }
+        // Group the outputs by belief, then let each belief's group run on one thread.
+        let mut groups: Vec<Vec<(usize, &mut Vec<f64>)>> =
+            (0..self.beliefs.len()).map(|_| Vec::new()).collect();
+        for (i, o) in out.iter_mut().enumerate() {
+            groups[requests[i].belief as usize].push((i, o));
+        }
+        let pool = self.pool.as_ref().expect("checked above");
+        let beliefs = &mut self.beliefs;
+        pool.install(|| {
+            beliefs
+                .par_iter_mut()
+                .zip(groups.par_iter_mut())
+                .for_each(|(b, group)| {
+                    if let Some(b) = b.as_mut() {
+                        for (i, o) in group.iter_mut() {
+                            b.simulate(&requests[*i], o);
+                        }
+                    }
+                });
+        });
+    }
+
+    fn walk(&self, request: &SimRequest) -> Vec<CellId> {
+        let b = self.beliefs[request.belief as usize]
+            .as_ref()
+            .expect("requests name open beliefs");
+        let mut cells = Vec::new();
+        walk_cells(&b.grid, request, &mut cells);
+        cells
+    }
+}

@@ -1,0 +1,122 @@
+//! The rollout-backend boundary: the tree hands over batches of simulation requests and
+//! gets every step's reward back.
+//!
+//! A backend owns the beliefs (one GP per episode) so that a device backend can keep each
+//! episode's GP data resident and update it incrementally as real samples arrive. The
+//! planner never sees the GP: it sees only rewards.
+
+pub mod cpu;
+pub mod rng;
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{CellId, Grid};
+use crate::gp::{GpError, Hyperparams};
+
+/// How a visited cell is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardKind {
+    /// μ + c·σ with σ the predictive standard deviation (the paper; default).
+    #[default]
+    MeanPlusCStd,
+    /// μ + c·σ² with σ² the predictive variance (what the published code computes).
+    MeanPlusCVar,
+}
+
+/// The reward function of a belief.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardSpec {
+    pub kind: RewardKind,
+    /// Exploration weight c (10 for the dynamic function, 100 for the lake data).
+    pub c: f64,
+}
+
+impl RewardSpec {
+    /// Reward of a cell with posterior mean `mean` and predictive variance `pred_var`.
+    #[inline]
+    pub fn reward(&self, mean: f64, pred_var: f64) -> f64 {
+        match self.kind {
+            RewardKind::MeanPlusCStd => mean + self.c * pred_var.sqrt(),
+            RewardKind::MeanPlusCVar => mean + self.c * pred_var,
+        }
+    }
+}
+
+/// A handle to one belief inside a backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct BeliefId(pub u32);
+
+/// One simulation: the tree part (fixed cells) followed by a random rollout.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SimRequest {
+    /// The belief (episode) it runs against.
+    pub belief: u32,
+    /// Cells from the root (index 0, the robot's current cell, not rewarded) to the tree
+    /// leaf. Every cell after the root is one simulated step.
+    pub path: Vec<CellId>,
+    /// Random steps taken after the leaf.
+    pub rollout_depth: u32,
+    /// Counter-based RNG key of the rollout's actions ([`rng::rollout_key`]).
+    pub key: u32,
+}
+
+impl SimRequest {
+    /// Number of rewarded steps: tree steps plus rollout steps.
+    pub fn num_steps(&self) -> usize {
+        self.path.len() - 1 + self.rollout_depth as usize
+    }
+}
+
+/// Errors of a backend.
+#[derive(Debug, thiserror::Error)]
+pub enum BackendError {
+    #[error(transparent)]
+    Gp(#[from] GpError),
+    #[error("unknown belief {0}")]
+    UnknownBelief(u32),
+}
+
+/// A rollout backend: evaluates batches of simulations against its beliefs.
+pub trait RolloutBackend {
+    /// A human-readable name ("cpu (1 thread)", an adapter's name, ...).
+    fn name(&self) -> String;
+
+    /// Opens a belief (the prior) over `grid`; the backend keeps it until closed.
+    fn open_belief(
+        &mut self,
+        grid: &Grid,
+        hyp: Hyperparams,
+        reward: RewardSpec,
+    ) -> Result<BeliefId, BackendError>;
+
+    /// Conditions a belief on a real sample.
+    fn observe(&mut self, belief: BeliefId, cell: CellId, value: f64) -> Result<(), BackendError>;
+
+    /// Frees a belief.
+    fn close_belief(&mut self, belief: BeliefId);
+
+    /// Tells the backend a new planning call starts on `belief` (caches may be pruned).
+    fn begin_call(&mut self, belief: BeliefId);
+
+    /// Evaluates every request; `out[i]` is cleared and receives request i's per-step
+    /// rewards (undiscounted), tree steps first. `out.len()` must equal `requests.len()`.
+    fn simulate(&mut self, requests: &[SimRequest], out: &mut [Vec<f64>]);
+
+    /// The cells a request visits after its root (tree steps, then rollout steps), as this
+    /// backend walks them. Used to check that backends walk identically.
+    fn walk(&self, request: &SimRequest) -> Vec<CellId>;
+}
+
+/// The cells a request visits after its root: its tree path, then the keyed random walk.
+pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
+    out.clear();
+    out.extend_from_slice(&request.path[1..]);
+    let k = grid.num_actions() as u32;
+    let mut cell = *request.path.last().expect("a request has at least its root cell");
+    for step in 0..request.rollout_depth {
+        let a = rng::rollout_action(request.key, step, k);
+        cell = grid.transition(cell, a as usize);
+        out.push(cell);
+    }
+}
