@@ -1,1 +1,70 @@
-fn main(){}
+//! One planning call of 150 simulations (horizon 24) on the dynamic function, with n = 20,
+//! 100 and 200 real samples in the GP.
+//!
+//! `cold`: the per-cell cache starts empty (every cell's v = L⁻¹k is solved, O(n²) each);
+//! `warm`: the same call repeated, so only the per-simulation path work remains. An episode
+//! sits between the two: the cells around the robot stay cached from call to call.
+
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+
+use gpomcp::env::dynamic::DynamicFunction;
+use gpomcp::env::Environment;
+use gpomcp::gp::Hyperparams;
+use gpomcp::planner::{plan, ExplorationConstant, ObservedRange, Search, SearchSettings};
+use gpomcp::rollout::cpu::CpuBackend;
+use gpomcp::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend};
+
+fn hyp() -> Hyperparams {
+    Hyperparams {
+        mean: 0.02,
+        outputscale: 0.03,
+        lengthscales: [14.0; 3],
+        noise: 0.01,
+    }
+}
+
+/// A backend whose belief holds `n` samples along a keyed random walk; returns the root.
+fn setup(env: &DynamicFunction, n: usize) -> (CpuBackend, BeliefId, u32) {
+    let grid = env.grid();
+    let mut be = CpuBackend::new(1);
+    let b = be
+        .open_belief(grid, hyp(), RewardSpec { kind: RewardKind::MeanPlusCStd, c: 10.0 })
+        .unwrap();
+    let mut cell = env.start();
+    for i in 0..n {
+        be.observe(b, cell, env.truth(cell)).unwrap();
+        cell = grid.transition(cell, rng::rollout_action(99, i as u32, 5) as usize);
+    }
+    (be, b, cell)
+}
+
+fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) -> usize {
+    let grid = env.grid();
+    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed };
+    be.begin_call(b);
+    let mut s = Search::new(grid, settings, b, 0, 0, root, 150, 24, ObservedRange::default());
+    plan(&mut s, grid, be);
+    s.best_action()
+}
+
+fn planning(c: &mut Criterion) {
+    let env = DynamicFunction::new();
+    let mut group = c.benchmark_group("planning_call_150_sims");
+    for n in [20usize, 100, 200] {
+        group.bench_with_input(BenchmarkId::new("cold", n), &n, |bench, &n| {
+            bench.iter_batched(
+                || setup(&env, n),
+                |(mut be, b, root)| one_call(&env, &mut be, b, root),
+                BatchSize::LargeInput,
+            )
+        });
+        let (mut be, b, root) = setup(&env, n);
+        group.bench_with_input(BenchmarkId::new("warm", n), &n, |bench, _| {
+            bench.iter(|| one_call(&env, &mut be, b, root))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, planning);
+criterion_main!(benches);

@@ -96,15 +96,15 @@ fn repeated_samples_at_one_point_stay_factorisable() {
     for i in 0..50 {
         gp.push(x, 0.5 + 0.01 * i as f64).unwrap();
     }
-    // 50 noisy samples of one point: the latent variance there is s·σ²/(nσ² + s)... by the
-    // dense formula, which the incremental factor must reproduce.
-    let xs = vec![x; 50];
-    let ys: Vec<f64> = (0..50).map(|i| 0.5 + 0.01 * i as f64).collect();
-    let (m, v) = dense(&h, &xs, &ys, &x);
-    let expected_var = h.outputscale * h.noise / (50.0 * h.outputscale + h.noise);
-    assert!(rel(v, expected_var) < 1e-6);
-    assert!(rel(gp.latent_var(&x), expected_var) < 1e-6);
-    assert!((gp.mean(&x) - m).abs() < 1e-9);
+    // n noisy samples of one point: by hand, the posterior there has latent variance
+    // s·σ²/(n·s + σ²) and mean m + s/(n·s + σ²)·Σ(y_i − m). (An explicit inverse of this
+    // near-singular K is not accurate enough to serve as the reference.)
+    let n = 50.0;
+    let sum_r: f64 = (0..50).map(|i| 0.5 + 0.01 * i as f64 - h.mean).sum();
+    let expected_var = h.outputscale * h.noise / (n * h.outputscale + h.noise);
+    let expected_mean = h.mean + h.outputscale / (n * h.outputscale + h.noise) * sum_r;
+    assert!(rel(gp.latent_var(&x), expected_var) < 1e-6, "{} vs {expected_var}", gp.latent_var(&x));
+    assert!((gp.mean(&x) - expected_mean).abs() < 1e-9);
 }
 
 #[test]

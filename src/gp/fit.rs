@@ -33,7 +33,7 @@ impl Default for FitOptions {
     fn default() -> Self {
         Self {
             per_dimension: false,
-            max_iters: 200,
+            max_iters: 100,
             max_points: 1500,
         }
     }
@@ -223,7 +223,9 @@ pub fn fit(x: &[[f64; 3]], y: &[f64], opts: FitOptions) -> Result<FitResult, Fit
         let mut init = vec![mean, var.ln()];
         init.extend(std::iter::repeat_n((ls_frac * extent).ln(), np - 3));
         init.push((noise_frac * var).ln());
-        let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7);
+        let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
+            .with_tolerance_cost(1e-10)
+            .expect("a positive tolerance is valid");
         let run = Executor::new(problem.clone(), solver)
             .configure(|s| s.param(init).max_iters(opts.max_iters))
             .run();

@@ -4,7 +4,11 @@
 //! one simulation, [`Search::backup`] takes that simulation's rewards — so one search can
 //! run alone ([`plan`]) or in lockstep with many others that share one batched backend.
 
+pub mod allocation;
+pub mod commit_stats;
+pub mod successive_rejects;
 pub mod tree;
+pub mod ugapeb;
 pub mod uct;
 
 use serde::Serialize;

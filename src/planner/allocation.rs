@@ -1,0 +1,100 @@
+//! Rollout allocation: how many simulations each planning call gets.
+//!
+//! The paper's first improvement (section "Rollout Allocation"): instead of splitting the
+//! episode's budget R evenly over its T steps, follow a cumulative Beta(α, β) curve F, so
+//! that few rollouts are spent while the belief knows little (cold start) and more once
+//! there is information to plan on, without starving the end of the episode.
+//!
+//! # Rounding, the floor, and what an episode spends
+//!
+//! Every allocation is the round-down of a real number, then raised to the floor K + 2
+//! (K = actions: enough for the root's K children plus a couple more, so a call can
+//! always expand the root and compare its arms). Over the calls u = 0..m−1 of an episode
+//! (m = 199 for the reference episode of T = 200 steps), with `used` the sum of the
+//! previous allocations:
+//!
+//! * [`RolloutAllocation::Fixed`] spends m · max(⌊R/T⌋, K + 2).
+//! * Carry-over spends exactly max over j ∈ {−1, 0, …, m−1} of
+//!   ⌊F((j+1)/T)·R⌋ + (m−1−j)·(K+2) (the j = −1 term is m·(K+2)). Because `used` is an
+//!   integer, ⌊F·R − used⌋ = ⌊F·R⌋ − used, so each call brings the total to
+//!   max(⌊F((u+1)/T)·R⌋, previous total + K + 2). The floor's excess is therefore *repaid*:
+//!   once the curve outgrows it, the total is back to ⌊F((u+1)/T)·R⌋, and the only
+//!   rounding loss of the whole episode is the final fraction (< 1). In particular, when
+//!   the last call is not floored the episode spends exactly ⌊F(m/T)·R⌋.
+//! * Slice spends Σ_u max(⌊s_u⌋, K + 2) with s_u = (F((u+1)/T) − F(u/T))·R, i.e.
+//!   F(m/T)·R plus Σ over floored calls of (K + 2 − s_u), minus the fractions ⌊s_u⌋ drops
+//!   on unfloored calls (< 1 each). The floor's excess is never repaid.
+//!
+//! The episode's own budget is F(1)·R = R; when the last executed action is number m < T
+//! (the reference loop stops at m = T − 1) the slice F(1) − F(m/T) is never planned for.
+
+use serde::{Deserialize, Serialize};
+use statrs::distribution::{Beta, ContinuousCDF};
+
+/// What happens to the rollouts of steps skipped by plan commitment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AllocationMode {
+    /// Allocate F((u+1)/T)·R − used: anything not spent so far (skipped steps' slices,
+    /// rounding) is available to the next call.
+    CarryOver,
+    /// Allocate (F((u+1)/T) − F(u/T))·R: each call gets its own step's slice, and the
+    /// slices of skipped steps are lost (the mode of the paper's combined experiment).
+    Slice,
+}
+
+/// How a planning call's simulation budget is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RolloutAllocation {
+    /// ⌊R/T⌋ per call, the usual even split (the baseline).
+    Fixed,
+    /// Follow the cumulative Beta(α, β) curve.
+    Beta {
+        alpha: f64,
+        beta: f64,
+        mode: AllocationMode,
+    },
+}
+
+impl RolloutAllocation {
+    /// Simulations for the planning call made after `executed` actions (u), in an episode
+    /// of `steps` steps (T) with total budget `total` (R), `used` simulations spent so
+    /// far, and `num_actions` = K.
+    ///
+    /// The result is the round-down of the mode's value (carry-over saturates at 0 when
+    /// `used` is already past the curve), raised to the floor K + 2; see the module docs
+    /// for what this makes an episode spend. Panics if `steps` is 0, or (Beta) if α or β
+    /// is not a positive finite number.
+    pub fn allocate(
+        &self,
+        executed: u32,
+        steps: u32,
+        total: u32,
+        used: u64,
+        num_actions: usize,
+    ) -> u32 {
+        let floor = u32::try_from(num_actions + 2).unwrap_or(u32::MAX);
+        let raw = match *self {
+            Self::Fixed => total / steps,
+            Self::Beta { alpha, beta, mode } => {
+                let curve = |u: u32| beta_cdf(alpha, beta, f64::from(u) / f64::from(steps));
+                let r = f64::from(total);
+                let value = match mode {
+                    AllocationMode::CarryOver => curve(executed + 1) * r - used as f64,
+                    AllocationMode::Slice => (curve(executed + 1) - curve(executed)) * r,
+                };
+                // `as` saturates: negative (used past the curve) becomes 0.
+                value.floor() as u32
+            }
+        };
+        raw.max(floor)
+    }
+}
+
+/// Cumulative Beta(α, β) distribution at x (0 below 0, 1 from 1 on, so a call past the
+/// end of the episode sees the whole budget). Panics if α or β is not positive and finite.
+pub fn beta_cdf(alpha: f64, beta: f64, x: f64) -> f64 {
+    Beta::new(alpha, beta)
+        .expect("Beta curve parameters must be positive and finite")
+        .cdf(x)
+}
