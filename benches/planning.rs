@@ -10,7 +10,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criteri
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
-use gpomcp::planner::{plan, ExplorationConstant, ObservedRange, Search, SearchSettings};
+use gpomcp::planner::{plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings};
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend};
 
@@ -40,7 +40,7 @@ fn setup(env: &DynamicFunction, n: usize) -> (CpuBackend, BeliefId, u32) {
 
 fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) -> usize {
     let grid = env.grid();
-    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed };
+    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed, root: RootExploration::Uct, recommend: Recommend::Mean };
     be.begin_call(b);
     let mut s = Search::new(grid, settings, b, 0, 0, root, 150, 24, ObservedRange::default());
     plan(&mut s, grid, be);

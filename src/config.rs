@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{dynamic::DynamicFunction, Environment};
 use crate::gp::Hyperparams;
-use crate::planner::{horizon_for, ExplorationConstant, SearchSettings};
+use crate::planner::allocation::{AllocationMode, RolloutAllocation};
+use crate::planner::commit::PlanCommitment;
+use crate::planner::{horizon_for, ExplorationConstant, Recommend, RootExploration, SearchSettings};
 use crate::rollout::{RewardKind, RewardSpec};
 
 /// A configuration error, with the file it came from.
@@ -119,6 +121,59 @@ pub struct PlannerConfig {
     /// b of UCB1: a number, or "observed".
     #[serde(default = "default_exploration")]
     pub exploration: ExplorationSpec,
+    /// The root's arm-selection algorithm.
+    #[serde(default)]
+    pub root_exploration: RootExplorationConfig,
+    /// How the executed action is chosen: "mean" or "algorithm".
+    #[serde(default)]
+    pub recommend: RecommendConfig,
+    /// How many planned actions to execute before replanning.
+    #[serde(default)]
+    pub commitment: CommitmentConfig,
+}
+
+/// `root_exploration = { algorithm = "uct" | "ugapeb" | "successive_rejects", ... }`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(tag = "algorithm", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RootExplorationConfig {
+    #[default]
+    Uct,
+    Ugapeb {
+        epsilon: f64,
+    },
+    SuccessiveRejects,
+}
+
+/// `recommend = "mean" | "algorithm"`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RecommendConfig {
+    #[default]
+    Mean,
+    Algorithm,
+}
+
+/// `commitment = { kind = "first" | "fixed" | "ttest" | "ugapec", ... }`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CommitmentConfig {
+    #[default]
+    First,
+    Fixed {
+        k: u32,
+    },
+    Ttest {
+        p: f64,
+    },
+    Ugapec {
+        epsilon: f64,
+        #[serde(default = "default_delta")]
+        delta: f64,
+    },
+}
+
+fn default_delta() -> f64 {
+    0.1
 }
 
 fn default_gamma() -> f64 {
@@ -138,16 +193,33 @@ impl Default for PlannerConfig {
             horizon: None,
             horizon_threshold: default_threshold(),
             exploration: default_exploration(),
+            root_exploration: RootExplorationConfig::default(),
+            recommend: RecommendConfig::default(),
+            commitment: CommitmentConfig::default(),
         }
     }
 }
 
-/// How rollouts are spread over an episode.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-#[serde(rename_all = "snake_case")]
+/// How rollouts are spread over an episode:
+/// `allocation = { kind = "fixed" }` or `{ kind = "beta", alpha = 6, beta = 1, mode = "slice" }`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum AllocationConfig {
     /// total_rollouts / steps at every planning call.
     Fixed,
+    /// The cumulative Beta(alpha, beta) curve over episode progress.
+    Beta {
+        alpha: f64,
+        beta: f64,
+        /// "carry_over" (default: unused simulations carry over) or "slice" (a skipped
+        /// step's slice is lost).
+        #[serde(default = "default_mode")]
+        mode: AllocationMode,
+    },
+}
+
+fn default_mode() -> AllocationMode {
+    AllocationMode::CarryOver
 }
 
 /// The episode loop.
@@ -281,7 +353,47 @@ impl Config {
             }
             _ => {}
         }
+        match p.root_exploration {
+            RootExplorationConfig::Ugapeb { epsilon } if !(epsilon.is_finite() && epsilon > 0.0) => {
+                return Err(err(
+                    "planner.root_exploration.epsilon",
+                    format!("must be finite and > 0, got {epsilon}"),
+                ))
+            }
+            _ => {}
+        }
+        match p.commitment {
+            CommitmentConfig::Fixed { k: 0 } => {
+                return Err(err("planner.commitment.k", "must be >= 1, got 0".into()))
+            }
+            CommitmentConfig::Ttest { p } if !(p > 0.0 && p < 1.0) => {
+                return Err(err(
+                    "planner.commitment.p",
+                    format!("must lie in (0, 1), got {p}"),
+                ))
+            }
+            CommitmentConfig::Ugapec { epsilon, .. } if !(epsilon.is_finite() && epsilon > 0.0) => {
+                return Err(err(
+                    "planner.commitment.epsilon",
+                    format!("must be finite and > 0, got {epsilon}"),
+                ))
+            }
+            CommitmentConfig::Ugapec { delta, .. } if !(delta > 0.0 && delta < 1.0) => {
+                return Err(err(
+                    "planner.commitment.delta",
+                    format!("must lie in (0, 1), got {delta}"),
+                ))
+            }
+            _ => {}
+        }
         let e = &self.episode;
+        if let AllocationConfig::Beta { alpha, beta, .. } = e.allocation {
+            for (key, v) in [("episode.allocation.alpha", alpha), ("episode.allocation.beta", beta)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(err(key, format!("must be finite and > 0, got {v}")));
+                }
+            }
+        }
         if e.steps < 2 {
             return Err(err(
                 "episode.steps",
@@ -333,6 +445,33 @@ impl Config {
                 ExplorationSpec::Fixed(b) => ExplorationConstant::Fixed(b),
                 ExplorationSpec::Named(_) => ExplorationConstant::Observed,
             },
+            root: match p.root_exploration {
+                RootExplorationConfig::Uct => RootExploration::Uct,
+                RootExplorationConfig::Ugapeb { epsilon } => RootExploration::UGapEb { epsilon },
+                RootExplorationConfig::SuccessiveRejects => RootExploration::SuccessiveRejects,
+            },
+            recommend: match p.recommend {
+                RecommendConfig::Mean => Recommend::Mean,
+                RecommendConfig::Algorithm => Recommend::Algorithm,
+            },
+        }
+    }
+
+    /// The plan-commitment policy.
+    pub fn plan_commitment(&self) -> PlanCommitment {
+        match self.planner.commitment {
+            CommitmentConfig::First => PlanCommitment::First,
+            CommitmentConfig::Fixed { k } => PlanCommitment::Fixed { k },
+            CommitmentConfig::Ttest { p } => PlanCommitment::TTest { p },
+            CommitmentConfig::Ugapec { epsilon, delta } => PlanCommitment::UGapEc { epsilon, delta },
+        }
+    }
+
+    /// The rollout allocation.
+    pub fn rollout_allocation(&self) -> RolloutAllocation {
+        match self.episode.allocation {
+            AllocationConfig::Fixed => RolloutAllocation::Fixed,
+            AllocationConfig::Beta { alpha, beta, mode } => RolloutAllocation::Beta { alpha, beta, mode },
         }
     }
 

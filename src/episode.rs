@@ -5,7 +5,10 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::config::{AllocationConfig, Config};
+use std::collections::BTreeMap;
+
+use crate::config::Config;
+use crate::planner::commit::plan_commitment;
 use crate::planner::{plan, ObservedRange, Search};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::{BackendError, RolloutBackend};
@@ -24,11 +27,19 @@ pub struct StepRecord {
     pub value: f64,
     /// Sum of every ground-truth sample so far, the first included.
     pub accumulated_reward: f64,
-    /// Simulations of the planning call that chose this step's action.
+    /// The planning call that chose this step's action (empty for step 0).
+    pub planning_call: Option<u32>,
+    /// Simulations of the planning call made before this step (0 for a committed step,
+    /// which runs without replanning).
     pub simulations: u32,
     /// Simulations so far in the episode.
     pub total_simulations: u64,
-    /// Wall time of that planning call, seconds.
+    /// On the first step of a planning call: how many steps that call committed to.
+    pub committed_steps: Option<u32>,
+    /// On the first step of a planning call: the commitment statistic at each level it
+    /// tested (t-test p-values or UGapEc bounds), `;`-separated.
+    pub commit_tests: String,
+    /// Wall time of the planning call made before this step, seconds (0 if none).
     pub planning_seconds: f64,
 }
 
@@ -41,6 +52,8 @@ pub struct EpisodeSummary {
     pub steps: u32,
     pub planning_calls: u32,
     pub total_rollouts: u64,
+    /// How many planning calls committed to each number of steps.
+    pub commitment_counts: BTreeMap<u32, u32>,
     pub accumulated_reward: f64,
     pub wall_seconds: f64,
     pub backend: String,
@@ -60,13 +73,6 @@ pub struct EpisodeResult {
 pub enum EpisodeError {
     #[error("rollout backend: {0}")]
     Backend(#[from] BackendError),
-}
-
-/// Simulations for the next planning call.
-fn allocation(cfg: &Config) -> u32 {
-    match cfg.episode.allocation {
-        AllocationConfig::Fixed => cfg.episode.total_rollouts / cfg.episode.steps,
-    }
 }
 
 /// Runs one episode on a single-threaded CPU backend.
@@ -101,19 +107,27 @@ pub fn run_episode_with(
         iz: c[2],
         value,
         accumulated_reward: accumulated,
+        planning_call: None,
         simulations: 0,
         total_simulations: 0,
+        committed_steps: None,
+        commit_tests: String::new(),
         planning_seconds: 0.0,
     }];
 
+    let allocation = cfg.rollout_allocation();
+    let commitment = cfg.plan_commitment();
+    let k = grid.num_actions();
     let mut budget = cfg.episode.steps;
     let mut step = 0u32;
+    let mut call = 0u32;
     let mut total: u64 = 0;
     let mut observed = ObservedRange::default();
+    let mut commitment_counts = BTreeMap::new();
     while budget > 1 {
         let t0 = Instant::now();
         backend.begin_call(belief);
-        let n = allocation(cfg);
+        let n = allocation.allocate(step, cfg.episode.steps, cfg.episode.total_rollouts, total, k);
         // Simulations end with the episode: no reward is collected past the budget.
         let remaining_actions = budget - 1;
         let mut search = Search::new(
@@ -121,7 +135,7 @@ pub fn run_episode_with(
             settings,
             belief,
             seed,
-            step,
+            call,
             cell,
             n,
             remaining_actions,
@@ -129,39 +143,62 @@ pub fn run_episode_with(
         );
         plan(&mut search, &grid, backend);
         observed = search.observed();
-        let action = search.best_action();
+        let committed = plan_commitment(
+            &search.tree,
+            commitment,
+            search.best_action(),
+            remaining_actions.min(settings.horizon),
+            search.exploration_constant(),
+        );
         let planning_seconds = t0.elapsed().as_secs_f64();
         total += search.simulations() as u64;
+        *commitment_counts
+            .entry(committed.actions.len() as u32)
+            .or_insert(0) += 1;
+        let tests = committed
+            .tests
+            .iter()
+            .map(|t| format!("{t:.6e}"))
+            .collect::<Vec<_>>()
+            .join(";");
 
-        cell = grid.transition(cell, action);
-        value = env.truth(cell);
-        backend.observe(belief, cell, value)?;
-        accumulated += value;
-        budget -= 1;
-        step += 1;
-        let c = grid.coords(cell);
-        let rec = StepRecord {
-            step,
-            action: Some(action as u32),
-            ix: c[0],
-            iy: c[1],
-            iz: c[2],
-            value,
-            accumulated_reward: accumulated,
-            simulations: search.simulations(),
-            total_simulations: total,
-            planning_seconds,
-        };
-        on_step(&rec);
-        records.push(rec);
+        for (i, &action) in committed.actions.iter().enumerate() {
+            cell = grid.transition(cell, action);
+            value = env.truth(cell);
+            backend.observe(belief, cell, value)?;
+            accumulated += value;
+            budget -= 1;
+            step += 1;
+            let c = grid.coords(cell);
+            let first = i == 0;
+            let rec = StepRecord {
+                step,
+                action: Some(action as u32),
+                ix: c[0],
+                iy: c[1],
+                iz: c[2],
+                value,
+                accumulated_reward: accumulated,
+                planning_call: Some(call),
+                simulations: if first { search.simulations() } else { 0 },
+                total_simulations: total,
+                committed_steps: first.then_some(committed.actions.len() as u32),
+                commit_tests: if first { tests.clone() } else { String::new() },
+                planning_seconds: if first { planning_seconds } else { 0.0 },
+            };
+            on_step(&rec);
+            records.push(rec);
+        }
+        call += 1;
     }
     backend.close_belief(belief);
     let summary = EpisodeSummary {
         environment: env.name().to_string(),
         seed,
         steps: step,
-        planning_calls: step,
+        planning_calls: call,
         total_rollouts: total,
+        commitment_counts,
         accumulated_reward: accumulated,
         wall_seconds: started.elapsed().as_secs_f64(),
         backend: backend.name(),

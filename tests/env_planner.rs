@@ -3,7 +3,7 @@
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
-use gpomcp::planner::{horizon_for, plan, ExplorationConstant, ObservedRange, Search, SearchSettings};
+use gpomcp::planner::{horizon_for, plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings};
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
 
@@ -109,7 +109,7 @@ fn tree_bookkeeping_is_consistent() {
     let mut be = Recording { inner: CpuBackend::new(1), seen: Vec::new() };
     let b = be.open_belief(&grid, h, RewardSpec { kind: RewardKind::MeanPlusCStd, c: 10.0 }).unwrap();
     be.observe(b, env.start(), env.truth(env.start())).unwrap();
-    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed };
+    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed, root: RootExploration::Uct, recommend: Recommend::Mean };
     for (budget, max_depth) in [(150u32, 199u32), (37, 5)] {
         be.seen.clear();
         let mut s = Search::new(&grid, settings, b, 7, 0, env.start(), budget, max_depth, ObservedRange::default());

@@ -27,15 +27,19 @@ pub struct WelchTest {
 /// v = (s₁ + s₂)² / (s₁²/(N₁−1) + s₂²/(N₂−1)), s_i = σ̄_i²/N_i; the paper's equation
 /// repeats σ̄₁⁴ in the second term of the denominator, a typo. p = 2·P(T_v > |t|) is
 /// taken from the survival function, which avoids the cancellation of 1 − cdf for large
-/// |t|. Degenerate input — NaN statistics, counts below 2 (N − 1 = 0), both variances
+/// |t|. Degenerate input — NaN statistics (a NaN mean included), counts below 2 (N − 1 = 0), both variances
 /// zero — gives a NaN p, which the caller treats as "stop".
 pub fn welch_ttest(mean1: f64, var1: f64, n1: u32, mean2: f64, var2: f64, n2: u32) -> WelchTest {
     let (n1, n2) = (f64::from(n1), f64::from(n2));
     let (s1, s2) = (var1 / n1, var2 / n2);
     let t = (mean1 - mean2) / (s1 + s2).sqrt();
     let df = (s1 + s2).powi(2) / (s1 * s1 / (n1 - 1.0) + s2 * s2 / (n2 - 1.0));
-    // StudentsT::new rejects NaN and non-positive freedom; a NaN t gives a NaN sf.
-    let p = StudentsT::new(0.0, 1.0, df).map_or(f64::NAN, |d| 2.0 * d.sf(t.abs()));
+    // StudentsT::new rejects NaN and non-positive freedom; statrs panics on a NaN t (a
+    // NaN mean), so that is caught first.
+    let p = match StudentsT::new(0.0, 1.0, df) {
+        Ok(dist) if !t.is_nan() => 2.0 * dist.sf(t.abs()),
+        _ => f64::NAN,
+    };
     WelchTest { t, df, p }
 }
 

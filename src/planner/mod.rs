@@ -5,6 +5,7 @@
 //! run alone ([`plan`]) or in lockstep with many others that share one batched backend.
 
 pub mod allocation;
+pub mod commit;
 pub mod commit_stats;
 pub mod successive_rejects;
 pub mod tree;
@@ -63,6 +64,36 @@ impl ObservedRange {
     }
 }
 
+/// Which bandit algorithm chooses the root's arms (UCB1 is used below the root).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RootExploration {
+    /// UCB1 with C = b, as everywhere else in the tree (the baseline).
+    Uct,
+    /// UGapEb with the call's allocation as its fixed budget.
+    UGapEb { epsilon: f64 },
+    /// Successive Rejects, parameter-free.
+    SuccessiveRejects,
+}
+
+/// How the action to execute is chosen at the root.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Recommend {
+    /// The root child with the highest mean return (the published code; default).
+    #[default]
+    Mean,
+    /// The root algorithm's own recommendation (UGapEb's J at its round of least B,
+    /// Successive Rejects' survivor); UCT recommends by mean.
+    Algorithm,
+}
+
+/// The state of the root algorithm during one call.
+#[derive(Debug)]
+enum RootState {
+    Uct,
+    UGapEb { state: ugapeb::UGapEb, epsilon: f64 },
+    SuccessiveRejects(successive_rejects::SuccessiveRejects),
+}
+
 /// Settings of the tree search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchSettings {
@@ -72,6 +103,10 @@ pub struct SearchSettings {
     pub horizon: u32,
     /// b, the UCB1 constant.
     pub exploration: ExplorationConstant,
+    /// The root's arm-selection algorithm.
+    pub root: RootExploration,
+    /// How the executed action is chosen.
+    pub recommend: Recommend,
 }
 
 /// The horizon implied by a discount: the smallest depth d with γ^d < threshold, i.e. the
@@ -99,6 +134,7 @@ pub struct Search {
     done: u32,
     max_depth: u32,
     observed: ObservedRange,
+    root: RootState,
     /// Nodes of the simulation in flight, root first.
     in_flight: Vec<u32>,
 }
@@ -118,8 +154,24 @@ impl Search {
         max_depth: u32,
         observed: ObservedRange,
     ) -> Self {
+        let k = grid.num_actions();
+        let mut tree = Tree::new(root, k);
+        // The root is expanded up front, so every one of the `budget` simulations is a
+        // pull of a root arm: the fixed-budget algorithms get exactly their budget.
+        tree.expand(0, |a| grid.transition(root, a));
+        let root_state = match settings.root {
+            RootExploration::Uct => RootState::Uct,
+            RootExploration::UGapEb { epsilon } => RootState::UGapEb {
+                state: ugapeb::UGapEb::new(),
+                epsilon,
+            },
+            RootExploration::SuccessiveRejects => RootState::SuccessiveRejects(
+                successive_rejects::SuccessiveRejects::new(k, budget),
+            ),
+        };
         Self {
-            tree: Tree::new(root, grid.num_actions()),
+            tree,
+            root: root_state,
             settings,
             belief,
             seed,
@@ -172,7 +224,11 @@ impl Search {
                 self.tree.expand(node, |a| grid.transition(cell, a));
                 break;
             }
-            node = uct::ucb1_select(&self.tree, node, b);
+            node = if node == 0 {
+                self.select_root(b)
+            } else {
+                uct::ucb1_select(&self.tree, node, b)
+            };
             path.push(self.tree.cell[node as usize]);
             self.in_flight.push(node);
         }
@@ -183,6 +239,23 @@ impl Search {
             rollout_depth,
             key: rng::rollout_key(self.seed, self.call, self.done),
         })
+    }
+
+    /// The root arm the root algorithm pulls next.
+    fn select_root(&mut self, b: f64) -> u32 {
+        let kids = self.tree.children(0);
+        let first = kids.start;
+        let pulls: Vec<u32> = kids.clone().map(|c| self.tree.stats[c as usize].visits).collect();
+        let means: Vec<f64> = kids.clone().map(|c| self.tree.stats[c as usize].mean).collect();
+        let arm = match &mut self.root {
+            RootState::Uct => return uct::ucb1_select(&self.tree, 0, b),
+            RootState::UGapEb { state, epsilon } => {
+                let a = ugapeb::exploration_a(self.budget, pulls.len(), b, *epsilon);
+                state.select(&pulls, &means, b, a)
+            }
+            RootState::SuccessiveRejects(sr) => sr.select(&pulls, &means),
+        };
+        first + arm as u32
     }
 
     /// Backs up the per-step rewards of the simulation in flight: each node on its path
@@ -210,11 +283,28 @@ impl Search {
         self.done += 1;
     }
 
-    /// The action to execute: the root child with the highest mean return.
+    /// The action to execute: the root child with the highest mean return, or the root
+    /// algorithm's recommendation when the settings ask for it.
     pub fn best_action(&self) -> usize {
-        self.tree
-            .best_child_by_mean(0)
-            .map_or(0, |c| self.tree.action[c as usize] as usize)
+        let by_mean = || {
+            self.tree
+                .best_child_by_mean(0)
+                .map_or(0, |c| self.tree.action[c as usize] as usize)
+        };
+        match (self.settings.recommend, &self.root) {
+            (Recommend::Mean, _) | (_, RootState::Uct) => by_mean(),
+            (Recommend::Algorithm, RootState::UGapEb { state, .. }) => {
+                state.recommend().unwrap_or_else(by_mean)
+            }
+            (Recommend::Algorithm, RootState::SuccessiveRejects(sr)) => {
+                let means: Vec<f64> = self
+                    .tree
+                    .children(0)
+                    .map(|c| self.tree.stats[c as usize].mean)
+                    .collect();
+                sr.recommend(&means)
+            }
+        }
     }
 }
 
