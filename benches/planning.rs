@@ -10,7 +10,9 @@ use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criteri
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
-use gpomcp::planner::{plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings};
+use gpomcp::planner::{
+    plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings,
+};
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend};
 
@@ -23,26 +25,51 @@ fn hyp() -> Hyperparams {
     }
 }
 
-/// A backend whose belief holds `n` samples along a keyed random walk; returns the root.
+/// A backend whose belief holds `n` samples at keyed random cells of the first 150 time
+/// slices; the root is the centre at t index 150, so every simulation has its full 24 steps
+/// of room on the 200-slice grid whatever n is.
 fn setup(env: &DynamicFunction, n: usize) -> (CpuBackend, BeliefId, u32) {
     let grid = env.grid();
     let mut be = CpuBackend::new(1);
     let b = be
-        .open_belief(grid, hyp(), RewardSpec { kind: RewardKind::MeanPlusCStd, c: 10.0 })
+        .open_belief(
+            grid,
+            hyp(),
+            RewardSpec {
+                kind: RewardKind::MeanPlusCStd,
+                c: 10.0,
+            },
+        )
         .unwrap();
-    let mut cell = env.start();
-    for i in 0..n {
+    for i in 0..n as u32 {
+        let r = |salt: u32, m: u32| rng::pcg_hash(i.wrapping_mul(3).wrapping_add(salt)) % m;
+        let cell = grid.cell([r(0, 50), r(1, 50), r(2, 150)]);
         be.observe(b, cell, env.truth(cell)).unwrap();
-        cell = grid.transition(cell, rng::rollout_action(99, i as u32, 5) as usize);
     }
-    (be, b, cell)
+    (be, b, grid.cell([25, 25, 150]))
 }
 
 fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) -> usize {
     let grid = env.grid();
-    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed, root: RootExploration::Uct, recommend: Recommend::Mean };
+    let settings = SearchSettings {
+        gamma: 0.8,
+        horizon: 24,
+        exploration: ExplorationConstant::Observed,
+        root: RootExploration::Uct,
+        recommend: Recommend::Mean,
+    };
     be.begin_call(b);
-    let mut s = Search::new(grid, settings, b, 0, 0, root, 150, 24, ObservedRange::default());
+    let mut s = Search::new(
+        grid,
+        settings,
+        b,
+        0,
+        0,
+        root,
+        150,
+        24,
+        ObservedRange::default(),
+    );
     plan(&mut s, grid, be);
     s.best_action()
 }
@@ -66,5 +93,15 @@ fn planning(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, planning);
+/// The per-core rate of the kernel that dominates a simulation: dot products of length
+/// n = 200 (the v_a · v_b of kn), as a reference for the FLOP-count limit.
+fn dot_rate(c: &mut Criterion) {
+    let a: Vec<f64> = (0..200).map(|i| (i as f64 * 0.37).sin()).collect();
+    let b: Vec<f64> = (0..200).map(|i| (i as f64 * 0.11).cos()).collect();
+    c.bench_function("dot_200 (400 flops)", |bench| {
+        bench.iter(|| gpomcp::gp::dot(std::hint::black_box(&a), std::hint::black_box(&b)))
+    });
+}
+
+criterion_group!(benches, planning, dot_rate);
 criterion_main!(benches);

@@ -9,7 +9,9 @@ use crate::env::{dynamic::DynamicFunction, Environment};
 use crate::gp::Hyperparams;
 use crate::planner::allocation::{AllocationMode, RolloutAllocation};
 use crate::planner::commit::PlanCommitment;
-use crate::planner::{horizon_for, ExplorationConstant, Recommend, RootExploration, SearchSettings};
+use crate::planner::{
+    horizon_for, ExplorationConstant, Recommend, RootExploration, SearchSettings,
+};
 use crate::rollout::{RewardKind, RewardSpec};
 
 /// A configuration error, with the file it came from.
@@ -354,7 +356,9 @@ impl Config {
             _ => {}
         }
         match p.root_exploration {
-            RootExplorationConfig::Ugapeb { epsilon } if !(epsilon.is_finite() && epsilon > 0.0) => {
+            RootExplorationConfig::Ugapeb { epsilon }
+                if !(epsilon.is_finite() && epsilon > 0.0) =>
+            {
                 return Err(err(
                     "planner.root_exploration.epsilon",
                     format!("must be finite and > 0, got {epsilon}"),
@@ -388,7 +392,10 @@ impl Config {
         }
         let e = &self.episode;
         if let AllocationConfig::Beta { alpha, beta, .. } = e.allocation {
-            for (key, v) in [("episode.allocation.alpha", alpha), ("episode.allocation.beta", beta)] {
+            for (key, v) in [
+                ("episode.allocation.alpha", alpha),
+                ("episode.allocation.beta", beta),
+            ] {
                 if !(v.is_finite() && v > 0.0) {
                     return Err(err(key, format!("must be finite and > 0, got {v}")));
                 }
@@ -397,7 +404,10 @@ impl Config {
         if e.steps < 2 {
             return Err(err(
                 "episode.steps",
-                format!("must be >= 2 (one action needs two steps of budget), got {}", e.steps),
+                format!(
+                    "must be >= 2 (one action needs two steps of budget), got {}",
+                    e.steps
+                ),
             ));
         }
         if e.total_rollouts < e.steps {
@@ -463,7 +473,9 @@ impl Config {
             CommitmentConfig::First => PlanCommitment::First,
             CommitmentConfig::Fixed { k } => PlanCommitment::Fixed { k },
             CommitmentConfig::Ttest { p } => PlanCommitment::TTest { p },
-            CommitmentConfig::Ugapec { epsilon, delta } => PlanCommitment::UGapEc { epsilon, delta },
+            CommitmentConfig::Ugapec { epsilon, delta } => {
+                PlanCommitment::UGapEc { epsilon, delta }
+            }
         }
     }
 
@@ -471,7 +483,9 @@ impl Config {
     pub fn rollout_allocation(&self) -> RolloutAllocation {
         match self.episode.allocation {
             AllocationConfig::Fixed => RolloutAllocation::Fixed,
-            AllocationConfig::Beta { alpha, beta, mode } => RolloutAllocation::Beta { alpha, beta, mode },
+            AllocationConfig::Beta { alpha, beta, mode } => {
+                RolloutAllocation::Beta { alpha, beta, mode }
+            }
         }
     }
 

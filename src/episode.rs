@@ -127,7 +127,13 @@ pub fn run_episode_with(
     while budget > 1 {
         let t0 = Instant::now();
         backend.begin_call(belief);
-        let n = allocation.allocate(step, cfg.episode.steps, cfg.episode.total_rollouts, total, k);
+        let n = allocation.allocate(
+            step,
+            cfg.episode.steps,
+            cfg.episode.total_rollouts,
+            total,
+            k,
+        );
         // Simulations end with the episode: no reward is collected past the budget.
         let remaining_actions = budget - 1;
         let mut search = Search::new(

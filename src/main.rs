@@ -21,7 +21,11 @@ use gpomcp::rollout::cpu::CpuBackend;
 const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
 
 #[derive(Parser)]
-#[command(name = "gpomcp", version, about = "POMCP with a Gaussian-process belief for adaptive sampling")]
+#[command(
+    name = "gpomcp",
+    version,
+    about = "POMCP with a Gaussian-process belief for adaptive sampling"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -87,8 +91,10 @@ fn progress(total: u64) -> ProgressBar {
     }
     let pb = ProgressBar::new(total);
     pb.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({per_sec}, eta {eta})")
-            .expect("the template is valid"),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({per_sec}, eta {eta})",
+        )
+        .expect("the template is valid"),
     );
     pb
 }
@@ -103,10 +109,16 @@ fn run(
     let (cfg, stem) = match &config {
         Some(p) => (
             Config::from_path(p)?,
-            p.file_stem().and_then(|s| s.to_str()).unwrap_or("run").to_string(),
+            p.file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("run")
+                .to_string(),
         ),
         None => (
-            Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in dynamic-baseline.toml>"))?,
+            Config::from_toml(
+                DEFAULT_CONFIG,
+                Path::new("<built-in dynamic-baseline.toml>"),
+            )?,
             "dynamic-baseline".to_string(),
         ),
     };
@@ -135,7 +147,11 @@ fn run(
                 let r = run_episode_with(&cfg, s, &mut backend, |_| pb.inc(1))?;
                 // Each episode's files are written as soon as it ends, so a later failure
                 // cannot take finished results with it.
-                let dir = if multi { out.join(format!("seed-{s}")) } else { out.clone() };
+                let dir = if multi {
+                    out.join(format!("seed-{s}"))
+                } else {
+                    out.clone()
+                };
                 write_episode(&dir, &r)?;
                 Ok(r)
             })
@@ -162,7 +178,10 @@ fn run(
         )?;
         println!(
             "{} runs: accumulated reward {:.4} ± {:.4} (std), mean rollouts {:.0}",
-            agg.runs, agg.mean_accumulated_reward, agg.std_accumulated_reward, agg.mean_total_rollouts
+            agg.runs,
+            agg.mean_accumulated_reward,
+            agg.std_accumulated_reward,
+            agg.mean_total_rollouts
         );
     }
     println!("results in {}", out.display());
@@ -176,7 +195,9 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     if points < 2 {
         bail!("--points {points}: need at least 2 points per axis");
     }
-    let axis: Vec<f64> = (0..points).map(|i| 30.0 * i as f64 / (points - 1) as f64).collect();
+    let axis: Vec<f64> = (0..points)
+        .map(|i| 30.0 * i as f64 / (points - 1) as f64)
+        .collect();
     let mut x = Vec::new();
     let mut y = Vec::new();
     for &t in &axis {
@@ -194,7 +215,10 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     let r = fit(&x, &y, opts)?;
     let h = r.hyperparams;
     println!("# maximum marginal likelihood on a {points}^3 oracle grid of the dynamic function over [0,30]^3");
-    println!("# (`gpomcp fit --env dynamic --points {points}`), log marginal likelihood {:.4}", r.log_marginal_likelihood);
+    println!(
+        "# (`gpomcp fit --env dynamic --points {points}`), log marginal likelihood {:.4}",
+        r.log_marginal_likelihood
+    );
     println!("[gp]");
     println!("mean = {:.6e}", h.mean);
     println!("outputscale = {:.6e}", h.outputscale);

@@ -88,7 +88,10 @@ impl Aggregate {
             std_accumulated_reward: var.sqrt(),
             mean_total_rollouts: mean(&|s| s.total_rollouts as f64),
             mean_wall_seconds: mean(&|s| s.wall_seconds),
-            config: summaries.first().map(|s| s.config.clone()).unwrap_or_default(),
+            config: summaries
+                .first()
+                .map(|s| s.config.clone())
+                .unwrap_or_default(),
         }
     }
 }

@@ -48,7 +48,8 @@ fn without_timing_columns(csv: &str) -> String {
 }
 
 fn summary_without_wall(path: &Path) -> serde_json::Value {
-    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let o = v.as_object_mut().unwrap();
     assert!(o.remove("wall_seconds").is_some());
     v
@@ -60,14 +61,25 @@ fn run_writes_results_and_is_repeatable() {
     let cfg = short_config(dir.path(), "");
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     for out in [&a, &b] {
-        run_ok(&["run", "--config", cfg.to_str().unwrap(), "--seed", "5", "--out", out.to_str().unwrap()]);
+        run_ok(&[
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
     }
     let sa = summary_without_wall(&a.join("summary.json"));
     assert_eq!(sa, summary_without_wall(&b.join("summary.json")));
     assert_eq!(sa["steps"], 29);
     assert_eq!(sa["total_rollouts"], 29 * 20);
     assert_eq!(sa["seed"], 5);
-    assert!(sa["config"].as_str().unwrap().contains("total_rollouts = 600"));
+    assert!(sa["config"]
+        .as_str()
+        .unwrap()
+        .contains("total_rollouts = 600"));
     let ca = std::fs::read_to_string(a.join("steps.csv")).unwrap();
     let cb = std::fs::read_to_string(b.join("steps.csv")).unwrap();
     assert_eq!(without_timing_columns(&ca), without_timing_columns(&cb));
@@ -87,12 +99,24 @@ fn seeds_range_writes_one_summary_per_seed_and_an_aggregate() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), "");
     let out = dir.path().join("multi");
-    run_ok(&["run", "--config", cfg.to_str().unwrap(), "--seeds", "0..3", "--out", out.to_str().unwrap()]);
+    run_ok(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--seeds",
+        "0..3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     let agg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(agg["runs"], 3);
     let rewards: Vec<f64> = (0..3)
-        .map(|s| summary_without_wall(&out.join(format!("seed-{s}/summary.json")))["accumulated_reward"].as_f64().unwrap())
+        .map(|s| {
+            summary_without_wall(&out.join(format!("seed-{s}/summary.json")))["accumulated_reward"]
+                .as_f64()
+                .unwrap()
+        })
         .collect();
     let mean = rewards.iter().sum::<f64>() / 3.0;
     let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
@@ -100,7 +124,15 @@ fn seeds_range_writes_one_summary_per_seed_and_an_aggregate() {
     assert!((agg["std_accumulated_reward"].as_f64().unwrap() - std).abs() < 1e-12);
     // A seed run inside the range equals the same seed run alone.
     let alone = dir.path().join("alone");
-    run_ok(&["run", "--config", cfg.to_str().unwrap(), "--seed", "1", "--out", alone.to_str().unwrap()]);
+    run_ok(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--seed",
+        "1",
+        "--out",
+        alone.to_str().unwrap(),
+    ]);
     assert_eq!(
         summary_without_wall(&alone.join("summary.json")),
         summary_without_wall(&out.join("seed-1/summary.json"))
@@ -111,7 +143,10 @@ fn run_err(args: &[&str]) -> String {
     let out = gpomcp().args(args).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!out.status.success(), "gpomcp {args:?} should fail");
-    assert!(!stderr.contains("panicked"), "panic instead of an error: {stderr}");
+    assert!(
+        !stderr.contains("panicked"),
+        "panic instead of an error: {stderr}"
+    );
     stderr
 }
 
@@ -120,19 +155,43 @@ fn bad_input_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(short_config(dir.path(), "")).unwrap();
     let cases = [
-        (base.replace("lengthscale = 14.0", "lenghtscale = 14.0"), "lenghtscale"),
-        (base.replace("lengthscale = 14.0", "lengthscale = -2.0"), "gp.lengthscale"),
-        (base.replace("exploration = \"observed\"", "gamma = 1.5"), "planner.gamma"),
-        (base.replace("exploration = \"observed\"", "exploration = \"obsrved\""), "planner.exploration"),
+        (
+            base.replace("lengthscale = 14.0", "lenghtscale = 14.0"),
+            "lenghtscale",
+        ),
+        (
+            base.replace("lengthscale = 14.0", "lengthscale = -2.0"),
+            "gp.lengthscale",
+        ),
+        (
+            base.replace("exploration = \"observed\"", "gamma = 1.5"),
+            "planner.gamma",
+        ),
+        (
+            base.replace("exploration = \"observed\"", "exploration = \"obsrved\""),
+            "planner.exploration",
+        ),
         (base.replace("noise = 0.01", "noise = nan"), "gp.noise"),
-        (base.replace("kind = \"dynamic\"", "kind = \"lake\""), "lake"),
+        (
+            base.replace("kind = \"dynamic\"", "kind = \"lake\""),
+            "lake",
+        ),
     ];
     for (text, needle) in cases {
         let p = dir.path().join("bad.toml");
         std::fs::write(&p, text).unwrap();
-        let err = run_err(&["run", "--config", p.to_str().unwrap(), "--out", dir.path().join("o").to_str().unwrap()]);
+        let err = run_err(&[
+            "run",
+            "--config",
+            p.to_str().unwrap(),
+            "--out",
+            dir.path().join("o").to_str().unwrap(),
+        ]);
         assert!(err.contains(needle), "expected {needle:?} in: {err}");
-        assert!(err.contains("bad.toml"), "the message names the file: {err}");
+        assert!(
+            err.contains("bad.toml"),
+            "the message names the file: {err}"
+        );
     }
     let err = run_err(&["run", "--config", "/nonexistent/x.toml"]);
     assert!(err.contains("/nonexistent/x.toml"), "{err}");

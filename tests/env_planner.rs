@@ -3,7 +3,10 @@
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
-use gpomcp::planner::{horizon_for, plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings};
+use gpomcp::planner::{
+    horizon_for, plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search,
+    SearchSettings,
+};
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
 
@@ -31,7 +34,10 @@ fn grid_and_start_as_reference_gives() {
     let last = g.cell([49, 49, 199]);
     let p = g.point(last);
     assert!((p[0] - 29.4).abs() < 1e-12 && (p[2] - 29.85).abs() < 1e-12);
-    assert_eq!(env.truth(env.start()), DynamicFunction::value(15.0, 15.0, 0.0));
+    assert_eq!(
+        env.truth(env.start()),
+        DynamicFunction::value(15.0, 15.0, 0.0)
+    );
 }
 
 #[test]
@@ -105,14 +111,47 @@ impl RolloutBackend for Recording {
 fn tree_bookkeeping_is_consistent() {
     let env = DynamicFunction::new();
     let grid = env.grid().clone();
-    let h = Hyperparams { mean: 0.02, outputscale: 0.03, lengthscales: [14.0; 3], noise: 0.01 };
-    let mut be = Recording { inner: CpuBackend::new(1), seen: Vec::new() };
-    let b = be.open_belief(&grid, h, RewardSpec { kind: RewardKind::MeanPlusCStd, c: 10.0 }).unwrap();
+    let h = Hyperparams {
+        mean: 0.02,
+        outputscale: 0.03,
+        lengthscales: [14.0; 3],
+        noise: 0.01,
+    };
+    let mut be = Recording {
+        inner: CpuBackend::new(1),
+        seen: Vec::new(),
+    };
+    let b = be
+        .open_belief(
+            &grid,
+            h,
+            RewardSpec {
+                kind: RewardKind::MeanPlusCStd,
+                c: 10.0,
+            },
+        )
+        .unwrap();
     be.observe(b, env.start(), env.truth(env.start())).unwrap();
-    let settings = SearchSettings { gamma: 0.8, horizon: 24, exploration: ExplorationConstant::Observed, root: RootExploration::Uct, recommend: Recommend::Mean };
+    let settings = SearchSettings {
+        gamma: 0.8,
+        horizon: 24,
+        exploration: ExplorationConstant::Observed,
+        root: RootExploration::Uct,
+        recommend: Recommend::Mean,
+    };
     for (budget, max_depth) in [(150u32, 199u32), (37, 5)] {
         be.seen.clear();
-        let mut s = Search::new(&grid, settings, b, 7, 0, env.start(), budget, max_depth, ObservedRange::default());
+        let mut s = Search::new(
+            &grid,
+            settings,
+            b,
+            7,
+            0,
+            env.start(),
+            budget,
+            max_depth,
+            ObservedRange::default(),
+        );
         plan(&mut s, &grid, &mut be);
         let t = &s.tree;
         assert_eq!(s.simulations(), budget);
@@ -120,20 +159,27 @@ fn tree_bookkeeping_is_consistent() {
         assert_eq!(t.stats[0].visits, budget, "root visits = simulations");
         let depth = max_depth.min(24) as usize;
         for req in &be.seen {
-            assert_eq!(req.num_steps(), depth, "every simulation spans the horizon exactly");
+            assert_eq!(
+                req.num_steps(),
+                depth,
+                "every simulation spans the horizon exactly"
+            );
         }
-        // Each expanded node's visits = its children's visits + the one simulation that
-        // expanded it (it ended there, in a rollout) — except nodes at the depth limit.
+        // The root is expanded before the first simulation, so its visits are exactly its
+        // children's. Every other expanded node's visits = its children's + the one
+        // simulation that expanded it (and ended there, in a rollout).
         for i in 0..t.len() as u32 {
             let own = t.stats[i as usize].visits;
             let kids: u32 = t.children(i).map(|c| t.stats[c as usize].visits).sum();
-            if t.is_expanded(i) {
+            if i == 0 {
+                assert_eq!(own, kids);
+            } else if t.is_expanded(i) {
                 assert_eq!(own, kids + 1, "node {i}");
             }
             assert!(t.depth[i as usize] as usize <= depth);
         }
         // Every simulation adds K nodes until depth-limited leaves appear.
-        assert!(t.len() <= 1 + 5 * budget as usize);
+        assert!(t.len() <= 1 + 5 * (budget as usize + 1));
         let best = s.best_action();
         let means: Vec<f64> = t.children(0).map(|c| t.stats[c as usize].mean).collect();
         let max = means.iter().cloned().fold(f64::NEG_INFINITY, f64::max);

@@ -31,7 +31,9 @@ fn k(h: &Hyperparams, a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// Dense posterior by explicit inverse: (mean, latent variance) at x.
 fn dense(h: &Hyperparams, xs: &[[f64; 3]], ys: &[f64], x: &[f64; 3]) -> (f64, f64) {
     let n = xs.len();
-    let kk = DMatrix::from_fn(n, n, |i, j| k(h, &xs[i], &xs[j]) + if i == j { h.noise } else { 0.0 });
+    let kk = DMatrix::from_fn(n, n, |i, j| {
+        k(h, &xs[i], &xs[j]) + if i == j { h.noise } else { 0.0 }
+    });
     let kinv = kk.try_inverse().expect("K is invertible");
     let kx = DVector::from_fn(n, |i, _| k(h, &xs[i], x));
     let r = DVector::from_fn(n, |i, _| ys[i] - h.mean);
@@ -42,7 +44,13 @@ fn dense(h: &Hyperparams, xs: &[[f64; 3]], ys: &[f64], x: &[f64; 3]) -> (f64, f6
 
 fn random_points(rng: &mut StdRng, n: usize) -> Vec<[f64; 3]> {
     (0..n)
-        .map(|_| [rng.gen_range(0.0..10.0), rng.gen_range(0.0..10.0), rng.gen_range(0.0..10.0)])
+        .map(|_| {
+            [
+                rng.gen_range(0.0..10.0),
+                rng.gen_range(0.0..10.0),
+                rng.gen_range(0.0..10.0),
+            ]
+        })
         .collect()
 }
 
@@ -55,7 +63,10 @@ fn posterior_matches_dense_inverse() {
     let mut rng = StdRng::seed_from_u64(1);
     let h = hyp();
     let xs = random_points(&mut rng, 60);
-    let ys: Vec<f64> = xs.iter().map(|p| (p[0] * 0.7).sin() + p[1] * 0.1 + rng.gen_range(-0.1..0.1)).collect();
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|p| (p[0] * 0.7).sin() + p[1] * 0.1 + rng.gen_range(-0.1..0.1))
+        .collect();
     let mut gp = Gp::new(h).unwrap();
     for (x, y) in xs.iter().zip(&ys) {
         gp.push(*x, *y).unwrap();
@@ -63,7 +74,12 @@ fn posterior_matches_dense_inverse() {
     for q in random_points(&mut rng, 20) {
         let (m, v) = dense(&h, &xs, &ys, &q);
         assert!(rel(gp.mean(&q), m) < 1e-9, "mean {} vs {}", gp.mean(&q), m);
-        assert!(rel(gp.latent_var(&q), v) < 1e-9, "var {} vs {}", gp.latent_var(&q), v);
+        assert!(
+            rel(gp.latent_var(&q), v) < 1e-9,
+            "var {} vs {}",
+            gp.latent_var(&q),
+            v
+        );
         assert!(rel(gp.predictive_var(&q), v + h.noise) < 1e-9);
     }
 }
@@ -78,19 +94,27 @@ fn incremental_append_matches_full_refactorisation() {
         gp.push(*x, rng.gen_range(-1.0..1.0)).unwrap();
     }
     let n = xs.len();
-    let kk = DMatrix::from_fn(n, n, |i, j| k(&h, &xs[i], &xs[j]) + if i == j { h.noise } else { 0.0 });
+    let kk = DMatrix::from_fn(n, n, |i, j| {
+        k(&h, &xs[i], &xs[j]) + if i == j { h.noise } else { 0.0 }
+    });
     let l = kk.cholesky().unwrap().l();
     for i in 0..n {
         let row = gp.factor_row(i);
         for j in 0..=i {
-            assert!((row[j] - l[(i, j)]).abs() < 1e-10 * l[(j, j)].abs().max(1.0), "L[{i},{j}]");
+            assert!(
+                (row[j] - l[(i, j)]).abs() < 1e-10 * l[(j, j)].abs().max(1.0),
+                "L[{i},{j}]"
+            );
         }
     }
 }
 
 #[test]
 fn repeated_samples_at_one_point_stay_factorisable() {
-    let h = Hyperparams { noise: 1e-6, ..hyp() };
+    let h = Hyperparams {
+        noise: 1e-6,
+        ..hyp()
+    };
     let mut gp = Gp::new(h).unwrap();
     let x = [1.0, 2.0, 3.0];
     for i in 0..50 {
@@ -103,7 +127,11 @@ fn repeated_samples_at_one_point_stay_factorisable() {
     let sum_r: f64 = (0..50).map(|i| 0.5 + 0.01 * i as f64 - h.mean).sum();
     let expected_var = h.outputscale * h.noise / (n * h.outputscale + h.noise);
     let expected_mean = h.mean + h.outputscale / (n * h.outputscale + h.noise) * sum_r;
-    assert!(rel(gp.latent_var(&x), expected_var) < 1e-6, "{} vs {expected_var}", gp.latent_var(&x));
+    assert!(
+        rel(gp.latent_var(&x), expected_var) < 1e-6,
+        "{} vs {expected_var}",
+        gp.latent_var(&x)
+    );
     assert!((gp.mean(&x) - expected_mean).abs() < 1e-9);
 }
 
@@ -117,9 +145,17 @@ fn non_finite_sample_is_an_error() {
 
 #[test]
 fn bad_hyperparameters_are_rejected_by_name() {
-    let e = Gp::new(Hyperparams { lengthscales: [1.0, -1.0, 1.0], ..hyp() }).unwrap_err();
+    let e = Gp::new(Hyperparams {
+        lengthscales: [1.0, -1.0, 1.0],
+        ..hyp()
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("lengthscale"), "{e}");
-    let e = Gp::new(Hyperparams { noise: 0.0, ..hyp() }).unwrap_err();
+    let e = Gp::new(Hyperparams {
+        noise: 0.0,
+        ..hyp()
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("noise"), "{e}");
 }
 
@@ -136,9 +172,14 @@ fn fantasy_conditioned_rewards_match_refitting() {
         noise: 0.002,
     };
     let mut rng = StdRng::seed_from_u64(3);
-    for (kind, c) in [(RewardKind::MeanPlusCVar, 1.0), (RewardKind::MeanPlusCStd, 10.0)] {
+    for (kind, c) in [
+        (RewardKind::MeanPlusCVar, 1.0),
+        (RewardKind::MeanPlusCStd, 10.0),
+    ] {
         let mut backend = CpuBackend::new(1);
-        let b = backend.open_belief(grid, h, RewardSpec { kind, c }).unwrap();
+        let b = backend
+            .open_belief(grid, h, RewardSpec { kind, c })
+            .unwrap();
         // A real trajectory of 40 samples.
         let mut cell = env.start();
         let mut xs = Vec::new();
@@ -150,8 +191,17 @@ fn fantasy_conditioned_rewards_match_refitting() {
             cell = grid.transition(cell, rng.gen_range(0..5));
         }
         let root = grid.transition(cell, 0);
-        let tree_path = vec![root, grid.transition(root, 1), grid.transition(grid.transition(root, 1), 3)];
-        let req = SimRequest { belief: b.0, path: tree_path, rollout_depth: 21, key: 12345 };
+        let tree_path = vec![
+            root,
+            grid.transition(root, 1),
+            grid.transition(grid.transition(root, 1), 3),
+        ];
+        let req = SimRequest {
+            belief: b.0,
+            path: tree_path,
+            rollout_depth: 21,
+            key: 12345,
+        };
         let mut out = vec![Vec::new()];
         backend.begin_call(b);
         backend.simulate(std::slice::from_ref(&req), &mut out);
@@ -165,13 +215,20 @@ fn fantasy_conditioned_rewards_match_refitting() {
             let (m_real, _) = dense(&h, &xs, &ys, &p);
             let (m, v) = dense(&h, &fx, &fy, &p);
             // Fantasies at the mean leave the mean unchanged.
-            assert!(rel(m, m_real) < 1e-9, "step {j}: mean moved {m} vs {m_real}");
+            assert!(
+                rel(m, m_real) < 1e-9,
+                "step {j}: mean moved {m} vs {m_real}"
+            );
             let pred = v.max(0.0) + h.noise;
             let expected = match kind {
                 RewardKind::MeanPlusCVar => m + c * pred,
                 RewardKind::MeanPlusCStd => m + c * pred.sqrt(),
             };
-            assert!(rel(out[0][j], expected) < 1e-9, "step {j}: {} vs {expected}", out[0][j]);
+            assert!(
+                rel(out[0][j], expected) < 1e-9,
+                "step {j}: {} vs {expected}",
+                out[0][j]
+            );
             fx.push(p);
             fy.push(m_real);
         }
@@ -182,7 +239,10 @@ fn fantasy_conditioned_rewards_match_refitting() {
 fn marginal_likelihood_gradient_matches_finite_differences() {
     let mut rng = StdRng::seed_from_u64(4);
     let xs = random_points(&mut rng, 30);
-    let ys: Vec<f64> = xs.iter().map(|p| (p[0] * 0.5).cos() + 0.1 * p[2] + rng.gen_range(-0.05..0.05)).collect();
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|p| (p[0] * 0.5).cos() + 0.1 * p[2] + rng.gen_range(-0.05..0.05))
+        .collect();
     for per_dim in [false, true] {
         let ml = MarginalLikelihood::new(xs.clone(), ys.clone(), per_dim);
         let theta: Vec<f64> = if per_dim {
@@ -197,8 +257,13 @@ fn marginal_likelihood_gradient_matches_finite_differences() {
             tp[i] += eps;
             let mut tm = theta.clone();
             tm[i] -= eps;
-            let fd = (ml.nll_and_grad(&tp).unwrap().0 - ml.nll_and_grad(&tm).unwrap().0) / (2.0 * eps);
-            assert!((fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()), "θ[{i}]: analytic {} vs fd {fd}", g[i]);
+            let fd =
+                (ml.nll_and_grad(&tp).unwrap().0 - ml.nll_and_grad(&tm).unwrap().0) / (2.0 * eps);
+            assert!(
+                (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "θ[{i}]: analytic {} vs fd {fd}",
+                g[i]
+            );
         }
     }
 }

@@ -33,7 +33,8 @@ fn summary(xs: &[f64]) -> (f64, f64, u32) {
 #[test]
 fn welch_ttest_matches_scipy() {
     // (a, b, t, df, p) from REFERENCE.md (scipy.stats.ttest_ind(a, b, equal_var=False)).
-    let cases: [(&[f64], &[f64], f64, f64, f64); 2] = [
+    type Case<'a> = (&'a [f64], &'a [f64], f64, f64, f64);
+    let cases: [Case; 2] = [
         (
             &[12.1, 14.3, 13.8, 15.2, 12.9, 14.7],
             &[11.0, 12.2, 11.7, 13.1, 10.9, 12.5, 11.8, 12.0],
@@ -92,7 +93,12 @@ fn ugapec_beta_by_hand() {
     // b = 2, K = 5, t = 100, δ = 0.1, T_k = 20:
     // ln(4·5·100³/0.1) = ln(2e8) = 19.1138279245; ½·19.1138279245/20 = 0.4778456981;
     // √ = 0.6912638412; ×2 = 1.3825276823.
-    assert_close(ugapec_beta(2.0, 5, 100, 0.1, 20), 1.3825276823, 1e-9, "beta");
+    assert_close(
+        ugapec_beta(2.0, 5, 100, 0.1, 20),
+        1.3825276823,
+        1e-9,
+        "beta",
+    );
     assert_eq!(ugapec_beta(2.0, 5, 100, 0.1, 0), f64::INFINITY);
 }
 
@@ -141,7 +147,12 @@ fn beta_cdf_matches_scipy() {
     ];
     for (a, b, want) in table {
         for (x, f) in [0.1, 0.5, 0.9].into_iter().zip(want) {
-            assert_close(beta_cdf(a, b, x), f, 1e-8, &format!("Beta({a}, {b}) at {x}"));
+            assert_close(
+                beta_cdf(a, b, x),
+                f,
+                1e-8,
+                &format!("Beta({a}, {b}) at {x}"),
+            );
         }
     }
 }
@@ -227,8 +238,8 @@ fn beta_allocation_per_step_by_hand() {
     //   = 328.09 → 328; carry-over with 15000 used: 15328.09 − 15000 → 328.
     assert_eq!(slice44.allocate(100, T, R, 0, K), 328);
     assert_eq!(carry44.allocate(100, T, R, 15_000, K), 328);
-    // u = 198: F(1) − F(0.995) = 1 − 0.99999998 ≈ 2.2e-8 ... the curve is flat at the
-    // end: (F(0.995) − F(0.99))·30000 = 0.0096 → 0 → 7.
+    // u = 198: the curve is flat at the end; by symmetry F(0.995) − F(0.99) equals
+    // F(0.01) − F(0.005) = 3.4167e-7 − 2.1614e-8 = 3.2006e-7; ·30000 = 0.0096 → 0 → 7.
     assert_eq!(slice44.allocate(198, T, R, 0, K), 7);
 }
 
@@ -319,7 +330,6 @@ fn skipped_steps_carry_over_versus_slice() {
 // ------------------------------------------------------------------- Successive Rejects
 
 /// Per-arm pull counts and running means, as the tree keeps them for the root's children.
-#[derive(Default)]
 struct Arms {
     pulls: Vec<u32>,
     sums: Vec<f64>,
@@ -377,7 +387,11 @@ fn sr_full_run_rejects_worst_first_and_keeps_best() {
         if sr.rejected().len() == 4 && last_rejection_after.is_none() {
             last_rejection_after = Some(pulled);
         }
-        let jitter = if arms.pulls[k] % 2 == 0 { 0.05 } else { -0.05 };
+        let jitter = if arms.pulls[k].is_multiple_of(2) {
+            0.05
+        } else {
+            -0.05
+        };
         arms.push(k, truth[k] + jitter);
     }
     assert_eq!(sr.rejected(), &[1, 3, 0, 4]);

@@ -123,8 +123,15 @@ impl MarginalLikelihood {
         let chol = k.cholesky()?;
         let r = DVector::from_iterator(n, self.y.iter().map(|v| v - h.mean));
         let alpha = chol.solve(&r);
-        let logdet: f64 = chol.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>() * 2.0;
-        let nll = 0.5 * r.dot(&alpha) + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        let logdet: f64 = chol
+            .l_dirty()
+            .diagonal()
+            .iter()
+            .map(|d| d.ln())
+            .sum::<f64>()
+            * 2.0;
+        let nll =
+            0.5 * r.dot(&alpha) + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
         if !nll.is_finite() {
             return None;
         }

@@ -47,7 +47,9 @@ pub enum GpError {
     },
     #[error("non-finite sample value {value} at point {point:?}")]
     NonFiniteSample { point: [f64; 3], value: f64 },
-    #[error("the kernel matrix lost positive definiteness at sample {index} (pivot² = {pivot2:e})")]
+    #[error(
+        "the kernel matrix lost positive definiteness at sample {index} (pivot² = {pivot2:e})"
+    )]
     NotPositiveDefinite { index: usize, pivot2: f64 },
 }
 
@@ -112,26 +114,27 @@ impl Kernel {
     }
 }
 
-/// Dot product with four independent accumulators, so the compiler can vectorise it
-/// (a single accumulator forces strict left-to-right order).
+/// Dot product with eight independent accumulators, so the compiler can vectorise it
+/// (a single accumulator forces strict left-to-right order, one add per cycle at best).
 #[inline]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let chunks = n / 4;
-    for c in 0..chunks {
-        let i = 4 * c;
-        acc[0] += a[i] * b[i];
-        acc[1] += a[i + 1] * b[i + 1];
-        acc[2] += a[i + 2] * b[i + 2];
-        acc[3] += a[i + 3] * b[i + 3];
+    let mut acc = [0.0f64; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..8 {
+            acc[i] += x[i] * y[i];
+        }
     }
-    let mut tail = 0.0;
-    for i in 4 * chunks..n {
-        tail += a[i] * b[i];
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
 }
 
 /// An exact GP posterior over real samples, grown one sample at a time.

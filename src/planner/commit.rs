@@ -79,7 +79,15 @@ pub fn plan_commitment(
                     let pv = match second_best(tree, node, best) {
                         Some(s) => {
                             let (a, c) = (&tree.stats[best as usize], &tree.stats[s as usize]);
-                            welch_ttest(a.mean, a.sample_var(), a.visits, c.mean, c.sample_var(), c.visits).p
+                            welch_ttest(
+                                a.mean,
+                                a.sample_var(),
+                                a.visits,
+                                c.mean,
+                                c.sample_var(),
+                                c.visits,
+                            )
+                            .p
                         }
                         None => f64::NAN,
                     };
@@ -89,7 +97,10 @@ pub fn plan_commitment(
             }
             PlanCommitment::UGapEc { epsilon, delta } => {
                 let kids = tree.children(node);
-                let pulls: Vec<u32> = kids.clone().map(|c| tree.stats[c as usize].visits).collect();
+                let pulls: Vec<u32> = kids
+                    .clone()
+                    .map(|c| tree.stats[c as usize].visits)
+                    .collect();
                 let means: Vec<f64> = kids.map(|c| tree.stats[c as usize].mean).collect();
                 let (bound, confident) = ugapec_check(&pulls, &means, b, delta, epsilon);
                 out.tests.push(bound);

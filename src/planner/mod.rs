@@ -9,8 +9,8 @@ pub mod commit;
 pub mod commit_stats;
 pub mod successive_rejects;
 pub mod tree;
-pub mod ugapeb;
 pub mod uct;
+pub mod ugapeb;
 
 use serde::Serialize;
 
@@ -165,9 +165,9 @@ impl Search {
                 state: ugapeb::UGapEb::new(),
                 epsilon,
             },
-            RootExploration::SuccessiveRejects => RootState::SuccessiveRejects(
-                successive_rejects::SuccessiveRejects::new(k, budget),
-            ),
+            RootExploration::SuccessiveRejects => {
+                RootState::SuccessiveRejects(successive_rejects::SuccessiveRejects::new(k, budget))
+            }
         };
         Self {
             tree,
@@ -213,7 +213,10 @@ impl Search {
         if self.is_done() {
             return None;
         }
-        debug_assert!(self.in_flight.is_empty(), "backup the previous simulation first");
+        debug_assert!(
+            self.in_flight.is_empty(),
+            "backup the previous simulation first"
+        );
         let b = self.exploration_constant();
         let mut node = 0u32;
         let mut path = vec![self.tree.cell[0]];
@@ -245,8 +248,14 @@ impl Search {
     fn select_root(&mut self, b: f64) -> u32 {
         let kids = self.tree.children(0);
         let first = kids.start;
-        let pulls: Vec<u32> = kids.clone().map(|c| self.tree.stats[c as usize].visits).collect();
-        let means: Vec<f64> = kids.clone().map(|c| self.tree.stats[c as usize].mean).collect();
+        let pulls: Vec<u32> = kids
+            .clone()
+            .map(|c| self.tree.stats[c as usize].visits)
+            .collect();
+        let means: Vec<f64> = kids
+            .clone()
+            .map(|c| self.tree.stats[c as usize].mean)
+            .collect();
         let arm = match &mut self.root {
             RootState::Uct => return uct::ucb1_select(&self.tree, 0, b),
             RootState::UGapEb { state, epsilon } => {

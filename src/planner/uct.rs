@@ -7,7 +7,10 @@ use super::tree::Tree;
 pub fn ucb1_select(tree: &Tree, node: u32, c: f64) -> u32 {
     let children = tree.children(node);
     debug_assert!(!children.is_empty(), "UCB1 needs an expanded node");
-    if let Some(u) = children.clone().find(|&ch| tree.stats[ch as usize].visits == 0) {
+    if let Some(u) = children
+        .clone()
+        .find(|&ch| tree.stats[ch as usize].visits == 0)
+    {
         return u;
     }
     let ln_n = (tree.stats[node as usize].visits as f64).ln();

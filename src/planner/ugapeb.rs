@@ -39,8 +39,8 @@ pub(crate) fn gap_round(means: &[f64], betas: &[f64]) -> GapRound {
     let mut j = 0;
     let mut b_j = f64::INFINITY;
     for k in 0..means.len() {
-        let b_k = max_other(&upper, k).map_or(f64::NEG_INFINITY, |(_, u)| u)
-            - (means[k] - betas[k]);
+        let b_k =
+            max_other(&upper, k).map_or(f64::NEG_INFINITY, |(_, u)| u) - (means[k] - betas[k]);
         if b_k < b_j {
             (j, b_j) = (k, b_k);
         }

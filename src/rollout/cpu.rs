@@ -99,7 +99,11 @@ impl CpuBackend {
 
 impl RolloutBackend for CpuBackend {
     fn name(&self) -> String {
-        format!("cpu ({} thread{})", self.threads, if self.threads == 1 { "" } else { "s" })
+        format!(
+            "cpu ({} thread{})",
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
+        )
     }
 
     fn open_belief(

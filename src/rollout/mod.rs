@@ -113,7 +113,10 @@ pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
     out.clear();
     out.extend_from_slice(&request.path[1..]);
     let k = grid.num_actions() as u32;
-    let mut cell = *request.path.last().expect("a request has at least its root cell");
+    let mut cell = *request
+        .path
+        .last()
+        .expect("a request has at least its root cell");
     for step in 0..request.rollout_depth {
         let a = rng::rollout_action(request.key, step, k);
         cell = grid.transition(cell, a as usize);
