@@ -58,7 +58,7 @@ fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) 
         root: RootExploration::Uct,
         recommend: Recommend::Mean,
     };
-    be.begin_call(b);
+    be.begin_call(b, root, 24);
     let mut s = Search::new(
         grid,
         settings,

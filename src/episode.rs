@@ -8,10 +8,12 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 use crate::config::Config;
-use crate::planner::commit::plan_commitment;
-use crate::planner::{plan, ObservedRange, Search};
+use crate::env::{CellId, Environment, Grid};
+use crate::planner::allocation::RolloutAllocation;
+use crate::planner::commit::{plan_commitment, PlanCommitment};
+use crate::planner::{ObservedRange, Search, SearchSettings};
 use crate::rollout::cpu::CpuBackend;
-use crate::rollout::{BackendError, RolloutBackend};
+use crate::rollout::{BackendError, BeliefId, RolloutBackend, SimRequest};
 
 /// What happened at one step of an episode (step 0 is the start sample).
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -82,83 +84,184 @@ pub fn run_episode(cfg: &Config, seed: u64) -> Result<EpisodeResult, EpisodeErro
 }
 
 /// Runs one episode on `backend`; `on_step` is called after every executed action.
+///
+/// This is [`crate::batch::run_lockstep`] with a batch of one, so an episode behaves the
+/// same alone and inside a batch.
 pub fn run_episode_with(
     cfg: &Config,
     seed: u64,
     backend: &mut dyn RolloutBackend,
     mut on_step: impl FnMut(&StepRecord),
 ) -> Result<EpisodeResult, EpisodeError> {
-    let started = Instant::now();
-    let env = cfg.environment();
-    let grid = env.grid().clone();
-    let settings = cfg.search_settings();
-    let belief = backend.open_belief(&grid, cfg.hyperparams(), cfg.reward_spec())?;
+    let mut results = crate::batch::run_lockstep(&[(cfg, seed)], backend, |_, r| on_step(r))?;
+    Ok(results.pop().expect("one episode in, one result out"))
+}
 
-    let mut cell = env.start();
-    let mut value = env.truth(cell);
-    backend.observe(belief, cell, value)?;
-    let mut accumulated = value;
-    let c = grid.coords(cell);
-    let mut records = vec![StepRecord {
-        step: 0,
-        action: None,
-        ix: c[0],
-        iy: c[1],
-        iz: c[2],
-        value,
-        accumulated_reward: accumulated,
-        planning_call: None,
-        simulations: 0,
-        total_simulations: 0,
-        committed_steps: None,
-        commit_tests: String::new(),
-        planning_seconds: 0.0,
-    }];
+/// The planning call in progress.
+struct Call {
+    search: Search,
+    started: Instant,
+}
 
-    let allocation = cfg.rollout_allocation();
-    let commitment = cfg.plan_commitment();
-    let k = grid.num_actions();
-    let mut budget = cfg.episode.steps;
-    let mut step = 0u32;
-    let mut call = 0u32;
-    let mut total: u64 = 0;
-    let mut observed = ObservedRange::default();
-    let mut commitment_counts = BTreeMap::new();
-    while budget > 1 {
-        let t0 = Instant::now();
-        backend.begin_call(belief);
-        let n = allocation.allocate(
-            step,
-            cfg.episode.steps,
-            cfg.episode.total_rollouts,
-            total,
+/// One episode as a state machine: [`Episode::next_request`] hands out the next simulation
+/// (finishing planning calls, executing their committed actions and starting the next
+/// calls on the way), [`Episode::backup`] takes its rewards. Many episodes can thus share
+/// one batched backend, each keeping exact sequential POMCP semantics.
+pub struct Episode {
+    cfg: Config,
+    seed: u64,
+    env: Box<dyn Environment>,
+    grid: Grid,
+    settings: SearchSettings,
+    allocation: RolloutAllocation,
+    commitment: PlanCommitment,
+    belief: BeliefId,
+    cell: CellId,
+    accumulated: f64,
+    budget: u32,
+    step: u32,
+    calls: u32,
+    total: u64,
+    observed: ObservedRange,
+    commitment_counts: BTreeMap<u32, u32>,
+    records: Vec<StepRecord>,
+    call: Option<Call>,
+    started: Instant,
+}
+
+impl Episode {
+    /// Opens the episode's belief on `backend` and takes the first sample (step 0).
+    pub fn start(
+        cfg: &Config,
+        seed: u64,
+        backend: &mut dyn RolloutBackend,
+    ) -> Result<Self, EpisodeError> {
+        let started = Instant::now();
+        let env = cfg.environment();
+        let grid = env.grid().clone();
+        let settings = cfg.search_settings();
+        let belief = backend.open_belief(&grid, cfg.hyperparams(), cfg.reward_spec())?;
+        let cell = env.start();
+        let value = env.truth(cell);
+        backend.observe(belief, cell, value)?;
+        let c = grid.coords(cell);
+        let records = vec![StepRecord {
+            step: 0,
+            action: None,
+            ix: c[0],
+            iy: c[1],
+            iz: c[2],
+            value,
+            accumulated_reward: value,
+            planning_call: None,
+            simulations: 0,
+            total_simulations: 0,
+            committed_steps: None,
+            commit_tests: String::new(),
+            planning_seconds: 0.0,
+        }];
+        Ok(Self {
+            seed,
+            settings,
+            allocation: cfg.rollout_allocation(),
+            commitment: cfg.plan_commitment(),
+            cfg: cfg.clone(),
+            env,
+            grid,
+            belief,
+            cell,
+            accumulated: value,
+            budget: cfg.episode.steps,
+            step: 0,
+            calls: 0,
+            total: 0,
+            observed: ObservedRange::default(),
+            commitment_counts: BTreeMap::new(),
+            records,
+            call: None,
+            started,
+        })
+    }
+
+    /// The next simulation to evaluate, or `None` once the episode is over. Records of the
+    /// steps executed on the way are passed to `on_step`.
+    pub fn next_request(
+        &mut self,
+        backend: &mut dyn RolloutBackend,
+        on_step: &mut dyn FnMut(&StepRecord),
+    ) -> Result<Option<SimRequest>, EpisodeError> {
+        loop {
+            if let Some(call) = &mut self.call {
+                if let Some(req) = call.search.next_request(&self.grid) {
+                    return Ok(Some(req));
+                }
+                let call = self.call.take().expect("checked above");
+                self.finish_call(call, backend, on_step)?;
+            }
+            if self.budget <= 1 {
+                return Ok(None);
+            }
+            self.start_call(backend);
+        }
+    }
+
+    /// Backs up the rewards of the request [`Self::next_request`] returned last.
+    pub fn backup(&mut self, rewards: &[f64]) {
+        self.call
+            .as_mut()
+            .expect("a request is in flight")
+            .search
+            .backup(rewards);
+    }
+
+    fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
+        let started = Instant::now();
+        // Simulations end with the episode: no reward is collected past the budget.
+        let remaining_actions = self.budget - 1;
+        let max_depth = remaining_actions.min(self.settings.horizon);
+        backend.begin_call(self.belief, self.cell, max_depth);
+        let k = self.grid.num_actions();
+        let n = self.allocation.allocate(
+            self.step,
+            self.cfg.episode.steps,
+            self.cfg.episode.total_rollouts,
+            self.total,
             k,
         );
-        // Simulations end with the episode: no reward is collected past the budget.
-        let remaining_actions = budget - 1;
-        let mut search = Search::new(
-            &grid,
-            settings,
-            belief,
-            seed,
-            call,
-            cell,
+        let search = Search::new(
+            &self.grid,
+            self.settings,
+            self.belief,
+            self.seed,
+            self.calls,
+            self.cell,
             n,
             remaining_actions,
-            observed,
+            self.observed,
         );
-        plan(&mut search, &grid, backend);
-        observed = search.observed();
+        self.call = Some(Call { search, started });
+    }
+
+    fn finish_call(
+        &mut self,
+        call: Call,
+        backend: &mut dyn RolloutBackend,
+        on_step: &mut dyn FnMut(&StepRecord),
+    ) -> Result<(), EpisodeError> {
+        let search = call.search;
+        self.observed = search.observed();
+        let remaining_actions = self.budget - 1;
         let committed = plan_commitment(
             &search.tree,
-            commitment,
+            self.commitment,
             search.best_action(),
-            remaining_actions.min(settings.horizon),
+            remaining_actions.min(self.settings.horizon),
             search.exploration_constant(),
         );
-        let planning_seconds = t0.elapsed().as_secs_f64();
-        total += search.simulations() as u64;
-        *commitment_counts
+        let planning_seconds = call.started.elapsed().as_secs_f64();
+        self.total += search.simulations() as u64;
+        *self
+            .commitment_counts
             .entry(committed.actions.len() as u32)
             .or_insert(0) += 1;
         let tests = committed
@@ -167,48 +270,55 @@ pub fn run_episode_with(
             .map(|t| format!("{t:.6e}"))
             .collect::<Vec<_>>()
             .join(";");
-
         for (i, &action) in committed.actions.iter().enumerate() {
-            cell = grid.transition(cell, action);
-            value = env.truth(cell);
-            backend.observe(belief, cell, value)?;
-            accumulated += value;
-            budget -= 1;
-            step += 1;
-            let c = grid.coords(cell);
+            self.cell = self.grid.transition(self.cell, action);
+            let value = self.env.truth(self.cell);
+            backend.observe(self.belief, self.cell, value)?;
+            self.accumulated += value;
+            self.budget -= 1;
+            self.step += 1;
+            let c = self.grid.coords(self.cell);
             let first = i == 0;
             let rec = StepRecord {
-                step,
+                step: self.step,
                 action: Some(action as u32),
                 ix: c[0],
                 iy: c[1],
                 iz: c[2],
                 value,
-                accumulated_reward: accumulated,
-                planning_call: Some(call),
+                accumulated_reward: self.accumulated,
+                planning_call: Some(self.calls),
                 simulations: if first { search.simulations() } else { 0 },
-                total_simulations: total,
+                total_simulations: self.total,
                 committed_steps: first.then_some(committed.actions.len() as u32),
                 commit_tests: if first { tests.clone() } else { String::new() },
                 planning_seconds: if first { planning_seconds } else { 0.0 },
             };
             on_step(&rec);
-            records.push(rec);
+            self.records.push(rec);
         }
-        call += 1;
+        self.calls += 1;
+        Ok(())
     }
-    backend.close_belief(belief);
-    let summary = EpisodeSummary {
-        environment: env.name().to_string(),
-        seed,
-        steps: step,
-        planning_calls: call,
-        total_rollouts: total,
-        commitment_counts,
-        accumulated_reward: accumulated,
-        wall_seconds: started.elapsed().as_secs_f64(),
-        backend: backend.name(),
-        config: cfg.to_toml(),
-    };
-    Ok(EpisodeResult { records, summary })
+
+    /// Closes the belief and returns the records and summary.
+    pub fn finish(self, backend: &mut dyn RolloutBackend) -> EpisodeResult {
+        backend.close_belief(self.belief);
+        let summary = EpisodeSummary {
+            environment: self.env.name().to_string(),
+            seed: self.seed,
+            steps: self.step,
+            planning_calls: self.calls,
+            total_rollouts: self.total,
+            commitment_counts: self.commitment_counts,
+            accumulated_reward: self.accumulated,
+            wall_seconds: self.started.elapsed().as_secs_f64(),
+            backend: backend.name(),
+            config: self.cfg.to_toml(),
+        };
+        EpisodeResult {
+            records: self.records,
+            summary,
+        }
+    }
 }

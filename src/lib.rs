@@ -16,6 +16,7 @@
 //! println!("accumulated reward {}", result.summary.accumulated_reward);
 //! ```
 
+pub mod batch;
 pub mod config;
 pub mod env;
 pub mod episode;

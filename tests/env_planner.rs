@@ -95,14 +95,14 @@ impl RolloutBackend for Recording {
     fn close_belief(&mut self, b: gpomcp::rollout::BeliefId) {
         self.inner.close_belief(b)
     }
-    fn begin_call(&mut self, b: gpomcp::rollout::BeliefId) {
-        self.inner.begin_call(b)
+    fn begin_call(&mut self, b: gpomcp::rollout::BeliefId, root: u32, depth: u32) {
+        self.inner.begin_call(b, root, depth)
     }
     fn simulate(&mut self, r: &[SimRequest], out: &mut [Vec<f64>]) {
         self.seen.extend_from_slice(r);
         self.inner.simulate(r, out)
     }
-    fn walk(&self, r: &SimRequest) -> Vec<u32> {
+    fn walk(&mut self, r: &SimRequest) -> Vec<u32> {
         self.inner.walk(r)
     }
 }

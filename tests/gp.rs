@@ -203,7 +203,7 @@ fn fantasy_conditioned_rewards_match_refitting() {
             key: 12345,
         };
         let mut out = vec![Vec::new()];
-        backend.begin_call(b);
+        backend.begin_call(b, root, 23);
         backend.simulate(std::slice::from_ref(&req), &mut out);
         let cells = backend.walk(&req);
         assert_eq!(out[0].len(), 23);

@@ -146,7 +146,7 @@ impl RolloutBackend for CpuBackend {
         }
     }
 
-    fn begin_call(&mut self, id: BeliefId) {
+    fn begin_call(&mut self, id: BeliefId, _root: CellId, _max_depth: u32) {
         if let Ok(b) = self.belief_mut(id) {
             b.cache.begin_call();
         }
@@ -186,7 +186,7 @@ impl RolloutBackend for CpuBackend {
         });
     }
 
-    fn walk(&self, request: &SimRequest) -> Vec<CellId> {
+    fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {
         let b = self.beliefs[request.belief as usize]
             .as_ref()
             .expect("requests name open beliefs");

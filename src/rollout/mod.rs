@@ -6,6 +6,7 @@
 //! planner never sees the GP: it sees only rewards.
 
 pub mod cpu;
+pub mod gpu;
 pub mod rng;
 
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,8 @@ pub enum BackendError {
     Gp(#[from] GpError),
     #[error("unknown belief {0}")]
     UnknownBelief(u32),
+    #[error("backend capacity: {0}")]
+    Capacity(String),
 }
 
 /// A rollout backend: evaluates batches of simulations against its beliefs.
@@ -96,8 +99,10 @@ pub trait RolloutBackend {
     /// Frees a belief.
     fn close_belief(&mut self, belief: BeliefId);
 
-    /// Tells the backend a new planning call starts on `belief` (caches may be pruned).
-    fn begin_call(&mut self, belief: BeliefId);
+    /// Tells the backend a planning call starts on `belief` from `root`, whose simulations
+    /// span at most `max_depth` steps: every cell they can visit is within `max_depth`
+    /// moves of `root` (a device backend precomputes those cells; caches may be pruned).
+    fn begin_call(&mut self, belief: BeliefId, root: CellId, max_depth: u32);
 
     /// Evaluates every request; `out[i]` is cleared and receives request i's per-step
     /// rewards (undiscounted), tree steps first. `out.len()` must equal `requests.len()`.
@@ -105,7 +110,7 @@ pub trait RolloutBackend {
 
     /// The cells a request visits after its root (tree steps, then rollout steps), as this
     /// backend walks them. Used to check that backends walk identically.
-    fn walk(&self, request: &SimRequest) -> Vec<CellId>;
+    fn walk(&mut self, request: &SimRequest) -> Vec<CellId>;
 }
 
 /// The cells a request visits after its root: its tree path, then the keyed random walk.

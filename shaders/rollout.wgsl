@@ -1,0 +1,241 @@
+// Batched rollouts over GP beliefs (see src/rollout/gpu.rs for the host side and
+// src/gp/fantasy.rs for the math). Two entry points:
+//   solve_cells: per planning call, for every cell within reach of the root:
+//                v = L^-1 k(X, x), mu = m + v.beta, var = s - v.v            (O(n^2) each)
+//   rollout:     per simulation request: walk the tree path and the keyed random rollout,
+//                condition the variance on the fantasised path, write every step's reward.
+// All buffers are per page (a group of beliefs that fits the adapter's binding limits).
+
+const MAX_STEPS: u32 = 32u;
+const MAX_ACTIONS: u32 = 8u;
+const EMPTY: u32 = 0xffffffffu;
+
+// One per belief; mirrors `BeliefMeta` in gpu.rs.
+struct BeliefMeta {
+    dims: vec4<u32>,            // nx, ny, nz, number of actions
+    origin: vec4<f32>,
+    step: vec4<f32>,
+    neg_half_inv_l2: vec4<f32>, // -1 / (2 l_i^2)
+    mean: f32,
+    outputscale: f32,
+    noise: f32,
+    c: f32,
+    n: u32,                     // real samples
+    reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2
+    hash_mask: u32,             // hash slots - 1 (a power of two minus one)
+    num_cells: u32,             // cells in this call's table
+    actions: array<vec4<i32>, 8>,
+}
+
+// Mirrors `PageShape` in gpu.rs: capacities that index the flat per-page arrays.
+struct PageShape {
+    n_cap: u32,       // samples per belief
+    cell_cap: u32,    // table cells per belief
+    hash_cap: u32,    // hash slots per belief
+    count: u32,       // requests (rollout) or jobs (solve) in this dispatch
+}
+
+// Mirrors `CellEntry`: the real-data posterior at a table cell.
+struct CellEntry {
+    mean: f32,
+    variance: f32,
+    cell: u32,
+    pad: u32,
+}
+
+// Mirrors `StepOut`: one simulated step's reward and the cell it visited.
+struct StepOut {
+    reward: f32,
+    cell: u32,
+}
+
+@group(0) @binding(0) var<uniform> shape: PageShape;
+@group(0) @binding(1) var<storage, read> beliefs: array<BeliefMeta>;
+@group(0) @binding(2) var<storage, read_write> table_v: array<f32>;
+@group(0) @binding(3) var<storage, read_write> table_c: array<CellEntry>;
+// solve_cells: samples (xyz, beta in w) and the packed factor L.
+@group(0) @binding(4) var<storage, read> samples: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> factor: array<f32>;
+// solve_cells: the beliefs whose tables to solve. rollout: requests.
+@group(0) @binding(6) var<storage, read> jobs: array<u32>;
+// rollout only: cell -> table slot hash and the outputs.
+@group(0) @binding(7) var<storage, read> hash: array<vec2<u32>>;
+@group(0) @binding(8) var<storage, read_write> outs: array<StepOut>;
+
+// The PCG-RXS-M-XS hash, identical to rollout::rng::pcg_hash.
+fn pcg_hash(input: u32) -> u32 {
+    let state = input * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn rollout_action(key: u32, step: u32, num_actions: u32) -> u32 {
+    return pcg_hash(key ^ pcg_hash(step)) % num_actions;
+}
+
+fn coords(m: BeliefMeta, cell: u32) -> vec3<u32> {
+    let ix = cell % m.dims.x;
+    let rest = cell / m.dims.x;
+    return vec3<u32>(ix, rest % m.dims.y, rest / m.dims.y);
+}
+
+fn point(m: BeliefMeta, cell: u32) -> vec3<f32> {
+    return m.origin.xyz + m.step.xyz * vec3<f32>(coords(m, cell));
+}
+
+// Grid::offset: the cell at `off` from `cell`, or EMPTY off the grid.
+fn offset(m: BeliefMeta, cell: u32, off: vec4<i32>) -> u32 {
+    let c = vec3<i32>(coords(m, cell)) + off.xyz;
+    let d = vec3<i32>(m.dims.xyz);
+    if (any(c < vec3<i32>(0)) || any(c >= d)) {
+        return EMPTY;
+    }
+    let u = vec3<u32>(c);
+    return u.x + m.dims.x * (u.y + m.dims.y * u.z);
+}
+
+// Grid::transition: off-grid moves become "stay" (action 0); if that too leaves the
+// grid the cell is kept.
+fn transition(m: BeliefMeta, cell: u32, action: u32) -> u32 {
+    var next = offset(m, cell, m.actions[action]);
+    if (next == EMPTY) {
+        next = offset(m, cell, m.actions[0]);
+    }
+    if (next == EMPTY) {
+        next = cell;
+    }
+    return next;
+}
+
+fn kernel(m: BeliefMeta, a: vec3<f32>, b: vec3<f32>) -> f32 {
+    let d = a - b;
+    return m.outputscale * exp(dot(m.neg_half_inv_l2.xyz, d * d));
+}
+
+@compute @workgroup_size(64)
+fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.y >= shape.count) {
+        return;
+    }
+    let b = jobs[gid.y];
+    let m = beliefs[b];
+    let slot = gid.x;
+    if (slot >= m.num_cells) {
+        return;
+    }
+    let entry = b * shape.cell_cap + slot;
+    let x = point(m, table_c[entry].cell);
+    let vbase = entry * shape.n_cap;
+    let sbase = b * shape.n_cap;
+    let lbase = b * (shape.n_cap * (shape.n_cap + 1u) / 2u);
+    var vv = 0.0;
+    var vb = 0.0;
+    for (var i = 0u; i < m.n; i++) {
+        let row = lbase + i * (i + 1u) / 2u;
+        let s = samples[sbase + i];
+        var r = kernel(m, s.xyz, x);
+        for (var k = 0u; k < i; k++) {
+            r -= factor[row + k] * table_v[vbase + k];
+        }
+        let v = r / factor[row + i];
+        table_v[vbase + i] = v;
+        vv += v * v;
+        vb += v * s.w;
+    }
+    table_c[entry].mean = m.mean + vb;
+    table_c[entry].variance = m.outputscale - vv;
+}
+
+// The table slot of `cell` in belief b's hash (linear probing), or EMPTY.
+fn lookup(b: u32, mask: u32, cell: u32) -> u32 {
+    var h = pcg_hash(cell) & mask;
+    for (var probe = 0u; probe <= mask; probe++) {
+        let e = hash[b * shape.hash_cap + h];
+        if (e.x == cell) {
+            return e.y;
+        }
+        if (e.x == EMPTY) {
+            return EMPTY;
+        }
+        h = (h + 1u) & mask;
+    }
+    return EMPTY;
+}
+
+// Request layout in `jobs`: jobs[i] is request i's offset; at that offset:
+// belief (page-local), path length, rollout depth, key, then the path's cells.
+@compute @workgroup_size(64)
+fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if (i >= shape.count) {
+        return;
+    }
+    let off = jobs[i];
+    let b = jobs[off];
+    let plen = jobs[off + 1u];
+    let depth = jobs[off + 2u];
+    let key = jobs[off + 3u];
+    let m = beliefs[b];
+    let steps = min(plen - 1u + depth, MAX_STEPS);
+    let k = m.dims.w;
+
+    var slots: array<u32, 32>;
+    var pts: array<vec3<f32>, 32>;
+    var w: array<f32, 32>;
+    // Packed rows of the path's Cholesky factor M.
+    var mm: array<f32, 528>;
+
+    var cell = jobs[off + 4u + plen - 1u];
+    for (var j = 0u; j < steps; j++) {
+        var c: u32;
+        if (j + 1u < plen) {
+            c = jobs[off + 4u + 1u + j];
+        } else {
+            cell = transition(m, cell, rollout_action(key, j + 1u - plen, k));
+            c = cell;
+        }
+        let out_index = i * MAX_STEPS + j;
+        let slot = lookup(b, m.hash_mask, c);
+        if (slot == EMPTY) {
+            // The walk left the precomputed region (a host bug): report it with the
+            // cell and an infinite reward, and stop this simulation.
+            outs[out_index] = StepOut(bitcast<f32>(0x7f800000u), c);
+            break;
+        }
+        slots[j] = slot;
+        let p = point(m, c);
+        pts[j] = p;
+        let ej = b * shape.cell_cap + slot;
+        let vj = ej * shape.n_cap;
+        var ww = 0.0;
+        for (var a = 0u; a < j; a++) {
+            let va = (b * shape.cell_cap + slots[a]) * shape.n_cap;
+            var kn = kernel(m, pts[a], p);
+            for (var q = 0u; q < m.n; q++) {
+                kn -= table_v[va + q] * table_v[vj + q];
+            }
+            let row = a * (a + 1u) / 2u;
+            var r = kn;
+            for (var q = 0u; q < a; q++) {
+                r -= mm[row + q] * w[q];
+            }
+            w[a] = r / mm[row + a];
+            ww += w[a] * w[a];
+        }
+        let entry = table_c[ej];
+        let var_j = max(entry.variance - ww, 0.0);
+        let rowj = j * (j + 1u) / 2u;
+        for (var q = 0u; q < j; q++) {
+            mm[rowj + q] = w[q];
+        }
+        mm[rowj + j] = sqrt(var_j + m.noise);
+        let pred = var_j + m.noise;
+        var reward: f32;
+        if (m.reward_kind == 0u) {
+            reward = entry.mean + m.c * sqrt(pred);
+        } else {
+            reward = entry.mean + m.c * pred;
+        }
+        outs[out_index] = StepOut(reward, c);
+    }
+}

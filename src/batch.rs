@@ -1,0 +1,60 @@
+//! Lockstep batched searches: many independent episodes advance together, each wave
+//! sending one simulation per active episode to the backend in a single batch.
+//!
+//! One POMCP tree is sequential (each simulation depends on the backups before it), so the
+//! batch is across episodes, never inside a tree: every episode keeps exactly the
+//! semantics it has when run alone (DeepMind's mctx batches independent searches the
+//! same way).
+
+use crate::config::Config;
+use crate::episode::{Episode, EpisodeError, EpisodeResult, StepRecord};
+use crate::rollout::{RolloutBackend, SimRequest};
+
+/// Runs every (config, seed) episode in lockstep on `backend`; results come back in input
+/// order. `on_step(i, record)` reports episode i's executed steps as they happen.
+pub fn run_lockstep(
+    jobs: &[(&Config, u64)],
+    backend: &mut dyn RolloutBackend,
+    mut on_step: impl FnMut(usize, &StepRecord),
+) -> Result<Vec<EpisodeResult>, EpisodeError> {
+    let mut episodes = Vec::with_capacity(jobs.len());
+    for &(cfg, seed) in jobs {
+        episodes.push(Some(Episode::start(cfg, seed, backend)?));
+    }
+    let mut results: Vec<Option<EpisodeResult>> = (0..jobs.len()).map(|_| None).collect();
+    let mut requests: Vec<SimRequest> = Vec::with_capacity(jobs.len());
+    let mut owners: Vec<usize> = Vec::with_capacity(jobs.len());
+    let mut out: Vec<Vec<f64>> = Vec::new();
+    loop {
+        requests.clear();
+        owners.clear();
+        for (i, slot) in episodes.iter_mut().enumerate() {
+            let Some(ep) = slot.as_mut() else { continue };
+            match ep.next_request(backend, &mut |r| on_step(i, r))? {
+                Some(req) => {
+                    requests.push(req);
+                    owners.push(i);
+                }
+                None => {
+                    let ep = slot.take().expect("checked above");
+                    results[i] = Some(ep.finish(backend));
+                }
+            }
+        }
+        if requests.is_empty() {
+            break;
+        }
+        out.resize_with(requests.len(), Vec::new);
+        backend.simulate(&requests, &mut out[..requests.len()]);
+        for (k, &i) in owners.iter().enumerate() {
+            episodes[i]
+                .as_mut()
+                .expect("an episode with a request in flight is active")
+                .backup(&out[k]);
+        }
+    }
+    Ok(results
+        .into_iter()
+        .map(|r| r.expect("every episode finishes"))
+        .collect())
+}
