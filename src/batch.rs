@@ -15,7 +15,18 @@ use crate::rollout::{RolloutBackend, SimRequest};
 pub fn run_lockstep(
     jobs: &[(&Config, u64)],
     backend: &mut dyn RolloutBackend,
+    on_step: impl FnMut(usize, &StepRecord),
+) -> Result<Vec<EpisodeResult>, EpisodeError> {
+    run_lockstep_with(jobs, backend, on_step, |_, _| {})
+}
+
+/// [`run_lockstep`], also calling `on_finish(i, result)` the moment episode i ends (so a
+/// caller can write its results before the batch is over).
+pub fn run_lockstep_with(
+    jobs: &[(&Config, u64)],
+    backend: &mut dyn RolloutBackend,
     mut on_step: impl FnMut(usize, &StepRecord),
+    mut on_finish: impl FnMut(usize, &EpisodeResult),
 ) -> Result<Vec<EpisodeResult>, EpisodeError> {
     let mut episodes = Vec::with_capacity(jobs.len());
     for &(cfg, seed) in jobs {
@@ -37,7 +48,9 @@ pub fn run_lockstep(
                 }
                 None => {
                     let ep = slot.take().expect("checked above");
-                    results[i] = Some(ep.finish(backend));
+                    let r = ep.finish(backend);
+                    on_finish(i, &r);
+                    results[i] = Some(r);
                 }
             }
         }

@@ -39,6 +39,9 @@ pub struct Config {
     /// Seed of the planner's random rollouts (overridden by `--seed`).
     #[serde(default)]
     pub seed: u64,
+    /// Which rollout backend to use (overridden by `--backend`).
+    #[serde(default)]
+    pub backend: crate::rollout::BackendKind,
     pub environment: EnvironmentConfig,
     pub gp: GpConfig,
     #[serde(default)]

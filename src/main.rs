@@ -8,14 +8,13 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 
+use gpomcp::batch::run_lockstep_with;
 use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
-use gpomcp::episode::{run_episode_with, EpisodeResult};
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
-use gpomcp::rollout::cpu::CpuBackend;
+use gpomcp::rollout::{make_backend, BackendKind};
 
 /// The built-in default: the paper's baseline planner on the dynamic function.
 const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
@@ -47,9 +46,14 @@ enum Command {
         /// Output directory (default: runs/<config name>-<unix time>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Threads for running seeds in parallel (0 = all cores).
+        /// Threads of the CPU backend, which runs the seeds' simulations in parallel
+        /// (0 = all cores).
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Rollout backend (overrides the config's `backend`): auto = a hardware GPU when
+        /// there is one, else the CPU.
+        #[arg(long, value_enum)]
+        backend: Option<BackendKind>,
     },
     /// Fit GP hyperparameters by maximum marginal likelihood on an environment's oracle
     /// grid and print them as a `[gp]` TOML block.
@@ -105,6 +109,7 @@ fn run(
     seeds: Option<String>,
     out: Option<PathBuf>,
     threads: usize,
+    backend: Option<BackendKind>,
 ) -> Result<()> {
     let (cfg, stem) = match &config {
         Some(p) => (
@@ -132,35 +137,39 @@ fn run(
             .map_or(0, |d| d.as_secs());
         PathBuf::from(format!("runs/{stem}-{secs}"))
     });
+    let kind = backend.unwrap_or(cfg.backend);
+    let (mut be, msg) = make_backend(
+        kind,
+        threads,
+        cfg.episode.steps,
+        cfg.search_settings().horizon,
+    )?;
+    eprintln!("{msg}");
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
     let pb = progress(steps_per_episode * seed_list.len() as u64);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the thread pool")?;
     let multi = seeds.is_some();
-    let results: Vec<Result<EpisodeResult>> = pool.install(|| {
-        seed_list
-            .par_iter()
-            .map(|&s| {
-                let mut backend = CpuBackend::new(1);
-                let r = run_episode_with(&cfg, s, &mut backend, |_| pb.inc(1))?;
-                // Each episode's files are written as soon as it ends, so a later failure
-                // cannot take finished results with it.
-                let dir = if multi {
-                    out.join(format!("seed-{s}"))
-                } else {
-                    out.clone()
-                };
-                write_episode(&dir, &r)?;
-                Ok(r)
-            })
-            .collect()
-    });
+    let jobs: Vec<(&Config, u64)> = seed_list.iter().map(|&s| (&cfg, s)).collect();
+    // Each episode's files are written the moment it ends, so a later failure cannot take
+    // finished results with it.
+    let mut write_error = None;
+    let done = run_lockstep_with(
+        &jobs,
+        be.as_mut(),
+        |_, _| pb.inc(1),
+        |i, r| {
+            let dir = if multi {
+                out.join(format!("seed-{}", seed_list[i]))
+            } else {
+                out.clone()
+            };
+            if let Err(e) = write_episode(&dir, r) {
+                write_error.get_or_insert(e);
+            }
+        },
+    )?;
     pb.finish_and_clear();
-    let mut done = Vec::new();
-    for r in results {
-        done.push(r?);
+    if let Some(e) = write_error {
+        return Err(e.into());
     }
     for r in &done {
         let s = &r.summary;
@@ -243,7 +252,8 @@ fn main() -> ExitCode {
             seeds,
             out,
             threads,
-        } => run(config, seed, seeds, out, threads),
+            backend,
+        } => run(config, seed, seeds, out, threads, backend),
         Command::Fit {
             env,
             points,

@@ -198,3 +198,50 @@ fn bad_input_is_a_clear_error() {
     let err = run_err(&["run", "--seeds", "5..2"]);
     assert!(err.contains("--seeds"), "{err}");
 }
+
+#[test]
+fn backend_selection_without_an_adapter() {
+    // Point the Vulkan loader at no driver at all: no adapter exists.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), "");
+    let no_vulkan = |args: &[&str]| {
+        gpomcp()
+            .args(args)
+            .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+            .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+            .output()
+            .unwrap()
+    };
+    let out = no_vulkan(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--backend",
+        "gpu",
+        "--out",
+        dir.path().join("g").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "gpu without an adapter must fail");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        stderr.contains("no") && stderr.contains("adapter") && stderr.contains("Vulkan"),
+        "{stderr}"
+    );
+    let out = no_vulkan(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--backend",
+        "auto",
+        "--out",
+        dir.path().join("a").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "auto falls back: {stderr}");
+    assert!(
+        stderr.contains("backend (auto): cpu"),
+        "auto says what it chose: {stderr}"
+    );
+    assert!(dir.path().join("a/summary.json").exists());
+}

@@ -112,7 +112,7 @@ pub enum AdapterChoice {
 /// Errors of creating the GPU backend.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
-    #[error("no {wanted} GPU adapter found (tried wgpu's Vulkan backend; adapters seen: {seen}); install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter")]
+    #[error("no {wanted}GPU adapter found (tried wgpu's Vulkan backend; adapters seen: {seen}); install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter")]
     NoAdapter { wanted: &'static str, seen: String },
     #[error("cannot open a device on adapter {adapter}: {message}")]
     Device { adapter: String, message: String },
@@ -201,9 +201,9 @@ impl GpuBackend {
             .into_iter()
             .filter(|a| choice == AdapterChoice::Any || is_hardware(a.get_info().device_type))
             .min_by_key(rank)
-            .ok_or_else(|| GpuError::NoAdapter {
+            .ok_or(GpuError::NoAdapter {
                 wanted: match choice {
-                    AdapterChoice::HardwareOnly => "hardware",
+                    AdapterChoice::HardwareOnly => "hardware ",
                     AdapterChoice::Any => "",
                 },
                 seen,
@@ -262,6 +262,13 @@ impl GpuBackend {
         is_hardware(self.info.device_type)
     }
 
+    /// The largest buffer one binding may hold.
+    fn max_binding(&self) -> u64 {
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
+    }
+
     fn storage(&self, label: &str, bytes: u64) -> wgpu::Buffer {
         self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
@@ -278,8 +285,7 @@ impl GpuBackend {
         let n_cap = self.max_samples;
         let hash_cap = (2 * cell_cap).next_power_of_two();
         let per_belief_v = cell_cap as u64 * n_cap as u64 * 4;
-        let max_binding =
-            (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let max_binding = self.max_binding();
         let cap = (max_binding / per_belief_v.max(1)).clamp(1, 256) as u32;
         let tri = n_cap as u64 * (n_cap as u64 + 1) / 2;
         Page {
@@ -392,8 +398,7 @@ impl GpuBackend {
         // Requests per dispatch: bounded by the output binding and by 65,535 × 65,535
         // workgroups (never reached before the binding limit).
         let out_bytes = (MAX_STEPS as u64) * std::mem::size_of::<StepOut>() as u64;
-        let max_binding =
-            (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let max_binding = self.max_binding();
         let chunk = ((max_binding / out_bytes) as usize).clamp(1, 1 << 20);
         let mut readbacks = Vec::new();
         let p = &self.pages[page];

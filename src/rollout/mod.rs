@@ -128,3 +128,53 @@ pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
         out.push(cell);
     }
 }
+
+/// Which backend evaluates simulations (`--backend`, config key `backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BackendKind {
+    /// A hardware GPU when there is one, else the CPU.
+    #[default]
+    Auto,
+    /// The f64 CPU backend.
+    Cpu,
+    /// The WGSL backend on any adapter, software ones (Mesa lavapipe) included.
+    Gpu,
+}
+
+/// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
+/// `max_samples` and `max_depth` size the GPU backend's buffers. Returns the backend and a
+/// line saying which one was chosen and why.
+pub fn make_backend(
+    kind: BackendKind,
+    threads: usize,
+    max_samples: u32,
+    max_depth: u32,
+) -> Result<(Box<dyn RolloutBackend>, String), gpu::GpuError> {
+    use gpu::{AdapterChoice, GpuBackend};
+    match kind {
+        BackendKind::Cpu => {
+            let b = cpu::CpuBackend::new(threads);
+            let msg = format!("backend: {}", b.name());
+            Ok((Box::new(b), msg))
+        }
+        BackendKind::Gpu => {
+            let b = GpuBackend::new(AdapterChoice::Any, max_samples, max_depth)?;
+            let msg = format!("backend: {}", b.name());
+            Ok((Box::new(b), msg))
+        }
+        BackendKind::Auto => {
+            match GpuBackend::new(AdapterChoice::HardwareOnly, max_samples, max_depth) {
+                Ok(b) => {
+                    let msg = format!("backend (auto): {}", b.name());
+                    Ok((Box::new(b), msg))
+                }
+                Err(e) => {
+                    let b = cpu::CpuBackend::new(threads);
+                    let msg = format!("backend (auto): {} — no hardware GPU ({e})", b.name());
+                    Ok((Box::new(b), msg))
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,101 @@
+//! Lockstep batching: an episode inside a batch behaves exactly as it does alone.
+
+use std::path::Path;
+
+use gpomcp::batch::run_lockstep;
+use gpomcp::config::Config;
+use gpomcp::episode::{run_episode_with, EpisodeResult};
+use gpomcp::rollout::cpu::CpuBackend;
+use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend};
+use gpomcp::rollout::RolloutBackend;
+
+fn config(extra_planner: &str, allocation: &str) -> Config {
+    let text = format!(
+        r#"
+[environment]
+kind = "dynamic"
+[gp]
+mean = 0.02
+outputscale = 0.03
+lengthscale = 4.0
+noise = 0.003
+[planner]
+{extra_planner}
+[episode]
+steps = 25
+total_rollouts = 500
+allocation = {allocation}
+"#
+    );
+    Config::from_toml(&text, Path::new("<test>")).unwrap()
+}
+
+/// One step without its wall-clock field.
+type StepPrint = (u32, Option<u32>, u32, u32, u32, u64, String, String);
+
+/// The trajectory and numbers of an episode, without wall-clock fields.
+fn fingerprint(r: &EpisodeResult) -> Vec<StepPrint> {
+    r.records
+        .iter()
+        .map(|s| {
+            (
+                s.step,
+                s.action,
+                s.ix,
+                s.iy,
+                s.simulations,
+                s.total_simulations,
+                format!("{:e}", s.accumulated_reward),
+                s.commit_tests.clone(),
+            )
+        })
+        .collect()
+}
+
+fn check_batch_equals_alone(mut make: impl FnMut() -> Box<dyn RolloutBackend>) {
+    let baseline = config("", r#"{ kind = "fixed" }"#);
+    let combined = config(
+        r#"root_exploration = { algorithm = "ugapeb", epsilon = 10.0 }
+commitment = { kind = "ttest", p = 0.05 }"#,
+        r#"{ kind = "beta", alpha = 6.0, beta = 1.0, mode = "slice" }"#,
+    );
+    // 16 episodes: two configs interleaved, different seeds.
+    let jobs: Vec<(&Config, u64)> = (0..16u64)
+        .map(|i| (if i % 2 == 0 { &baseline } else { &combined }, i / 2))
+        .collect();
+    let mut be = make();
+    let batch = run_lockstep(&jobs, be.as_mut(), |_, _| {}).unwrap();
+    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
+        let mut be = make();
+        let alone = run_episode_with(cfg, seed, be.as_mut(), |_| {}).unwrap();
+        assert_eq!(
+            fingerprint(&batch[i]),
+            fingerprint(&alone),
+            "episode {i} (seed {seed})"
+        );
+        assert_eq!(
+            batch[i].summary.accumulated_reward.to_bits(),
+            alone.summary.accumulated_reward.to_bits()
+        );
+    }
+}
+
+#[test]
+fn cpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
+    check_batch_equals_alone(|| Box::new(CpuBackend::new(1)));
+    // The multi-threaded backend runs the same numbers.
+    check_batch_equals_alone(|| Box::new(CpuBackend::new(2)));
+}
+
+#[test]
+fn gpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
+    let probe = GpuBackend::new(AdapterChoice::Any, 25, 24);
+    if let Err(e) = probe {
+        if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+            panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
+        }
+        eprintln!("SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure");
+        return;
+    }
+    check_batch_equals_alone(|| Box::new(GpuBackend::new(AdapterChoice::Any, 25, 24).unwrap()));
+}
