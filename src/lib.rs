@@ -17,6 +17,7 @@
 //! ```
 
 pub mod batch;
+pub mod bench;
 pub mod config;
 pub mod env;
 pub mod episode;

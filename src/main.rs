@@ -12,9 +12,12 @@ use indicatif::{ProgressBar, ProgressStyle};
 use gpomcp::batch::run_lockstep_with;
 use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
+use gpomcp::episode::{run_episode_with, EpisodeError, EpisodeResult};
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
+use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{make_backend, BackendKind};
+use rayon::prelude::*;
 
 /// The built-in default: the paper's baseline planner on the dynamic function.
 const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
@@ -54,6 +57,25 @@ enum Command {
         /// there is one, else the CPU.
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
+    },
+    /// Measure rollout throughput (simulated steps per second) per backend, batch size and
+    /// n, and the wall time of one lockstep wave; prints a markdown table.
+    Bench {
+        /// Backends: cpu1 (one thread), cpu (all cores), gpu (any adapter).
+        #[arg(long, value_delimiter = ',', default_value = "cpu1,cpu,gpu")]
+        backends: Vec<String>,
+        /// Batch sizes (requests per simulate call).
+        #[arg(long, value_delimiter = ',', default_value = "1,16,256,4096,65536")]
+        batches: Vec<usize>,
+        /// Real samples per belief.
+        #[arg(long, value_delimiter = ',', default_value = "50,200")]
+        n: Vec<usize>,
+        /// Minimum measured seconds per cell of the table.
+        #[arg(long, default_value_t = 0.5)]
+        min_seconds: f64,
+        /// Episodes in the lockstep-wave measurement (0 = skip it).
+        #[arg(long, default_value_t = 245)]
+        wave: usize,
     },
     /// Fit GP hyperparameters by maximum marginal likelihood on an environment's oracle
     /// grid and print them as a `[gp]` TOML block.
@@ -138,37 +160,67 @@ fn run(
         PathBuf::from(format!("runs/{stem}-{secs}"))
     });
     let kind = backend.unwrap_or(cfg.backend);
-    let (mut be, msg) = make_backend(
+    let made = make_backend(
         kind,
         threads,
         cfg.episode.steps,
         cfg.search_settings().horizon,
     )?;
-    eprintln!("{msg}");
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
     let pb = progress(steps_per_episode * seed_list.len() as u64);
     let multi = seeds.is_some();
-    let jobs: Vec<(&Config, u64)> = seed_list.iter().map(|&s| (&cfg, s)).collect();
+    let dir_of = |seed: u64| {
+        if multi {
+            out.join(format!("seed-{seed}"))
+        } else {
+            out.clone()
+        }
+    };
     // Each episode's files are written the moment it ends, so a later failure cannot take
     // finished results with it.
-    let mut write_error = None;
-    let done = run_lockstep_with(
-        &jobs,
-        be.as_mut(),
-        |_, _| pb.inc(1),
-        |i, r| {
-            let dir = if multi {
-                out.join(format!("seed-{}", seed_list[i]))
-            } else {
-                out.clone()
-            };
-            if let Err(e) = write_episode(&dir, r) {
-                write_error.get_or_insert(e);
-            }
-        },
-    )?;
+    let write_error = std::sync::Mutex::new(None);
+    let save = |r: &EpisodeResult| {
+        if let Err(e) = write_episode(&dir_of(r.summary.seed), r) {
+            write_error
+                .lock()
+                .expect("no writer panicked")
+                .get_or_insert(e);
+        }
+    };
+    let done = if made.kind == BackendKind::Cpu {
+        // On the CPU, whole episodes are the right grain of parallelism: one single-thread
+        // backend per episode, episodes spread over the pool. Each episode's numbers are
+        // those of the lockstep run (tests/lockstep.rs checks it).
+        drop(made.backend);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .context("cannot start the thread pool")?;
+        eprintln!(
+            "backend: cpu, {} episode(s) on {} thread(s)",
+            seed_list.len(),
+            pool.current_num_threads()
+        );
+        let results: Vec<Result<EpisodeResult, EpisodeError>> = pool.install(|| {
+            seed_list
+                .par_iter()
+                .map(|&s| {
+                    let mut be = CpuBackend::new(1);
+                    let r = run_episode_with(&cfg, s, &mut be, |_| pb.inc(1))?;
+                    save(&r);
+                    Ok(r)
+                })
+                .collect()
+        });
+        results.into_iter().collect::<Result<Vec<_>, _>>()?
+    } else {
+        eprintln!("{}", made.message);
+        let mut be = made.backend;
+        let jobs: Vec<(&Config, u64)> = seed_list.iter().map(|&s| (&cfg, s)).collect();
+        run_lockstep_with(&jobs, be.as_mut(), |_, _| pb.inc(1), |_, r| save(r))?
+    };
     pb.finish_and_clear();
-    if let Some(e) = write_error {
+    if let Some(e) = write_error.into_inner().expect("no writer panicked") {
         return Err(e.into());
     }
     for r in &done {
@@ -194,6 +246,50 @@ fn run(
         );
     }
     println!("results in {}", out.display());
+    Ok(())
+}
+
+fn bench(
+    backends: &[String],
+    batches: &[usize],
+    ns: &[usize],
+    min_seconds: f64,
+    wave: usize,
+) -> Result<()> {
+    let max_n = ns.iter().copied().max().unwrap_or(200).max(100) as u32;
+    println!("| backend | n | batch | s / batch | steps / s | first batch (s) |");
+    println!("|---|---|---|---|---|---|");
+    let mut waves = Vec::new();
+    for name in backends {
+        let made = match name.as_str() {
+            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24)?,
+            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24)?,
+            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24)?,
+            other => bail!("--backends: unknown backend {other:?} (known: cpu1, cpu, gpu)"),
+        };
+        let label = made.message.trim_start_matches("backend: ").to_string();
+        let mut be = made.backend;
+        for &n in ns {
+            for &batch in batches {
+                let t = gpomcp::bench::measure(be.as_mut(), batch, n, min_seconds);
+                println!(
+                    "| {label} | {n} | {batch} | {:.3e} | {:.3e} | {:.3e} |",
+                    t.seconds_per_batch, t.steps_per_second, t.first_batch_seconds
+                );
+            }
+        }
+        if wave > 0 {
+            waves.push((label, gpomcp::bench::lockstep_wave(be.as_mut(), wave, 100)));
+        }
+    }
+    if !waves.is_empty() {
+        println!();
+        println!("| backend | one lockstep wave of {wave} episodes (n = 100), s |");
+        println!("|---|---|");
+        for (label, s) in waves {
+            println!("| {label} | {s:.3e} |");
+        }
+    }
     Ok(())
 }
 
@@ -254,6 +350,13 @@ fn main() -> ExitCode {
             threads,
             backend,
         } => run(config, seed, seeds, out, threads, backend),
+        Command::Bench {
+            backends,
+            batches,
+            n,
+            min_seconds,
+            wave,
+        } => bench(&backends, &batches, &n, min_seconds, wave),
         Command::Fit {
             env,
             points,

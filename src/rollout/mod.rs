@@ -142,37 +142,61 @@ pub enum BackendKind {
     Gpu,
 }
 
+/// A backend made by [`make_backend`].
+pub struct MadeBackend {
+    pub backend: Box<dyn RolloutBackend>,
+    /// A line saying which backend was chosen and why.
+    pub message: String,
+    /// What `auto` resolved to ([`BackendKind::Cpu`] or [`BackendKind::Gpu`]).
+    pub kind: BackendKind,
+}
+
 /// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
-/// `max_samples` and `max_depth` size the GPU backend's buffers. Returns the backend and a
-/// line saying which one was chosen and why.
+/// `max_samples` and `max_depth` size the GPU backend's buffers.
 pub fn make_backend(
     kind: BackendKind,
     threads: usize,
     max_samples: u32,
     max_depth: u32,
-) -> Result<(Box<dyn RolloutBackend>, String), gpu::GpuError> {
+) -> Result<MadeBackend, gpu::GpuError> {
     use gpu::{AdapterChoice, GpuBackend};
     match kind {
         BackendKind::Cpu => {
             let b = cpu::CpuBackend::new(threads);
-            let msg = format!("backend: {}", b.name());
-            Ok((Box::new(b), msg))
+            let message = format!("backend: {}", b.name());
+            Ok(MadeBackend {
+                backend: Box::new(b),
+                message,
+                kind: BackendKind::Cpu,
+            })
         }
         BackendKind::Gpu => {
             let b = GpuBackend::new(AdapterChoice::Any, max_samples, max_depth)?;
-            let msg = format!("backend: {}", b.name());
-            Ok((Box::new(b), msg))
+            let message = format!("backend: {}", b.name());
+            Ok(MadeBackend {
+                backend: Box::new(b),
+                message,
+                kind: BackendKind::Gpu,
+            })
         }
         BackendKind::Auto => {
             match GpuBackend::new(AdapterChoice::HardwareOnly, max_samples, max_depth) {
                 Ok(b) => {
-                    let msg = format!("backend (auto): {}", b.name());
-                    Ok((Box::new(b), msg))
+                    let message = format!("backend (auto): {}", b.name());
+                    Ok(MadeBackend {
+                        backend: Box::new(b),
+                        message,
+                        kind: BackendKind::Gpu,
+                    })
                 }
                 Err(e) => {
                     let b = cpu::CpuBackend::new(threads);
-                    let msg = format!("backend (auto): {} — no hardware GPU ({e})", b.name());
-                    Ok((Box::new(b), msg))
+                    let message = format!("backend (auto): {} — no hardware GPU ({e})", b.name());
+                    Ok(MadeBackend {
+                        backend: Box::new(b),
+                        message,
+                        kind: BackendKind::Cpu,
+                    })
                 }
             }
         }

@@ -1,0 +1,142 @@
+//! Rollout throughput measurements shared by `gpomcp bench` and `benches/rollouts.rs`.
+//!
+//! A *step* is one fantasy-conditioned reward (one simulated cell). Batches spread their
+//! requests over up to 64 beliefs, as a lockstep wave over many episodes does, so the CPU
+//! backend's threads have beliefs to share.
+
+use std::time::Instant;
+
+use crate::env::dynamic::DynamicFunction;
+use crate::env::{CellId, Environment, Grid};
+use crate::gp::Hyperparams;
+use crate::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest};
+
+/// Hyperparameters of the benchmark beliefs (well conditioned, dynamic-function scale).
+pub fn bench_hyperparams() -> Hyperparams {
+    Hyperparams {
+        mean: 0.02,
+        outputscale: 0.03,
+        lengthscales: [4.0; 3],
+        noise: 0.003,
+    }
+}
+
+/// `beliefs` beliefs with `n` samples each at keyed random cells of the first 150 time
+/// slices, each with a planning call begun at the centre of slice 150 (room for 24 steps).
+pub fn setup_beliefs(
+    backend: &mut dyn RolloutBackend,
+    beliefs: usize,
+    n: usize,
+) -> (Grid, Vec<(BeliefId, CellId)>) {
+    let env = DynamicFunction::new();
+    let grid = env.grid().clone();
+    let reward = RewardSpec {
+        kind: RewardKind::MeanPlusCStd,
+        c: 10.0,
+    };
+    let root = grid.cell([25, 25, 150]);
+    let mut out = Vec::new();
+    for b in 0..beliefs as u32 {
+        let id = backend
+            .open_belief(&grid, bench_hyperparams(), reward)
+            .expect("valid benchmark hyperparameters");
+        for i in 0..n as u32 {
+            let r = |salt: u32, m: u32| {
+                rng::pcg_hash(b.wrapping_mul(7919) ^ i.wrapping_mul(3).wrapping_add(salt)) % m
+            };
+            let cell = grid.cell([r(0, 50), r(1, 50), r(2, 150)]);
+            backend
+                .observe(id, cell, env.truth(cell))
+                .expect("finite samples within capacity");
+        }
+        backend.begin_call(id, root, 24);
+        out.push((id, root));
+    }
+    (grid, out)
+}
+
+/// `count` requests spread round-robin over `beliefs`: a keyed tree path of 0–3 steps,
+/// then a rollout to 24 steps in all.
+pub fn requests(grid: &Grid, beliefs: &[(BeliefId, CellId)], count: usize) -> Vec<SimRequest> {
+    (0..count as u32)
+        .map(|i| {
+            let (b, root) = beliefs[i as usize % beliefs.len()];
+            let tree = rng::pcg_hash(i ^ 0xabc) % 4;
+            let mut path = vec![root];
+            for s in 0..tree {
+                let a = rng::rollout_action(i, 1000 + s, grid.num_actions() as u32);
+                path.push(grid.transition(*path.last().expect("non-empty"), a as usize));
+            }
+            SimRequest {
+                belief: b.0,
+                path,
+                rollout_depth: 24 - tree,
+                key: rng::pcg_hash(i),
+            }
+        })
+        .collect()
+}
+
+/// One measurement.
+#[derive(Debug, Clone)]
+pub struct Throughput {
+    pub batch: usize,
+    pub n: usize,
+    /// Seconds per batch (warm: tables and caches already built).
+    pub seconds_per_batch: f64,
+    pub steps_per_second: f64,
+    /// Seconds of the first batch after `begin_call` (includes the per-call setup).
+    pub first_batch_seconds: f64,
+}
+
+/// Times `simulate` on batches of `batch` requests over `min(batch, 64)` beliefs with `n`
+/// samples each; repeats until at least `min_seconds` have been measured.
+pub fn measure(
+    backend: &mut dyn RolloutBackend,
+    batch: usize,
+    n: usize,
+    min_seconds: f64,
+) -> Throughput {
+    let (grid, beliefs) = setup_beliefs(backend, batch.clamp(1, 64), n);
+    let reqs = requests(&grid, &beliefs, batch);
+    let steps: usize = reqs.iter().map(SimRequest::num_steps).sum();
+    let mut out = vec![Vec::new(); reqs.len()];
+    let t0 = Instant::now();
+    backend.simulate(&reqs, &mut out);
+    let first = t0.elapsed().as_secs_f64();
+    let mut reps = 0u32;
+    let t = Instant::now();
+    while reps < 2 || t.elapsed().as_secs_f64() < min_seconds {
+        backend.simulate(&reqs, &mut out);
+        reps += 1;
+    }
+    let per = t.elapsed().as_secs_f64() / reps as f64;
+    for (b, _) in beliefs {
+        backend.close_belief(b);
+    }
+    Throughput {
+        batch,
+        n,
+        seconds_per_batch: per,
+        steps_per_second: steps as f64 / per,
+        first_batch_seconds: first,
+    }
+}
+
+/// Wall time of one lockstep wave: `episodes` beliefs (n samples each), one simulation
+/// each, in one `simulate` call (warm).
+pub fn lockstep_wave(backend: &mut dyn RolloutBackend, episodes: usize, n: usize) -> f64 {
+    let (grid, beliefs) = setup_beliefs(backend, episodes, n);
+    let reqs = requests(&grid, &beliefs, episodes);
+    let mut out = vec![Vec::new(); reqs.len()];
+    backend.simulate(&reqs, &mut out);
+    let reps = 3;
+    let t = Instant::now();
+    for _ in 0..reps {
+        backend.simulate(&reqs, &mut out);
+    }
+    for (b, _) in beliefs {
+        backend.close_belief(b);
+    }
+    t.elapsed().as_secs_f64() / reps as f64
+}
