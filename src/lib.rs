@@ -21,6 +21,7 @@ pub mod bench;
 pub mod config;
 pub mod env;
 pub mod episode;
+pub mod experiment;
 pub mod gp;
 pub mod planner;
 pub mod results;

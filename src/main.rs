@@ -13,6 +13,8 @@ use gpomcp::batch::run_lockstep_with;
 use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::episode::{run_episode_with, EpisodeError, EpisodeResult};
+use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
+use gpomcp::experiment::run::run_grid_search;
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
 use gpomcp::rollout::cpu::CpuBackend;
@@ -57,6 +59,34 @@ enum Command {
         /// there is one, else the CPU.
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
+    },
+    /// Grid search over beta rollout-allocation curves (crash-safe results, resumable,
+    /// shardable); prints the top curves.
+    GridSearch {
+        /// Grid-search TOML (a `[grid_search]` table naming a base config).
+        #[arg(long, default_value = "configs/grid-search-dynamic.toml")]
+        config: PathBuf,
+        /// Output directory (default: runs/<config name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted search in --out, skipping finished episodes.
+        #[arg(long)]
+        resume: bool,
+        /// Run only part I of N of the jobs (0-based), e.g. 0/4.
+        #[arg(long)]
+        shard: Option<String>,
+        #[arg(long, value_enum)]
+        backend: Option<BackendKind>,
+        /// CPU threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// Merge the results of grid-search shards (directories or results.jsonl files).
+    Merge {
+        /// Output directory for the merged results.jsonl and top.md.
+        #[arg(long)]
+        out: PathBuf,
+        inputs: Vec<PathBuf>,
     },
     /// Measure rollout throughput (simulated steps per second) per backend, batch size and
     /// n, and the wall time of one lockstep wave; prints a markdown table.
@@ -249,6 +279,83 @@ fn run(
     Ok(())
 }
 
+fn grid_search(
+    config: &Path,
+    out: Option<PathBuf>,
+    resume: bool,
+    shard: Option<String>,
+    backend: Option<BackendKind>,
+    threads: usize,
+) -> Result<()> {
+    let search = GridSearch::from_path(config)?;
+    let shard = match shard {
+        Some(s) => Shard::parse(&s).map_err(anyhow::Error::msg)?,
+        None => Shard::ALL,
+    };
+    let stem = config
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("grid-search");
+    let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/{stem}")));
+    let total = search
+        .jobs()
+        .iter()
+        .filter(|j| shard.contains(j.index))
+        .count();
+    let pb = if std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(total as u64);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} episodes ({per_sec}, eta {eta})",
+            )
+            .expect("the template is valid"),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let kind = backend.unwrap_or(search.base.backend);
+    let outcome = run_grid_search(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
+    pb.finish_and_clear();
+    eprintln!("{}", outcome.backend);
+    let table = top_table(&outcome.episodes, 5);
+    write_atomic(&out.join("top.md"), table.as_bytes())?;
+    println!(
+        "{} episodes in {} ({} run now, shard {shard})",
+        outcome.episodes.len(),
+        out.join("results.jsonl").display(),
+        outcome.ran
+    );
+    print!("{table}");
+    Ok(())
+}
+
+fn merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
+    if inputs.is_empty() {
+        bail!("merge: give the shards' directories or results.jsonl files");
+    }
+    let files: Vec<PathBuf> = inputs
+        .iter()
+        .map(|p| {
+            if p.is_dir() {
+                p.join("results.jsonl")
+            } else {
+                p.clone()
+            }
+        })
+        .collect();
+    let episodes = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"))?;
+    let table = top_table(&episodes, 5);
+    write_atomic(&out.join("top.md"), table.as_bytes())?;
+    println!(
+        "{} episodes merged into {}",
+        episodes.len(),
+        out.join("results.jsonl").display()
+    );
+    print!("{table}");
+    Ok(())
+}
+
 fn bench(
     backends: &[String],
     batches: &[usize],
@@ -350,6 +457,15 @@ fn main() -> ExitCode {
             threads,
             backend,
         } => run(config, seed, seeds, out, threads, backend),
+        Command::GridSearch {
+            config,
+            out,
+            resume,
+            shard,
+            backend,
+            threads,
+        } => grid_search(&config, out, resume, shard, backend, threads),
+        Command::Merge { out, inputs } => merge(&out, &inputs),
         Command::Bench {
             backends,
             batches,

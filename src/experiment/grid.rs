@@ -1,0 +1,297 @@
+//! The rollout-allocation grid search (the paper's Fig. 2): beta curves (α, β) over a grid
+//! × seeds, on any base configuration.
+//!
+//! ```toml
+//! [grid_search]
+//! base = "dynamic-beta-uct.toml"   # relative to this file
+//! alpha = [0.75, 1, 2, 3, 4, 5, 6]
+//! beta = [0.75, 1, 2, 3, 4, 5, 6]
+//! seeds = [0, 1, 2, 3, 4]
+//! mode = "carry_over"
+//! ```
+//!
+//! Jobs are ordered alpha-major, then beta, then seed; `--shard I/N` keeps the jobs whose
+//! index ≡ I (mod N), a deterministic split into N disjoint parts.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::results::{fingerprint, EpisodeLine, Header};
+use crate::config::{AllocationConfig, Config, ConfigError};
+use crate::episode::EpisodeResult;
+use crate::planner::allocation::AllocationMode;
+
+/// The `[grid_search]` table.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GridSearchSpec {
+    /// The base configuration, relative to the grid-search file.
+    pub base: PathBuf,
+    pub alpha: Vec<f64>,
+    pub beta: Vec<f64>,
+    pub seeds: Vec<u64>,
+    #[serde(default = "default_mode")]
+    pub mode: AllocationMode,
+}
+
+fn default_mode() -> AllocationMode {
+    AllocationMode::CarryOver
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridSearchFile {
+    grid_search: GridSearchSpec,
+}
+
+/// One episode of the search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    /// Position in the full job list.
+    pub index: usize,
+    pub alpha: f64,
+    pub beta: f64,
+    pub seed: u64,
+}
+
+impl Job {
+    /// The job's unique key in results files.
+    pub fn key(&self) -> String {
+        format!("alpha={},beta={},seed={}", self.alpha, self.beta, self.seed)
+    }
+}
+
+/// A part of the job list: `index` of `count` (0-based), or everything.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses "I/N" with 0 ≤ I < N.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let (i, n) = s
+            .split_once('/')
+            .ok_or_else(|| format!("--shard {s:?}: expected I/N, e.g. 0/4"))?;
+        let index: usize = i
+            .trim()
+            .parse()
+            .map_err(|_| format!("--shard {s:?}: {i:?} is not an index"))?;
+        let count: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("--shard {s:?}: {n:?} is not a count"))?;
+        if count == 0 || index >= count {
+            return Err(format!("--shard {s:?}: need 0 <= I < N"));
+        }
+        Ok(Self { index, count })
+    }
+
+    /// Whether job `index` belongs to this shard.
+    pub fn contains(&self, index: usize) -> bool {
+        index % self.count == self.index
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.count == 1 {
+            write!(f, "all")
+        } else {
+            write!(f, "{}/{}", self.index, self.count)
+        }
+    }
+}
+
+/// A loaded grid search.
+#[derive(Debug, Clone)]
+pub struct GridSearch {
+    pub spec: GridSearchSpec,
+    pub base: Config,
+}
+
+impl GridSearch {
+    /// Reads a grid-search file and its base configuration.
+    pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let file: GridSearchFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let spec = file.grid_search;
+        let err = |key: &str, message: String| ConfigError::Value {
+            path: path.to_path_buf(),
+            key: key.into(),
+            message,
+        };
+        for (key, vals) in [
+            ("grid_search.alpha", &spec.alpha),
+            ("grid_search.beta", &spec.beta),
+        ] {
+            if vals.is_empty() {
+                return Err(err(key, "must list at least one value".into()));
+            }
+            if let Some(v) = vals.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                return Err(err(
+                    key,
+                    format!("every value must be finite and > 0, got {v}"),
+                ));
+            }
+        }
+        if spec.seeds.is_empty() {
+            return Err(err(
+                "grid_search.seeds",
+                "must list at least one seed".into(),
+            ));
+        }
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(&spec.base);
+        let base = Config::from_path(&base_path)?;
+        Ok(Self { spec, base })
+    }
+
+    /// Every job, in order.
+    pub fn jobs(&self) -> Vec<Job> {
+        let mut jobs = Vec::new();
+        for &alpha in &self.spec.alpha {
+            for &beta in &self.spec.beta {
+                for &seed in &self.spec.seeds {
+                    jobs.push(Job {
+                        index: jobs.len(),
+                        alpha,
+                        beta,
+                        seed,
+                    });
+                }
+            }
+        }
+        jobs
+    }
+
+    /// The configuration of one job: the base with the job's beta curve.
+    pub fn config_for(&self, job: &Job) -> Config {
+        let mut cfg = self.base.clone();
+        cfg.episode.allocation = AllocationConfig::Beta {
+            alpha: job.alpha,
+            beta: job.beta,
+            mode: self.spec.mode,
+        };
+        cfg
+    }
+
+    /// The canonical text of the whole search (spec + base), which results files carry.
+    pub fn canonical(&self) -> String {
+        format!(
+            "{}\n# base\n{}",
+            toml::to_string(&self.spec).expect("specs serialise"),
+            self.base.to_toml()
+        )
+    }
+
+    /// The header of this search's results file for `shard`.
+    pub fn header(&self, shard: Shard) -> Header {
+        let config = self.canonical();
+        Header {
+            format: "gpomcp-results".into(),
+            config_hash: fingerprint(&config),
+            config,
+            shard: shard.to_string(),
+        }
+    }
+}
+
+/// The results line of a finished job.
+pub fn episode_line(job: &Job, r: &EpisodeResult) -> EpisodeLine {
+    EpisodeLine {
+        key: job.key(),
+        alpha: job.alpha,
+        beta: job.beta,
+        seed: job.seed,
+        accumulated_reward: r.summary.accumulated_reward,
+        total_rollouts: r.summary.total_rollouts,
+        planning_calls: r.summary.planning_calls,
+        steps: r.summary.steps,
+        wall_seconds: r.summary.wall_seconds,
+        reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
+        rollout_curve: r.records.iter().map(|s| s.total_simulations).collect(),
+    }
+}
+
+/// Mean ± std of the final accumulated reward of one curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveResult {
+    pub alpha: f64,
+    pub beta: f64,
+    pub runs: usize,
+    pub mean: f64,
+    /// Sample standard deviation (n − 1; 0 for one run).
+    pub std: f64,
+    pub mean_rollouts: f64,
+}
+
+/// Results per curve, best mean first.
+pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
+    let mut groups: Vec<((f64, f64), Vec<&EpisodeLine>)> = Vec::new();
+    for e in episodes {
+        match groups.iter_mut().find(|(k, _)| *k == (e.alpha, e.beta)) {
+            Some((_, v)) => v.push(e),
+            None => groups.push(((e.alpha, e.beta), vec![e])),
+        }
+    }
+    let mut out: Vec<CurveResult> = groups
+        .into_iter()
+        .map(|((alpha, beta), v)| {
+            let n = v.len() as f64;
+            let mean = v.iter().map(|e| e.accumulated_reward).sum::<f64>() / n;
+            let var = if v.len() > 1 {
+                v.iter()
+                    .map(|e| (e.accumulated_reward - mean).powi(2))
+                    .sum::<f64>()
+                    / (n - 1.0)
+            } else {
+                0.0
+            };
+            CurveResult {
+                alpha,
+                beta,
+                runs: v.len(),
+                mean,
+                std: var.sqrt(),
+                mean_rollouts: v.iter().map(|e| e.total_rollouts as f64).sum::<f64>() / n,
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
+    out
+}
+
+/// A markdown table of the `top` best curves, plus the linear curve (1, 1) if present.
+pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
+    let ranked = rank_curves(episodes);
+    let mut s = String::from(
+        "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean rollouts |\n|---|---|---|---|---|---|\n",
+    );
+    for (i, c) in ranked.iter().enumerate() {
+        let linear = c.alpha == 1.0 && c.beta == 1.0;
+        if i < top || linear {
+            s.push_str(&format!(
+                "| {}{} | {} | {} | {:.3} ± {:.3} | {} | {:.0} |\n",
+                i + 1,
+                if linear { " (linear)" } else { "" },
+                c.alpha,
+                c.beta,
+                c.mean,
+                c.std,
+                c.runs,
+                c.mean_rollouts
+            ));
+        }
+    }
+    s
+}

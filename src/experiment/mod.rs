@@ -1,0 +1,5 @@
+//! Experiments: the allocation grid search with crash-safe, resumable, shardable results.
+
+pub mod grid;
+pub mod results;
+pub mod run;

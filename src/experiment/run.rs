@@ -1,0 +1,136 @@
+//! Running a grid search: skip finished jobs, run the rest (episode-parallel on the CPU,
+//! lockstep on the GPU), append each result the moment its episode ends.
+
+use std::path::Path;
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+
+use super::grid::{episode_line, GridSearch, Job, Shard};
+use super::results::{EpisodeLine, ResultsError, ResultsWriter};
+use crate::batch::run_lockstep_with;
+use crate::config::Config;
+use crate::episode::{run_episode_with, EpisodeError};
+use crate::rollout::cpu::CpuBackend;
+use crate::rollout::gpu::GpuError;
+use crate::rollout::{make_backend, BackendKind};
+
+/// Errors of a grid search.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+/// What a run did.
+#[derive(Debug)]
+pub struct RunOutcome {
+    /// Every finished episode of the shard (earlier runs' included), in job order.
+    pub episodes: Vec<EpisodeLine>,
+    /// Episodes this run computed.
+    pub ran: usize,
+    /// The backend line ("backend: ...").
+    pub backend: String,
+}
+
+/// Runs the shard's unfinished jobs of `search`, appending to `dir/results.jsonl`.
+/// `on_episode` is called once per episode this run finishes.
+pub fn run_grid_search(
+    search: &GridSearch,
+    shard: Shard,
+    dir: &Path,
+    resume: bool,
+    backend: BackendKind,
+    threads: usize,
+    on_episode: impl Fn() + Sync,
+) -> Result<RunOutcome, RunError> {
+    let path = dir.join("results.jsonl");
+    let (writer, done) = ResultsWriter::open(&path, &search.header(shard), resume)?;
+    let finished: std::collections::HashSet<String> = done.iter().map(|e| e.key.clone()).collect();
+    let todo: Vec<Job> = search
+        .jobs()
+        .into_iter()
+        .filter(|j| shard.contains(j.index) && !finished.contains(&j.key()))
+        .collect();
+    let configs: Vec<Config> = todo.iter().map(|j| search.config_for(j)).collect();
+    let made = make_backend(
+        backend,
+        threads,
+        search.base.episode.steps,
+        search.base.search_settings().horizon,
+    )?;
+    let writer = Mutex::new(writer);
+    let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);
+    let mut new_lines: Vec<EpisodeLine> = Vec::new();
+    let record = |job: &Job, r: &crate::episode::EpisodeResult| -> EpisodeLine {
+        let line = episode_line(job, r);
+        if let Err(e) = writer.lock().expect("no writer panicked").append(&line) {
+            write_error
+                .lock()
+                .expect("no writer panicked")
+                .get_or_insert(e);
+        }
+        on_episode();
+        line
+    };
+    let backend_line = made.message.clone();
+    if made.kind == BackendKind::Cpu {
+        drop(made.backend);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool builds");
+        let lines: Vec<Result<EpisodeLine, EpisodeError>> = pool.install(|| {
+            todo.par_iter()
+                .zip(configs.par_iter())
+                .map(|(job, cfg)| {
+                    let mut be = CpuBackend::new(1);
+                    let r = run_episode_with(cfg, job.seed, &mut be, |_| {})?;
+                    Ok(record(job, &r))
+                })
+                .collect()
+        });
+        for l in lines {
+            new_lines.push(l?);
+        }
+    } else {
+        let mut be = made.backend;
+        let jobs: Vec<(&Config, u64)> = configs
+            .iter()
+            .zip(&todo)
+            .map(|(c, j)| (c, j.seed))
+            .collect();
+        let lines = Mutex::new(Vec::new());
+        run_lockstep_with(
+            &jobs,
+            be.as_mut(),
+            |_, _| {},
+            |i, r| {
+                let l = record(&todo[i], r);
+                lines.lock().expect("no writer panicked").push(l);
+            },
+        )?;
+        new_lines = lines.into_inner().expect("no writer panicked");
+    }
+    if let Some(e) = write_error.into_inner().expect("no writer panicked") {
+        return Err(e.into());
+    }
+    let ran = new_lines.len();
+    let mut episodes = done;
+    episodes.extend(new_lines);
+    let order: std::collections::HashMap<String, usize> = search
+        .jobs()
+        .into_iter()
+        .map(|j| (j.key(), j.index))
+        .collect();
+    episodes.sort_by_key(|e| order.get(&e.key).copied().unwrap_or(usize::MAX));
+    Ok(RunOutcome {
+        episodes,
+        ran,
+        backend: backend_line,
+    })
+}
