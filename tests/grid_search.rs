@@ -148,7 +148,7 @@ fn a_killed_search_resumes_to_the_uninterrupted_result() {
     child.wait().unwrap();
     let partial = load(&results).unwrap().episodes.len();
     assert!(
-        partial >= 3 && partial < 18,
+        (3..18).contains(&partial),
         "killed after {partial} episodes"
     );
 
