@@ -81,6 +81,27 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// Run one of the paper's comparison suites over seeds and write a markdown table:
+    /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix).
+    Experiment {
+        /// allocation | commitment | combined | wallclock
+        suite: String,
+        /// Environment prefix of the config files.
+        #[arg(long, default_value = "dynamic")]
+        env: String,
+        /// Directory of the config files (configs/reference-gp for the published GP).
+        #[arg(long, default_value = "configs")]
+        configs: PathBuf,
+        /// Seeds A..B (end excluded).
+        #[arg(long, default_value = "0..5")]
+        seeds: String,
+        /// Output directory (default: runs/experiment-<suite>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// CPU threads (0 = all cores; the wallclock suite always uses one).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Merge the results of grid-search shards (directories or results.jsonl files).
     Merge {
         /// Output directory for the merged results.jsonl and top.md.
@@ -466,6 +487,27 @@ fn main() -> ExitCode {
             threads,
         } => grid_search(&config, out, resume, shard, backend, threads),
         Command::Merge { out, inputs } => merge(&out, &inputs),
+        Command::Experiment {
+            suite,
+            env,
+            configs,
+            seeds,
+            out,
+            threads,
+        } => {
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/experiment-{suite}")));
+            parse_seeds(&seeds).and_then(|seeds| {
+                let outcomes = gpomcp::experiment::suite::run_suite(
+                    &suite, &env, &configs, &seeds, threads, &out,
+                )?;
+                print!(
+                    "{}",
+                    gpomcp::experiment::suite::table(&suite, &seeds, &outcomes)
+                );
+                println!("results in {}", out.display());
+                Ok(())
+            })
+        }
         Command::Bench {
             backends,
             batches,

@@ -245,3 +245,52 @@ fn backend_selection_without_an_adapter() {
     );
     assert!(dir.path().join("a/summary.json").exists());
 }
+
+#[test]
+fn experiment_suite_writes_a_table_per_config() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(short_config(dir.path(), "")).unwrap();
+    let cfgs = dir.path().join("cfgs");
+    std::fs::create_dir_all(&cfgs).unwrap();
+    std::fs::write(cfgs.join("dynamic-baseline.toml"), &base).unwrap();
+    std::fs::write(
+        cfgs.join("dynamic-combined.toml"),
+        base.replace(
+            "exploration = \"observed\"",
+            "root_exploration = { algorithm = \"ugapeb\", epsilon = 10.0 }\ncommitment = { kind = \"ttest\", p = 0.05 }",
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("exp");
+    let stdout = run_ok(&[
+        "experiment",
+        "combined",
+        "--configs",
+        cfgs.to_str().unwrap(),
+        "--seeds",
+        "0..2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    assert!(
+        table.contains("`dynamic-baseline`") && table.contains("`dynamic-combined`"),
+        "{table}"
+    );
+    assert!(stdout.contains("dynamic-combined"));
+    // The table's mean is the mean of the per-seed summaries.
+    let r: Vec<f64> = (0..2)
+        .map(|s| {
+            summary_without_wall(&out.join(format!("dynamic-baseline/seed-{s}/summary.json")))
+                ["accumulated_reward"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(
+        table.contains(&format!("{:.2} ±", (r[0] + r[1]) / 2.0)),
+        "{table}"
+    );
+    let err = run_err(&["experiment", "bogus", "--configs", cfgs.to_str().unwrap()]);
+    assert!(err.contains("unknown experiment"), "{err}");
+}

@@ -3,3 +3,4 @@
 pub mod grid;
 pub mod results;
 pub mod run;
+pub mod suite;

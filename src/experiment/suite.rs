@@ -1,0 +1,161 @@
+//! The paper's comparison suites: sets of configurations run over the same seeds, with a
+//! markdown table of the outcome (Figs. 3 and 4 and the appendix's wall-clock table).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::config::{Config, ConfigError};
+use crate::episode::{run_episode_with, EpisodeError, EpisodeSummary};
+use crate::results::{write_atomic, write_episode, Aggregate, WriteError};
+use crate::rollout::cpu::CpuBackend;
+
+/// The suites and the configurations (file stems, without the environment prefix) each runs.
+pub const SUITES: &[(&str, &[&str])] = &[
+    (
+        "allocation",
+        &["baseline", "beta-uct", "beta-ugapeb", "beta-sr"],
+    ),
+    (
+        "commitment",
+        &[
+            "baseline",
+            "ttest-0.05",
+            "ttest-0.1",
+            "ugapec-5",
+            "ugapec-10",
+        ],
+    ),
+    ("combined", &["baseline", "combined"]),
+    ("wallclock", &["baseline", "combined"]),
+];
+
+/// Errors of a suite.
+#[derive(Debug, thiserror::Error)]
+pub enum SuiteError {
+    #[error("unknown experiment {0:?} (known: allocation, commitment, combined, wallclock)")]
+    Unknown(String),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
+}
+
+/// One configuration's outcome.
+#[derive(Debug, Clone)]
+pub struct ConfigOutcome {
+    pub name: String,
+    pub aggregate: Aggregate,
+    pub mean_planning_calls: f64,
+    /// Wall time of all its episodes run one after another on one thread (wallclock suite).
+    pub sequential_seconds: Option<f64>,
+}
+
+/// The config files of `suite` for environment `env` in `configs`.
+pub fn suite_files(
+    suite: &str,
+    env: &str,
+    configs: &Path,
+) -> Result<Vec<(String, PathBuf)>, SuiteError> {
+    let (_, names) = SUITES
+        .iter()
+        .find(|(s, _)| *s == suite)
+        .ok_or_else(|| SuiteError::Unknown(suite.to_string()))?;
+    Ok(names
+        .iter()
+        .map(|n| {
+            let stem = format!("{env}-{n}");
+            let path = configs.join(format!("{stem}.toml"));
+            (stem, path)
+        })
+        .collect())
+}
+
+/// Runs `suite` over `seeds` on the CPU (episodes in parallel on `threads`, or — for the
+/// wallclock suite — one after another on one thread, as the paper timed them), writes
+/// `out/<config>/seed-N/`, `out/<config>/summary.json` and `out/table.md`.
+pub fn run_suite(
+    suite: &str,
+    env: &str,
+    configs: &Path,
+    seeds: &[u64],
+    threads: usize,
+    out: &Path,
+) -> Result<Vec<ConfigOutcome>, SuiteError> {
+    let files = suite_files(suite, env, configs)?;
+    let loaded: Vec<(String, Config)> = files
+        .into_iter()
+        .map(|(name, path)| Ok((name, Config::from_path(&path)?)))
+        .collect::<Result<_, SuiteError>>()?;
+    let sequential = suite == "wallclock";
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(if sequential { 1 } else { threads })
+        .build()
+        .expect("a thread pool builds");
+    let mut outcomes = Vec::new();
+    for (name, cfg) in &loaded {
+        let started = Instant::now();
+        let summaries: Vec<Result<EpisodeSummary, SuiteError>> = pool.install(|| {
+            seeds
+                .par_iter()
+                .map(|&seed| {
+                    let mut be = CpuBackend::new(1);
+                    let r = run_episode_with(cfg, seed, &mut be, |_| {})?;
+                    write_episode(&out.join(name).join(format!("seed-{seed}")), &r)?;
+                    Ok(r.summary)
+                })
+                .collect()
+        });
+        let summaries = summaries.into_iter().collect::<Result<Vec<_>, _>>()?;
+        let elapsed = started.elapsed().as_secs_f64();
+        let aggregate = Aggregate::of(&summaries);
+        write_atomic(
+            &out.join(name).join("summary.json"),
+            &serde_json::to_vec_pretty(&aggregate).expect("aggregates serialise"),
+        )?;
+        outcomes.push(ConfigOutcome {
+            name: name.clone(),
+            mean_planning_calls: summaries
+                .iter()
+                .map(|s| s.planning_calls as f64)
+                .sum::<f64>()
+                / summaries.len() as f64,
+            aggregate,
+            sequential_seconds: sequential.then_some(elapsed),
+        });
+    }
+    write_atomic(
+        &out.join("table.md"),
+        table(suite, seeds, &outcomes).as_bytes(),
+    )?;
+    Ok(outcomes)
+}
+
+/// The suite's markdown table.
+pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
+    let mut s = format!(
+        "Experiment `{suite}`, seeds {seeds:?}.\n\n| config | accumulated reward (mean ± std) | total rollouts (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|{}\n",
+        if suite == "wallclock" { " all episodes, one thread (s) |" } else { "" },
+        if suite == "wallclock" { "---|" } else { "" },
+    );
+    for o in outcomes {
+        let a = &o.aggregate;
+        s.push_str(&format!(
+            "| `{}` | {:.2} ± {:.2} | {:.0} | {:.0} | {:.2} |",
+            o.name,
+            a.mean_accumulated_reward,
+            a.std_accumulated_reward,
+            a.mean_total_rollouts,
+            o.mean_planning_calls,
+            a.mean_wall_seconds
+        ));
+        if let Some(t) = o.sequential_seconds {
+            s.push_str(&format!(" {t:.2} |"));
+        }
+        s.push('\n');
+    }
+    s
+}
