@@ -248,7 +248,8 @@ fn run(
             .build()
             .context("cannot start the thread pool")?;
         eprintln!(
-            "backend: cpu, {} episode(s) on {} thread(s)",
+            "{}; {} episode(s), in parallel on {} thread(s)",
+            made.message,
             seed_list.len(),
             pool.current_num_threads()
         );
