@@ -154,13 +154,16 @@ impl RolloutBackend for CpuBackend {
 
     fn simulate(&mut self, requests: &[SimRequest], out: &mut [Vec<f64>]) {
         assert_eq!(requests.len(), out.len(), "one output per request");
-        let one_belief = requests.windows(2).all(|w| w[0].belief == w[1].belief);
-        if self.pool.is_none() || one_belief {
-            for (req, o) in requests.iter().zip(out.iter_mut()) {
-                let b = self.beliefs[req.belief as usize]
+        if self.pool.is_none() {
+            // Belief by belief (a stable sort keeps each belief's requests in order): the
+            // belief's cache stays hot instead of alternating between beliefs.
+            let mut order: Vec<usize> = (0..requests.len()).collect();
+            order.sort_by_key(|&i| requests[i].belief);
+            for i in order {
+                let b = self.beliefs[requests[i].belief as usize]
                     .as_mut()
                     .expect("requests name open beliefs");
-                b.simulate(req, o);
+                b.simulate(&requests[i], &mut out[i]);
             }
             return;
         }
