@@ -54,6 +54,18 @@ pub fn write_episode(dir: &Path, result: &EpisodeResult) -> Result<(), WriteErro
     write_atomic(&dir.join("summary.json"), &json)
 }
 
+/// Mean and sample standard deviation (n − 1; 0 for fewer than two values).
+pub fn mean_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = values.clone().count() as f64;
+    let mean = values.clone().sum::<f64>() / n;
+    let var = if n > 1.0 {
+        values.map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (mean, var.sqrt())
+}
+
 /// Mean and spread over several seeds.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Aggregate {
@@ -71,21 +83,12 @@ impl Aggregate {
     pub fn of(summaries: &[EpisodeSummary]) -> Self {
         let n = summaries.len() as f64;
         let mean = |f: &dyn Fn(&EpisodeSummary) -> f64| summaries.iter().map(f).sum::<f64>() / n;
-        let m = mean(&|s| s.accumulated_reward);
-        let var = if summaries.len() > 1 {
-            summaries
-                .iter()
-                .map(|s| (s.accumulated_reward - m).powi(2))
-                .sum::<f64>()
-                / (n - 1.0)
-        } else {
-            0.0
-        };
+        let (m, std) = mean_std(summaries.iter().map(|s| s.accumulated_reward));
         Self {
             runs: summaries.len(),
             seeds: summaries.iter().map(|s| s.seed).collect(),
             mean_accumulated_reward: m,
-            std_accumulated_reward: var.sqrt(),
+            std_accumulated_reward: std,
             mean_total_rollouts: mean(&|s| s.total_rollouts as f64),
             mean_wall_seconds: mean(&|s| s.wall_seconds),
             config: summaries

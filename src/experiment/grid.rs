@@ -248,21 +248,13 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
         .into_iter()
         .map(|((alpha, beta), v)| {
             let n = v.len() as f64;
-            let mean = v.iter().map(|e| e.accumulated_reward).sum::<f64>() / n;
-            let var = if v.len() > 1 {
-                v.iter()
-                    .map(|e| (e.accumulated_reward - mean).powi(2))
-                    .sum::<f64>()
-                    / (n - 1.0)
-            } else {
-                0.0
-            };
+            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
             CurveResult {
                 alpha,
                 beta,
                 runs: v.len(),
                 mean,
-                std: var.sqrt(),
+                std,
                 mean_rollouts: v.iter().map(|e| e.total_rollouts as f64).sum::<f64>() / n,
             }
         })

@@ -119,18 +119,9 @@ impl RolloutBackend for CpuBackend {
             reward,
             scratch: Scratch::default(),
         };
-        let slot = self.beliefs.iter().position(Option::is_none);
-        let id = match slot {
-            Some(i) => {
-                self.beliefs[i] = Some(belief);
-                i
-            }
-            None => {
-                self.beliefs.push(Some(belief));
-                self.beliefs.len() - 1
-            }
-        };
-        Ok(BeliefId(id as u32))
+        Ok(BeliefId(
+            super::insert_slot(&mut self.beliefs, belief) as u32
+        ))
     }
 
     fn observe(&mut self, id: BeliefId, cell: CellId, value: f64) -> Result<(), BackendError> {

@@ -589,16 +589,7 @@ impl RolloutBackend for GpuBackend {
             dirty: false,
         };
         self.write_meta(&belief);
-        let id = match self.beliefs.iter().position(Option::is_none) {
-            Some(i) => {
-                self.beliefs[i] = Some(belief);
-                i
-            }
-            None => {
-                self.beliefs.push(Some(belief));
-                self.beliefs.len() - 1
-            }
-        };
+        let id = super::insert_slot(&mut self.beliefs, belief);
         Ok(BeliefId(id as u32))
     }
 

@@ -202,3 +202,18 @@ pub fn make_backend(
         }
     }
 }
+
+/// Puts `item` into the first free slot of `slots` (or a new one) and returns its index:
+/// how both backends hand out belief ids.
+pub(crate) fn insert_slot<T>(slots: &mut Vec<Option<T>>, item: T) -> usize {
+    match slots.iter().position(Option::is_none) {
+        Some(i) => {
+            slots[i] = Some(item);
+            i
+        }
+        None => {
+            slots.push(Some(item));
+            slots.len() - 1
+        }
+    }
+}
