@@ -24,5 +24,6 @@ pub mod episode;
 pub mod experiment;
 pub mod gp;
 pub mod planner;
+pub mod plot;
 pub mod results;
 pub mod rollout;

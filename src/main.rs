@@ -109,6 +109,34 @@ enum Command {
         out: PathBuf,
         inputs: Vec<PathBuf>,
     },
+    /// Print the per-step rollout allocation of a beta curve (and draw it), to see a
+    /// curve before spending a grid search on it.
+    Curves {
+        #[arg(long)]
+        alpha: f64,
+        #[arg(long)]
+        beta: f64,
+        /// carry_over or slice.
+        #[arg(long, default_value = "carry_over")]
+        mode: String,
+        #[arg(long, default_value_t = 200)]
+        steps: u32,
+        #[arg(long, default_value_t = 30000)]
+        total: u32,
+        /// Actions K (the floor is K + 2 per call).
+        #[arg(long, default_value_t = 5)]
+        actions: usize,
+        /// Also draw the per-step and cumulative allocation to this SVG file.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+    /// Draw the figures of a grid-search or experiment output directory (SVG; --png also
+    /// converts them with rsvg-convert).
+    Plot {
+        dir: PathBuf,
+        #[arg(long)]
+        png: bool,
+    },
     /// Measure rollout throughput (simulated steps per second) per backend, batch size and
     /// n, and the wall time of one lockstep wave; prints a markdown table.
     Bench {
@@ -378,6 +406,213 @@ fn merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
     Ok(())
 }
 
+fn curves(
+    alpha: f64,
+    beta: f64,
+    mode: &str,
+    steps: u32,
+    total: u32,
+    actions: usize,
+    plot: Option<PathBuf>,
+) -> Result<()> {
+    use gpomcp::planner::allocation::{AllocationMode, RolloutAllocation};
+    if !(alpha.is_finite() && alpha > 0.0 && beta.is_finite() && beta > 0.0) {
+        bail!("--alpha and --beta must be finite and > 0 (got {alpha}, {beta})");
+    }
+    if steps < 2 {
+        bail!("--steps must be >= 2, got {steps}");
+    }
+    let mode = match mode {
+        "carry_over" => AllocationMode::CarryOver,
+        "slice" => AllocationMode::Slice,
+        other => bail!("--mode {other:?}: expected carry_over or slice"),
+    };
+    let alloc = RolloutAllocation::Beta { alpha, beta, mode };
+    println!("step,allocated,cumulative");
+    let mut used = 0u64;
+    let mut per = Vec::new();
+    let mut cum = Vec::new();
+    for u in 0..steps - 1 {
+        let n = alloc.allocate(u, steps, total, used, actions);
+        used += n as u64;
+        println!("{u},{n},{used}");
+        per.push(n as f64);
+        cum.push(used as f64);
+    }
+    eprintln!(
+        "{} planning calls, {used} rollouts in all (budget {total})",
+        steps - 1
+    );
+    if let Some(p) = plot {
+        gpomcp::plot::band(
+            &p,
+            &format!("beta({alpha}, {beta}) allocation, {mode:?}: cumulative rollouts"),
+            "rollouts used",
+            &[("cumulative".to_string(), vec![cum])],
+        )?;
+        println!("plot in {}", p.display());
+    }
+    Ok(())
+}
+
+/// Reads one column of a CSV file as numbers.
+fn csv_column(path: &Path, column: &str) -> Result<Vec<f64>> {
+    let mut rdr =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let idx = rdr
+        .headers()?
+        .iter()
+        .position(|h| h == column)
+        .with_context(|| format!("{}: no column {column:?}", path.display()))?;
+    let mut out = Vec::new();
+    for (line, rec) in rdr.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: line {}", path.display(), line + 2))?;
+        out.push(rec[idx].parse().with_context(|| {
+            format!(
+                "{}: line {}: column {column:?} is not a number",
+                path.display(),
+                line + 2
+            )
+        })?);
+    }
+    Ok(out)
+}
+
+fn plot_dir(dir: &Path, png: bool) -> Result<()> {
+    let mut made = Vec::new();
+    let results = dir.join("results.jsonl");
+    if results.exists() {
+        let loaded = gpomcp::experiment::results::load(&results)?;
+        let base_text = loaded
+            .header
+            .config
+            .split_once("# base\n")
+            .map(|(_, b)| b.to_string())
+            .context("the results header holds no base configuration")?;
+        let base = Config::from_toml(&base_text, &results)?;
+        let steps = base.episode.steps;
+        let total = base.episode.total_rollouts;
+        let mut curves: Vec<(f64, f64)> = Vec::new();
+        for e in &loaded.episodes {
+            if !curves.contains(&(e.alpha, e.beta)) {
+                curves.push((e.alpha, e.beta));
+            }
+        }
+        let p = dir.join("fig2a-curves.svg");
+        gpomcp::plot::allocation_curves(&p, &curves, steps, total, 5)?;
+        made.push(p);
+        let ranked = gpomcp::experiment::grid::rank_curves(&loaded.episodes);
+        let p = dir.join("fig2b-grid.svg");
+        gpomcp::plot::grid_results(&p, &ranked, 3, steps, total, 5)?;
+        made.push(p);
+    }
+    // Experiment directories: one subdirectory per config with seed-N/steps.csv.
+    let mut methods: Vec<(String, PathBuf)> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.join("seed-0").join("steps.csv").exists())
+        .map(|p| {
+            (
+                p.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
+                p,
+            )
+        })
+        .collect();
+    methods.sort();
+    if !methods.is_empty() {
+        let mut reward = Vec::new();
+        let mut rollouts = Vec::new();
+        for (name, p) in &methods {
+            let mut rs = Vec::new();
+            let mut ro = Vec::new();
+            let mut seeds: Vec<PathBuf> = std::fs::read_dir(p)?
+                .filter_map(|e| e.ok())
+                .map(|e| e.path().join("steps.csv"))
+                .filter(|p| p.exists())
+                .collect();
+            seeds.sort();
+            for s in seeds {
+                rs.push(csv_column(&s, "accumulated_reward")?);
+                ro.push(csv_column(&s, "total_simulations")?);
+            }
+            reward.push((name.clone(), rs));
+            rollouts.push((name.clone(), ro));
+        }
+        let p = dir.join("reward.svg");
+        gpomcp::plot::band(
+            &p,
+            "Accumulated reward (mean ± std over seeds)",
+            "accumulated reward",
+            &reward,
+        )?;
+        made.push(p);
+        let p = dir.join("rollouts.svg");
+        gpomcp::plot::band(
+            &p,
+            "Rollouts used (mean ± std over seeds)",
+            "rollouts",
+            &rollouts,
+        )?;
+        made.push(p);
+        // Trajectories of seed 0 over the field's maximum over time (the bump's track).
+        let env = gpomcp::env::dynamic::DynamicFunction::new();
+        let g = gpomcp::env::Environment::grid(&env).clone();
+        let field: Vec<Vec<f64>> = (0..g.dims[1])
+            .map(|iy| {
+                (0..g.dims[0])
+                    .map(|ix| {
+                        (0..g.dims[2])
+                            .map(|it| gpomcp::env::Environment::truth(&env, g.cell([ix, iy, it])))
+                            .fold(0.0, f64::max)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut panels = Vec::new();
+        for (name, p) in &methods {
+            let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
+            let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
+            panels.push((
+                format!("{name}, seed 0"),
+                xs.iter()
+                    .zip(&ys)
+                    .map(|(&x, &y)| (x as u32, y as u32))
+                    .collect(),
+            ));
+        }
+        let p = dir.join("trajectories.svg");
+        gpomcp::plot::trajectories(&p, &field, &panels)?;
+        made.push(p);
+    }
+    if made.is_empty() {
+        bail!(
+            "{}: neither a grid search (results.jsonl) nor an experiment (CONFIG/seed-0/steps.csv)",
+            dir.display()
+        );
+    }
+    for p in &made {
+        println!("{}", p.display());
+        if png {
+            let out = p.with_extension("png");
+            let status = std::process::Command::new("rsvg-convert")
+                .arg("-o")
+                .arg(&out)
+                .arg(p)
+                .status()
+                .context("--png needs rsvg-convert (apt-get install librsvg2-bin)")?;
+            if !status.success() {
+                bail!("rsvg-convert failed on {}", p.display());
+            }
+            println!("{}", out.display());
+        }
+    }
+    Ok(())
+}
+
 fn bench(
     backends: &[String],
     batches: &[usize],
@@ -509,6 +744,16 @@ fn main() -> ExitCode {
                 Ok(())
             })
         }
+        Command::Curves {
+            alpha,
+            beta,
+            mode,
+            steps,
+            total,
+            actions,
+            plot,
+        } => curves(alpha, beta, &mode, steps, total, actions, plot),
+        Command::Plot { dir, png } => plot_dir(&dir, png),
         Command::Bench {
             backends,
             batches,

@@ -291,6 +291,49 @@ fn experiment_suite_writes_a_table_per_config() {
         table.contains(&format!("{:.2} ±", (r[0] + r[1]) / 2.0)),
         "{table}"
     );
+    // Its figures: reward and rollouts bands and the trajectories, one series per config.
+    run_ok(&["plot", out.to_str().unwrap()]);
+    for f in ["reward.svg", "rollouts.svg", "trajectories.svg"] {
+        let svg = std::fs::read_to_string(out.join(f)).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("dynamic-combined"),
+            "{f}"
+        );
+    }
     let err = run_err(&["experiment", "bogus", "--configs", cfgs.to_str().unwrap()]);
     assert!(err.contains("unknown experiment"), "{err}");
+}
+
+#[test]
+fn curves_prints_the_allocation_and_draws_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("c.svg");
+    // beta(1, 1) is the linear curve: every slice is R / T = 30000 / 200 = 150.
+    let out = run_ok(&[
+        "curves",
+        "--alpha",
+        "1",
+        "--beta",
+        "1",
+        "--mode",
+        "slice",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| l.chars().next().is_some_and(|c| c.is_ascii_digit()))
+        .collect();
+    assert_eq!(rows.len(), 199);
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(1) == Some("150")),
+        "{rows:?}"
+    );
+    assert_eq!(rows.last().unwrap().split(',').nth(2), Some("29850"));
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+    // beta(6, 1) at u = 0 is floored to K + 2 = 7 (F(1/200)·30000 ≈ 5e-10).
+    let out = run_ok(&["curves", "--alpha", "6", "--beta", "1"]);
+    assert!(out.lines().any(|l| l == "0,7,7"), "{out}");
+    let err = run_err(&["curves", "--alpha", "-1", "--beta", "1"]);
+    assert!(err.contains("--alpha"), "{err}");
 }

@@ -83,13 +83,20 @@ impl RolloutAllocation {
                     AllocationMode::CarryOver => curve(executed + 1) * r - used as f64,
                     AllocationMode::Slice => (curve(executed + 1) - curve(executed)) * r,
                 };
+                // The CDF is computed to ~1e-12, so a value that is an integer in exact
+                // arithmetic (beta(1, 1): 150 per call) can come out a hair below it;
+                // ROUNDING_SLACK keeps such values from losing a whole rollout.
                 // `as` saturates: negative (used past the curve) becomes 0.
-                value.floor() as u32
+                (value + ROUNDING_SLACK).floor() as u32
             }
         };
         raw.max(floor)
     }
 }
+
+/// Added before rounding down an allocation: far above the CDF's error, far below one
+/// rollout.
+const ROUNDING_SLACK: f64 = 1e-6;
 
 /// Cumulative Beta(α, β) distribution at x (0 below 0, 1 from 1 on, so a call past the
 /// end of the episode sees the whole budget). Panics if α or β is not positive and finite.

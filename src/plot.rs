@@ -1,0 +1,319 @@
+//! SVG figures (plotters): allocation curves, grid-search results, reward and rollouts vs
+//! step with a band over seeds, and trajectories over the field.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::experiment::grid::CurveResult;
+use crate::planner::allocation::{AllocationMode, RolloutAllocation};
+
+/// A plotting error, naming the file.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw {path}: {message}")]
+pub struct PlotError {
+    pub path: String,
+    pub message: String,
+}
+
+fn err(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> PlotError + '_ {
+    move |e| PlotError {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    }
+}
+
+/// Blue (low) to red (high) for t ∈ [0, 1].
+fn heat(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let hsl = HSLColor(0.66 * (1.0 - t), 0.85, 0.45);
+    let (r, g, b) = hsl.rgb();
+    RGBColor(r, g, b)
+}
+
+/// Cumulative planned rollouts after each step of an episode without commitment.
+pub fn cumulative_allocation(
+    alpha: f64,
+    beta: f64,
+    steps: u32,
+    total: u32,
+    actions: usize,
+) -> Vec<f64> {
+    let alloc = RolloutAllocation::Beta {
+        alpha,
+        beta,
+        mode: AllocationMode::CarryOver,
+    };
+    let mut used = 0u64;
+    let mut out = vec![0.0];
+    for u in 0..steps - 1 {
+        used += alloc.allocate(u, steps, total, used, actions) as u64;
+        out.push(used as f64);
+    }
+    out
+}
+
+/// Fig. 2a: the cumulative allocation of every searched curve.
+pub fn allocation_curves(
+    path: &Path,
+    curves: &[(f64, f64)],
+    steps: u32,
+    total: u32,
+    actions: usize,
+) -> Result<(), PlotError> {
+    let e = err(path);
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Rollout allocation curves searched (cumulative)",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..steps as f64, 0f64..total as f64 * 1.05)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc("rollouts used")
+        .draw()
+        .map_err(|x| e(&x))?;
+    for (i, &(a, b)) in curves.iter().enumerate() {
+        let ys = cumulative_allocation(a, b, steps, total, actions);
+        let c = heat(i as f64 / curves.len().max(2) as f64);
+        chart
+            .draw_series(LineSeries::new(
+                ys.iter().enumerate().map(|(x, &y)| (x as f64, y)),
+                c.stroke_width(1),
+            ))
+            .map_err(|x| e(&x))?;
+    }
+    root.present().map_err(|x| e(&x))
+}
+
+/// Fig. 2b: the best `top` curves and the linear one, coloured by mean final reward.
+pub fn grid_results(
+    path: &Path,
+    ranked: &[CurveResult],
+    top: usize,
+    steps: u32,
+    total: u32,
+    actions: usize,
+) -> Result<(), PlotError> {
+    let e = err(path);
+    let mut shown: Vec<&CurveResult> = ranked.iter().take(top).collect();
+    if let Some(lin) = ranked.iter().find(|c| c.alpha == 1.0 && c.beta == 1.0) {
+        if !shown.iter().any(|c| std::ptr::eq(*c, lin)) {
+            shown.push(lin);
+        }
+    }
+    let lo = shown.iter().map(|c| c.mean).fold(f64::INFINITY, f64::min);
+    let hi = shown
+        .iter()
+        .map(|c| c.mean)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Best allocation curves, coloured by mean final reward",
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..steps as f64, 0f64..total as f64 * 1.05)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc("rollouts used")
+        .draw()
+        .map_err(|x| e(&x))?;
+    for c in shown {
+        let ys = cumulative_allocation(c.alpha, c.beta, steps, total, actions);
+        let colour = heat(if hi > lo {
+            (c.mean - lo) / (hi - lo)
+        } else {
+            1.0
+        });
+        chart
+            .draw_series(LineSeries::new(
+                ys.iter().enumerate().map(|(x, &y)| (x as f64, y)),
+                colour.stroke_width(3),
+            ))
+            .map_err(|x| e(&x))?
+            .label(format!(
+                "α={} β={}: {:.2} ± {:.2}",
+                c.alpha, c.beta, c.mean, c.std
+            ))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}
+
+/// Figs. 3–4: mean ± std over seeds of a per-step series, one line and band per method.
+pub fn band(
+    path: &Path,
+    title: &str,
+    y_desc: &str,
+    methods: &[(String, Vec<Vec<f64>>)],
+) -> Result<(), PlotError> {
+    let e = err(path);
+    let len = methods
+        .iter()
+        .flat_map(|(_, s)| s.iter().map(Vec::len))
+        .max()
+        .unwrap_or(1);
+    let ymax = methods
+        .iter()
+        .flat_map(|(_, s)| s.iter().flatten())
+        .fold(0f64, |a, &b| a.max(b))
+        * 1.1;
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..len as f64, 0f64..ymax.max(1e-9))
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|x| e(&x))?;
+    for (k, (name, seeds)) in methods.iter().enumerate() {
+        let colour = Palette99::pick(k).to_rgba();
+        let n = seeds.len() as f64;
+        let steps = seeds.iter().map(Vec::len).min().unwrap_or(0);
+        let stats: Vec<(f64, f64)> = (0..steps)
+            .map(|i| {
+                let m = seeds.iter().map(|s| s[i]).sum::<f64>() / n;
+                let v = if n > 1.0 {
+                    seeds.iter().map(|s| (s[i] - m).powi(2)).sum::<f64>() / (n - 1.0)
+                } else {
+                    0.0
+                };
+                (m, v.sqrt())
+            })
+            .collect();
+        let upper: Vec<(f64, f64)> = stats
+            .iter()
+            .enumerate()
+            .map(|(i, (m, s))| (i as f64, m + s))
+            .collect();
+        let lower: Vec<(f64, f64)> = stats
+            .iter()
+            .enumerate()
+            .rev()
+            .map(|(i, (m, s))| (i as f64, m - s))
+            .collect();
+        let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                poly,
+                colour.mix(0.2).filled(),
+            )))
+            .map_err(|x| e(&x))?;
+        chart
+            .draw_series(LineSeries::new(
+                stats.iter().enumerate().map(|(i, (m, _))| (i as f64, *m)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|x| e(&x))?
+            .label(name.clone())
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}
+
+/// Figs. 1a/5: trajectories (grid x, y) over a background field, one panel per method.
+/// `field[iy][ix]` is drawn as a heat map.
+pub fn trajectories(
+    path: &Path,
+    field: &[Vec<f64>],
+    panels: &[(String, Vec<(u32, u32)>)],
+) -> Result<(), PlotError> {
+    let e = err(path);
+    let ny = field.len();
+    let nx = field.first().map_or(0, Vec::len);
+    let lo = field
+        .iter()
+        .flatten()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    let hi = field
+        .iter()
+        .flatten()
+        .cloned()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let root = SVGBackend::new(path, (460 * panels.len().max(1) as u32, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (area, (name, cells)) in areas.iter().zip(panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(name, ("sans-serif", 18))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(30)
+            .build_cartesian_2d(0f64..nx as f64, 0f64..ny as f64)
+            .map_err(|x| e(&x))?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x cell")
+            .y_desc("y cell")
+            .draw()
+            .map_err(|x| e(&x))?;
+        chart
+            .draw_series(field.iter().enumerate().flat_map(|(iy, row)| {
+                row.iter().enumerate().map(move |(ix, &v)| {
+                    let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.0 };
+                    Rectangle::new(
+                        [(ix as f64, iy as f64), (ix as f64 + 1.0, iy as f64 + 1.0)],
+                        heat(t).mix(0.6).filled(),
+                    )
+                })
+            }))
+            .map_err(|x| e(&x))?;
+        chart
+            .draw_series(LineSeries::new(
+                cells.iter().map(|&(x, y)| (x as f64 + 0.5, y as f64 + 0.5)),
+                BLACK.stroke_width(2),
+            ))
+            .map_err(|x| e(&x))?;
+        if let Some(&(x, y)) = cells.first() {
+            chart
+                .draw_series(std::iter::once(Circle::new(
+                    (x as f64 + 0.5, y as f64 + 0.5),
+                    5,
+                    BLACK.filled(),
+                )))
+                .map_err(|x| e(&x))?;
+        }
+    }
+    root.present().map_err(|x| e(&x))
+}
