@@ -13,7 +13,14 @@ use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend};
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
 
 fn gpu() -> Option<GpuBackend> {
-    match GpuBackend::new(AdapterChoice::Any, 256, 24) {
+    gpu_with(24, None)
+}
+
+fn gpu_with(max_depth: u32, binding_limit: Option<u64>) -> Option<GpuBackend> {
+    match GpuBackend::new(AdapterChoice::Any, 256, max_depth).map(|g| match binding_limit {
+        Some(l) => g.with_binding_limit(l),
+        None => g,
+    }) {
         Ok(g) => Some(g),
         Err(e) => {
             if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
@@ -36,23 +43,25 @@ struct Case {
     n: usize,
 }
 
-/// Random requests from `root`: a random tree path of 1..=6 steps, the rest rollout.
+/// Random requests from `root`: a random tree path of 0..=6 steps, the rest rollout, at
+/// most `depth` steps in all.
 fn requests(
     grid: &Grid,
     belief: u32,
     root: u32,
     rng: &mut StdRng,
     count: usize,
+    depth: usize,
 ) -> Vec<SimRequest> {
     (0..count)
         .map(|_| {
-            let tree = rng.gen_range(0..=6usize);
+            let tree = rng.gen_range(0..=6usize.min(depth));
             let mut path = vec![root];
             for _ in 0..tree {
                 let last = *path.last().unwrap();
                 path.push(grid.transition(last, rng.gen_range(0..grid.num_actions())));
             }
-            let total = rng.gen_range(tree.max(1)..=24);
+            let total = rng.gen_range(tree.max(1)..=depth);
             SimRequest {
                 belief,
                 path,
@@ -65,7 +74,27 @@ fn requests(
 
 #[test]
 fn gpu_rewards_and_walks_match_the_cpu_backend() {
-    let Some(mut gpu) = gpu() else { return };
+    let Some(gpu) = gpu() else { return };
+    parity(gpu, 300, 24);
+}
+
+/// With simulations of 6 steps a belief's table is 231 cells × 256 samples × 4 B = 236,544
+/// B. A pretended binding limit of 300,000 B then holds one belief per page (three pages)
+/// and ⌊300,000 / 256 B of outputs⌋ = 1,171 requests per dispatch, so each page's 3,000
+/// requests split into three dispatches: the numbers must not change.
+#[test]
+fn gpu_splits_pages_and_batches_without_changing_numbers() {
+    let Some(gpu) = gpu_with(6, Some(300_000)) else {
+        return;
+    };
+    let gpu = parity(gpu, 3_000, 6);
+    assert_eq!(gpu.num_pages(), 3);
+    // Three pages × ⌈3,000 / 1,171⌉ = 3 dispatches each, plus the walk checks (one each).
+    let walks = (9_000usize).div_ceil(37) as u64;
+    assert_eq!(gpu.rollout_dispatches(), 9 + walks);
+}
+
+fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize) -> GpuBackend {
     let env = DynamicFunction::new();
     let grid = env.grid();
     let cases = [
@@ -125,9 +154,9 @@ fn gpu_rewards_and_walks_match_the_cpu_backend() {
         }
         // A root with room for 24 more steps.
         let root = grid.cell([25, 25, case.n as u32 % 150]);
-        cpu.begin_call(bc, root, 24);
-        gpu.begin_call(bg, root, 24);
-        let reqs = requests(grid, bg.0, root, &mut rng, 300);
+        cpu.begin_call(bc, root, depth as u32);
+        gpu.begin_call(bg, root, depth as u32);
+        let reqs = requests(grid, bg.0, root, &mut rng, per_belief, depth);
         assert_eq!(bc.0, bg.0);
         all.extend(reqs);
     }
@@ -155,4 +184,5 @@ fn gpu_rewards_and_walks_match_the_cpu_backend() {
     for req in all.iter().step_by(37) {
         assert_eq!(gpu.walk(req), cpu.walk(req), "the walks differ for {req:?}");
     }
+    gpu
 }

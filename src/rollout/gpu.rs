@@ -132,6 +132,11 @@ pub struct GpuBackend {
     max_samples: u32,
     /// Steps per simulation (sizes the per-call cell table).
     max_depth: u32,
+    /// A tighter per-binding limit than the adapter's, if set (to exercise the splitting
+    /// of pages and batches on any adapter).
+    binding_limit: Option<u64>,
+    /// Rollout dispatches issued so far.
+    dispatches: u64,
 }
 
 fn is_hardware(t: wgpu::DeviceType) -> bool {
@@ -246,7 +251,17 @@ impl GpuBackend {
             beliefs: Vec::new(),
             max_samples,
             max_depth: max_depth.min(MAX_STEPS),
+            binding_limit: None,
+            dispatches: 0,
         })
+    }
+
+    /// Pretends the adapter allows at most `bytes` per storage binding, so beliefs spread
+    /// over more pages and batches split into more dispatches; the numbers must not
+    /// change. Applies to beliefs opened afterwards.
+    pub fn with_binding_limit(mut self, bytes: u64) -> Self {
+        self.binding_limit = Some(bytes);
+        self
     }
 
     /// The adapter's name and type.
@@ -257,6 +272,16 @@ impl GpuBackend {
         )
     }
 
+    /// Pages of beliefs allocated so far.
+    pub fn num_pages(&self) -> usize {
+        self.pages.len()
+    }
+
+    /// Rollout dispatches issued so far.
+    pub fn rollout_dispatches(&self) -> u64 {
+        self.dispatches
+    }
+
     /// Whether the adapter is a hardware GPU.
     pub fn is_hardware(&self) -> bool {
         is_hardware(self.info.device_type)
@@ -264,9 +289,11 @@ impl GpuBackend {
 
     /// The largest buffer one binding may hold.
     fn max_binding(&self) -> u64 {
-        self.limits
+        let adapter = self
+            .limits
             .max_storage_buffer_binding_size
-            .min(self.limits.max_buffer_size)
+            .min(self.limits.max_buffer_size);
+        self.binding_limit.map_or(adapter, |l| l.min(adapter))
     }
 
     fn storage(&self, label: &str, bytes: u64) -> wgpu::Buffer {
@@ -451,6 +478,7 @@ impl GpuBackend {
             pass.set_bind_group(0, &bind, &[]);
             pass.dispatch_workgroups(gx, gy, 1);
             drop(pass);
+            self.dispatches += 1;
             encoder.copy_buffer_to_buffer(&outs, 0, &staging, 0, size);
             readbacks.push((staging, size));
             keep.extend([uniform, jobs, outs]);
