@@ -5,6 +5,10 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+
+use crate::env::field::{Interpolation, StaticField};
+use crate::env::loaders::{load_scattered_csv, CsvColumns};
 use crate::env::{dynamic::DynamicFunction, Environment};
 use crate::gp::Hyperparams;
 use crate::planner::allocation::{AllocationMode, RolloutAllocation};
@@ -53,6 +57,9 @@ pub struct Config {
     /// Where the config was read from (not a key; filled in by [`Config::from_path`]).
     #[serde(skip)]
     pub source: Option<PathBuf>,
+    /// The loaded field of a `kind = "field"` environment (not a key).
+    #[serde(skip)]
+    pub field: Option<LoadedField>,
 }
 
 /// Which environment to sample.
@@ -61,6 +68,55 @@ pub struct Config {
 pub enum EnvironmentConfig {
     /// The paper's dynamic function (eq. 2).
     Dynamic,
+    /// A static field from scattered survey samples (CSV), see [`crate::env::field`].
+    Field {
+        /// The samples' CSV file, relative to the config file.
+        data: PathBuf,
+        /// Distance between cells, metres.
+        #[serde(default = "default_cell_size")]
+        cell_size: f64,
+        /// Ground truth between samples: "knn" (mean of the k nearest, the published
+        /// code) or "gp" (posterior mean with this config's `[gp]`, the paper).
+        #[serde(default)]
+        interpolation: InterpolationKind,
+        #[serde(default = "default_k")]
+        k: usize,
+        /// Column names of the CSV file.
+        #[serde(default)]
+        columns: CsvColumns,
+    },
+}
+
+/// `interpolation = "knn" | "gp"`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InterpolationKind {
+    #[default]
+    Knn,
+    Gp,
+}
+
+fn default_cell_size() -> f64 {
+    3.0
+}
+fn default_k() -> usize {
+    10
+}
+
+/// A field environment built once per config (its ground truth is precomputed).
+#[derive(Clone)]
+pub struct LoadedField(pub Arc<StaticField>);
+
+impl std::fmt::Debug for LoadedField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "LoadedField({})", self.0.name())
+    }
+}
+
+impl PartialEq for LoadedField {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 /// GP hyperparameters, in workspace units.
@@ -276,11 +332,12 @@ impl Config {
 
     /// Parses and validates TOML text; `path` names it in errors.
     pub fn from_toml(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let mut cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: path.to_path_buf(),
             message: e.to_string().trim_end().to_string(),
         })?;
         cfg.validate(path)?;
+        cfg.load_field(path)?;
         Ok(cfg)
     }
 
@@ -425,6 +482,41 @@ impl Config {
         Ok(())
     }
 
+    /// Loads a field environment's data (relative to the config file's directory).
+    fn load_field(&mut self, path: &Path) -> Result<(), ConfigError> {
+        let EnvironmentConfig::Field {
+            data,
+            cell_size,
+            interpolation,
+            k,
+            columns,
+        } = &self.environment
+        else {
+            return Ok(());
+        };
+        let err = |key: &str, message: String| ConfigError::Value {
+            path: path.to_path_buf(),
+            key: key.into(),
+            message,
+        };
+        let file = path.parent().unwrap_or(Path::new(".")).join(data);
+        let samples = load_scattered_csv(&file, columns)
+            .map_err(|e| err("environment.data", e.to_string()))?;
+        let how = match interpolation {
+            InterpolationKind::Knn => Interpolation::Knn { k: *k },
+            InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
+        };
+        let name = file
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("field")
+            .to_string();
+        let field = StaticField::new(&name, &samples, *cell_size, how)
+            .map_err(|e| err("environment", e.to_string()))?;
+        self.field = Some(LoadedField(Arc::new(field)));
+        Ok(())
+    }
+
     /// The GP hyperparameters.
     pub fn hyperparams(&self) -> Hyperparams {
         let g = &self.gp;
@@ -493,9 +585,13 @@ impl Config {
     }
 
     /// The environment the config names.
-    pub fn environment(&self) -> Box<dyn Environment> {
-        match self.environment {
-            EnvironmentConfig::Dynamic => Box::new(DynamicFunction::new()),
+    pub fn environment(&self) -> Arc<dyn Environment> {
+        match (&self.environment, &self.field) {
+            (EnvironmentConfig::Dynamic, _) => Arc::new(DynamicFunction::new()),
+            (EnvironmentConfig::Field { .. }, Some(f)) => f.0.clone(),
+            (EnvironmentConfig::Field { .. }, None) => {
+                panic!("a field config is only built by Config::from_toml, which loads its data")
+            }
         }
     }
 

@@ -110,7 +110,7 @@ struct Call {
 pub struct Episode {
     cfg: Config,
     seed: u64,
-    env: Box<dyn Environment>,
+    env: std::sync::Arc<dyn Environment>,
     grid: Grid,
     settings: SearchSettings,
     allocation: RolloutAllocation,

@@ -4,6 +4,8 @@
 //! [`Grid`] (to move) and the episode reads [`Environment::truth`] (to sample).
 
 pub mod dynamic;
+pub mod field;
+pub mod loaders;
 
 /// Linear index of a grid cell: `ix + nx * (iy + ny * iz)`.
 pub type CellId = u32;

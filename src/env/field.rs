@@ -1,0 +1,142 @@
+//! Static fields from survey data: a grid over the samples' bounding box, 2-D (x, y; 5
+//! actions) or 3-D (x, y, depth; 7 actions), with ground truth between the samples from
+//! the mean of the k nearest samples (the published code, k = 10) or a GP's posterior
+//! mean (the paper).
+//!
+//! Cells are `cell_size` apart (3 m, as in the paper) from the bounding box's minimum
+//! corner; the robot starts at the centre of the x-y extent at the shallowest depth
+//! (z index 0). Every cell of the box is reachable; the ground truth of a cell far from
+//! any sample is what the interpolation gives there (kNN: its nearest samples' mean; GP:
+//! a value falling back to the prior mean).
+
+use super::loaders::Samples;
+use super::{CellId, Environment, Grid};
+use crate::gp::{Gp, GpError, Hyperparams};
+
+/// The GP ground truth fits on at most this many samples (an evenly strided subset):
+/// its cost is O(n²) per sample added.
+pub const MAX_GP_SAMPLES: usize = 1500;
+
+/// How the field is interpolated between samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Interpolation {
+    /// Mean of the `k` nearest samples (Euclidean, workspace units).
+    Knn { k: usize },
+    /// Posterior mean of a GP with these hyperparameters.
+    Gp(Hyperparams),
+}
+
+/// Errors of building a field.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FieldError {
+    #[error("cell size must be finite and > 0, got {0}")]
+    CellSize(f64),
+    #[error("k must be >= 1")]
+    ZeroK,
+    #[error("the grid would have {0} cells (more than 2^24); use a larger cell size")]
+    TooLarge(u64),
+    #[error("GP ground truth: {0}")]
+    Gp(#[from] GpError),
+}
+
+/// A static field on a grid.
+#[derive(Debug, Clone)]
+pub struct StaticField {
+    name: String,
+    grid: Grid,
+    start: CellId,
+    truth: Vec<f64>,
+}
+
+impl StaticField {
+    /// Builds the grid over `samples`' bounding box and interpolates the ground truth.
+    pub fn new(
+        name: &str,
+        samples: &Samples,
+        cell_size: f64,
+        how: Interpolation,
+    ) -> Result<Self, FieldError> {
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(FieldError::CellSize(cell_size));
+        }
+        let (lo, hi) = samples.bounds();
+        let axes = if samples.three_d { 3 } else { 2 };
+        let mut dims = [1u32; 3];
+        for d in 0..axes {
+            dims[d] = ((hi[d] - lo[d]) / cell_size).floor() as u32 + 1;
+        }
+        let cells: u64 = dims.iter().map(|&d| d as u64).product();
+        if cells > 1 << 24 {
+            return Err(FieldError::TooLarge(cells));
+        }
+        let mut actions = vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]];
+        if samples.three_d {
+            actions.extend([[0, 0, 1], [0, 0, -1]]);
+        }
+        let grid = Grid {
+            dims,
+            origin: [lo[0], lo[1], if samples.three_d { lo[2] } else { 0.0 }],
+            step: [
+                cell_size,
+                cell_size,
+                if samples.three_d { cell_size } else { 1.0 },
+            ],
+            actions,
+        };
+        let start = grid.cell([dims[0] / 2, dims[1] / 2, 0]);
+        let truth = match how {
+            Interpolation::Knn { k } => {
+                if k == 0 {
+                    return Err(FieldError::ZeroK);
+                }
+                (0..grid.num_cells() as u32)
+                    .map(|c| knn_mean(samples, &grid.point(c), k))
+                    .collect()
+            }
+            Interpolation::Gp(h) => {
+                let mut gp = Gp::new(h)?;
+                let stride = samples.len().div_ceil(MAX_GP_SAMPLES).max(1);
+                for i in (0..samples.len()).step_by(stride) {
+                    gp.push(samples.points[i], samples.values[i])?;
+                }
+                (0..grid.num_cells() as u32)
+                    .map(|c| gp.mean(&grid.point(c)))
+                    .collect()
+            }
+        };
+        Ok(Self {
+            name: name.to_string(),
+            grid,
+            start,
+            truth,
+        })
+    }
+}
+
+/// Mean value of the `k` samples nearest to `p` (all of them if fewer).
+pub fn knn_mean(samples: &Samples, p: &[f64; 3], k: usize) -> f64 {
+    let mut d: Vec<(f64, f64)> = samples
+        .points
+        .iter()
+        .zip(&samples.values)
+        .map(|(q, &v)| ((0..3).map(|i| (q[i] - p[i]).powi(2)).sum::<f64>(), v))
+        .collect();
+    let k = k.min(d.len());
+    d.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+    d[..k].iter().map(|x| x.1).sum::<f64>() / k as f64
+}
+
+impl Environment for StaticField {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn grid(&self) -> &Grid {
+        &self.grid
+    }
+    fn start(&self) -> CellId {
+        self.start
+    }
+    fn truth(&self, cell: CellId) -> f64 {
+        self.truth[cell as usize]
+    }
+}
