@@ -84,7 +84,37 @@ pub enum EnvironmentConfig {
         /// Column names of the CSV file.
         #[serde(default)]
         columns: CsvColumns,
+        /// "csv" (scattered samples) or "ecomapper" (an AUV log, lat/lon → UTM).
+        #[serde(default)]
+        format: DataFormat,
+        /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        mission_steps: Option<[f64; 2]>,
     },
+}
+
+/// `format = "csv" | "ecomapper"`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum DataFormat {
+    #[default]
+    Csv,
+    Ecomapper,
+}
+
+/// Loads survey samples in `format`.
+pub fn load_samples(
+    file: &Path,
+    format: DataFormat,
+    columns: &CsvColumns,
+    mission_steps: Option<[f64; 2]>,
+) -> Result<crate::env::loaders::Samples, crate::env::loaders::LoadError> {
+    match format {
+        DataFormat::Csv => load_scattered_csv(file, columns),
+        DataFormat::Ecomapper => {
+            crate::env::loaders::load_ecomapper(file, mission_steps.map(|[a, b]| (a, b)))
+        }
+    }
 }
 
 /// `interpolation = "knn" | "gp"`.
@@ -490,6 +520,8 @@ impl Config {
             interpolation,
             k,
             columns,
+            format,
+            mission_steps,
         } = &self.environment
         else {
             return Ok(());
@@ -500,7 +532,7 @@ impl Config {
             message,
         };
         let file = path.parent().unwrap_or(Path::new(".")).join(data);
-        let samples = load_scattered_csv(&file, columns)
+        let samples = load_samples(&file, *format, columns, *mission_steps)
             .map_err(|e| err("environment.data", e.to_string()))?;
         let how = match interpolation {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },

@@ -156,9 +156,32 @@ enum Command {
         #[arg(long, default_value_t = 245)]
         wave: usize,
     },
-    /// Fit GP hyperparameters by maximum marginal likelihood on an environment's oracle
-    /// grid and print them as a `[gp]` TOML block.
+    /// Write a synthetic EcoMapper survey log (lawnmower-undulate, ~186 × 210 × 15 m)
+    /// through a chlorophyll-like field: variant 1 (two plumes, ~6-23 ug/L) or 2 (four,
+    /// ~20-90 ug/L).
+    SynthLake {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=2))]
+        variant: u32,
+    },
+    /// Fit GP hyperparameters by maximum marginal likelihood — on survey data (--data) or
+    /// on an environment's oracle grid — and print them as a `[gp]` TOML block.
     Fit {
+        /// Survey data to fit (instead of an oracle grid).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Format of --data.
+        #[arg(long, value_enum, default_value = "csv")]
+        format: gpomcp::config::DataFormat,
+        /// Value column of a CSV file (x, y, z are the coordinate columns).
+        #[arg(long, default_value = "value")]
+        value_column: String,
+        /// EcoMapper: keep mission steps A,B (inclusive).
+        #[arg(long, value_delimiter = ',')]
+        mission_steps: Option<Vec<f64>>,
         /// Environment whose oracle grid to fit (the reference procedure: a 10 × 10 × 10
         /// grid of the function over its workspace).
         #[arg(long, default_value = "dynamic")]
@@ -657,6 +680,66 @@ fn bench(
     Ok(())
 }
 
+fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
+    let h = r.hyperparams;
+    println!("{header}");
+    println!(
+        "# log marginal likelihood {:.4} on {} points",
+        r.log_marginal_likelihood, r.points_used
+    );
+    println!("[gp]");
+    println!("mean = {:.6e}", h.mean);
+    println!("outputscale = {:.6e}", h.outputscale);
+    if per_dimension {
+        println!(
+            "lengthscales = [{:.6e}, {:.6e}, {:.6e}]",
+            h.lengthscales[0], h.lengthscales[1], h.lengthscales[2]
+        );
+    } else {
+        println!("lengthscale = {:.6e}", h.lengthscales[0]);
+    }
+    println!("noise = {:.6e}", h.noise);
+}
+
+fn fit_data(
+    data: &Path,
+    format: gpomcp::config::DataFormat,
+    value_column: &str,
+    mission_steps: Option<Vec<f64>>,
+    per_dimension: bool,
+) -> Result<()> {
+    let columns = gpomcp::env::loaders::CsvColumns {
+        value: value_column.to_string(),
+        ..Default::default()
+    };
+    let steps = match mission_steps.as_deref() {
+        None => None,
+        Some([a, b]) if a <= b => Some([*a, *b]),
+        Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
+    };
+    let s = gpomcp::config::load_samples(data, format, &columns, steps)?;
+    let opts = FitOptions {
+        per_dimension,
+        ..FitOptions::default()
+    };
+    let r = fit(&s.points, &s.values, opts)?;
+    print_gp(
+        &format!(
+            "# maximum marginal likelihood on {} ({} samples{}): `gpomcp fit --data ...`",
+            data.display(),
+            s.len(),
+            if s.len() > opts.max_points {
+                format!(", an evenly strided {} of them", opts.max_points)
+            } else {
+                String::new()
+            }
+        ),
+        &r,
+        per_dimension,
+    );
+    Ok(())
+}
+
 fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     if env != "dynamic" {
         bail!("--env {env:?}: unknown environment (known: dynamic)");
@@ -761,10 +844,30 @@ fn main() -> ExitCode {
             min_seconds,
             wave,
         } => bench(&backends, &batches, &n, min_seconds, wave),
+        Command::SynthLake { out, seed, variant } => write_atomic(
+            &out,
+            gpomcp::env::synth::survey_log(variant, seed).as_bytes(),
+        )
+        .map_err(anyhow::Error::from)
+        .map(|()| {
+            println!(
+                "synthetic survey (variant {variant}, seed {seed}) in {}",
+                out.display()
+            )
+        }),
+        Command::Fit {
+            data: Some(data),
+            format,
+            value_column,
+            mission_steps,
+            per_dimension,
+            ..
+        } => fit_data(&data, format, &value_column, mission_steps, per_dimension),
         Command::Fit {
             env,
             points,
             per_dimension,
+            ..
         } => fit_oracle(&env, points, per_dimension),
     };
     match r {

@@ -85,6 +85,29 @@ fn posterior_matches_dense_inverse() {
 }
 
 #[test]
+fn alpha_is_the_dense_k_inverse_times_the_residuals() {
+    let mut rng = StdRng::seed_from_u64(5);
+    let h = hyp();
+    let xs = random_points(&mut rng, 40);
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|p| p[0].sin() + rng.gen_range(-0.1..0.1))
+        .collect();
+    let mut gp = Gp::new(h).unwrap();
+    for (x, y) in xs.iter().zip(&ys) {
+        gp.push(*x, *y).unwrap();
+    }
+    let n = xs.len();
+    let kk = DMatrix::from_fn(n, n, |i, j| {
+        k(&h, &xs[i], &xs[j]) + if i == j { h.noise } else { 0.0 }
+    });
+    let dense = kk.try_inverse().unwrap() * DVector::from_fn(n, |i, _| ys[i] - h.mean);
+    for (a, b) in gp.alpha().iter().zip(dense.iter()) {
+        assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+    }
+}
+
+#[test]
 fn incremental_append_matches_full_refactorisation() {
     let mut rng = StdRng::seed_from_u64(2);
     let h = hyp();

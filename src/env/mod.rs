@@ -6,6 +6,7 @@
 pub mod dynamic;
 pub mod field;
 pub mod loaders;
+pub mod synth;
 
 /// Linear index of a grid cell: `ix + nx * (iy + ny * iz)`.
 pub type CellId = u32;

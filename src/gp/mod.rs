@@ -242,6 +242,21 @@ impl Gp {
         }
     }
 
+    /// α = K⁻¹ (y − m) = L⁻ᵀ β, by back substitution (O(n²)). With it, μ(x) = m + k_x · α
+    /// costs O(n) per point — for evaluating the mean at many points (ground truth).
+    pub fn alpha(&self) -> Vec<f64> {
+        let n = self.len();
+        let mut a = vec![0.0; n];
+        for i in (0..n).rev() {
+            let mut r = self.beta[i];
+            for (j, aj) in a.iter().enumerate().skip(i + 1) {
+                r -= self.factor_row(j)[i] * aj;
+            }
+            a[i] = r / self.factor_row(i)[i];
+        }
+        a
+    }
+
     /// Posterior mean μ(x).
     pub fn mean(&self, x: &[f64; 3]) -> f64 {
         self.hyp.mean + dot(&self.solve_v(x), &self.beta)
