@@ -90,30 +90,42 @@ pub enum EnvironmentConfig {
         /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
         #[serde(default, skip_serializing_if = "Option::is_none")]
         mission_steps: Option<[f64; 2]>,
+        /// Rasters only: metres between raster cells (default: `cell_size`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        raster_cell_size: Option<f64>,
     },
 }
 
-/// `format = "csv" | "ecomapper"`.
+/// `format = "csv" | "ecomapper" | "raster_csv" | "npy"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum DataFormat {
+    /// Scattered samples with a header row.
     #[default]
     Csv,
+    /// An EcoMapper / IVER AUV log.
     Ecomapper,
+    /// A CSV matrix (rows = y, columns = x, `nan` = no data).
+    RasterCsv,
+    /// A 2-D NumPy float32/float64 array.
+    Npy,
 }
 
 /// Loads survey samples in `format`.
+/// `raster_cell` is the spacing of raster formats (metres between cells).
 pub fn load_samples(
     file: &Path,
     format: DataFormat,
     columns: &CsvColumns,
     mission_steps: Option<[f64; 2]>,
+    raster_cell: f64,
 ) -> Result<crate::env::loaders::Samples, crate::env::loaders::LoadError> {
+    use crate::env::loaders::{load_ecomapper, load_npy, load_raster_csv};
     match format {
         DataFormat::Csv => load_scattered_csv(file, columns),
-        DataFormat::Ecomapper => {
-            crate::env::loaders::load_ecomapper(file, mission_steps.map(|[a, b]| (a, b)))
-        }
+        DataFormat::Ecomapper => load_ecomapper(file, mission_steps.map(|[a, b]| (a, b))),
+        DataFormat::RasterCsv => load_raster_csv(file, raster_cell),
+        DataFormat::Npy => load_npy(file, raster_cell),
     }
 }
 
@@ -522,6 +534,7 @@ impl Config {
             columns,
             format,
             mission_steps,
+            raster_cell_size,
         } = &self.environment
         else {
             return Ok(());
@@ -532,7 +545,14 @@ impl Config {
             message,
         };
         let file = path.parent().unwrap_or(Path::new(".")).join(data);
-        let samples = load_samples(&file, *format, columns, *mission_steps)
+        let raster_cell = raster_cell_size.unwrap_or(*cell_size);
+        if !(raster_cell.is_finite() && raster_cell > 0.0) {
+            return Err(err(
+                "environment.raster_cell_size",
+                format!("must be finite and > 0, got {raster_cell}"),
+            ));
+        }
+        let samples = load_samples(&file, *format, columns, *mission_steps, raster_cell)
             .map_err(|e| err("environment.data", e.to_string()))?;
         let how = match interpolation {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },

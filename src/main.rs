@@ -182,6 +182,9 @@ enum Command {
         /// EcoMapper: keep mission steps A,B (inclusive).
         #[arg(long, value_delimiter = ',')]
         mission_steps: Option<Vec<f64>>,
+        /// Rasters: metres between cells.
+        #[arg(long, default_value_t = 1.0)]
+        raster_cell_size: f64,
         /// Environment whose oracle grid to fit (the reference procedure: a 10 × 10 × 10
         /// grid of the function over its workspace).
         #[arg(long, default_value = "dynamic")]
@@ -706,8 +709,12 @@ fn fit_data(
     format: gpomcp::config::DataFormat,
     value_column: &str,
     mission_steps: Option<Vec<f64>>,
+    raster_cell_size: f64,
     per_dimension: bool,
 ) -> Result<()> {
+    if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
+        bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
+    }
     let columns = gpomcp::env::loaders::CsvColumns {
         value: value_column.to_string(),
         ..Default::default()
@@ -717,7 +724,7 @@ fn fit_data(
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
     };
-    let s = gpomcp::config::load_samples(data, format, &columns, steps)?;
+    let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
     let opts = FitOptions {
         per_dimension,
         ..FitOptions::default()
@@ -860,9 +867,17 @@ fn main() -> ExitCode {
             format,
             value_column,
             mission_steps,
+            raster_cell_size,
             per_dimension,
             ..
-        } => fit_data(&data, format, &value_column, mission_steps, per_dimension),
+        } => fit_data(
+            &data,
+            format,
+            &value_column,
+            mission_steps,
+            raster_cell_size,
+            per_dimension,
+        ),
         Command::Fit {
             env,
             points,

@@ -346,3 +346,190 @@ pub fn load_ecomapper(path: &Path, steps: Option<(f64, f64)>) -> Result<Samples,
     }
     Ok(s)
 }
+
+/// A raster's cells as samples: cell (row i, column j) is the point (j·cell, i·cell)
+/// (rows are y, columns x). NaN cells are "no data": they are left out, so the ground
+/// truth there is interpolated from the cells that have data. Needs at least two cells
+/// with data.
+fn raster_samples(
+    path: &Path,
+    rows: usize,
+    cols: usize,
+    values: &[f64],
+    cell: f64,
+) -> Result<Samples, LoadError> {
+    let mut points = Vec::new();
+    let mut vals = Vec::new();
+    for i in 0..rows {
+        for j in 0..cols {
+            let v = values[i * cols + j];
+            if v.is_nan() {
+                continue;
+            }
+            if !v.is_finite() {
+                return Err(LoadError::Data {
+                    path: path.to_path_buf(),
+                    message: format!("row {}, column {}: {v} is not finite", i + 1, j + 1),
+                });
+            }
+            points.push([j as f64 * cell, i as f64 * cell, 0.0]);
+            vals.push(v);
+        }
+    }
+    if vals.len() < 2 {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: format!(
+                "need at least 2 cells with data (NaN is no data), found {} of {}",
+                vals.len(),
+                rows * cols
+            ),
+        });
+    }
+    let s = Samples {
+        points,
+        values: vals,
+        three_d: false,
+    };
+    let (lo, hi) = s.bounds();
+    if (0..2).all(|d| hi[d] == lo[d]) {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: "the cells with data are all at one point".into(),
+        });
+    }
+    Ok(s)
+}
+
+/// Loads a raster from a CSV matrix (rows = y, columns = x, no header; `nan` marks no
+/// data; `#` comment lines and blank lines are skipped) with `cell` metres between cells.
+pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let mut values = Vec::new();
+    let mut cols = None;
+    let mut rows = 0;
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        if *cols.get_or_insert(fields.len()) != fields.len() {
+            return Err(LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!(
+                    "line {}: {} values, earlier rows have {}",
+                    n + 1,
+                    fields.len(),
+                    cols.unwrap_or(0)
+                ),
+            });
+        }
+        for (j, f) in fields.iter().enumerate() {
+            let v: f64 = f.parse().map_err(|_| LoadError::Value {
+                path: path.to_path_buf(),
+                line: n as u64 + 1,
+                column: format!("{}", j + 1),
+                message: format!("{f:?} is not a number (use nan for no data)"),
+            })?;
+            values.push(v);
+        }
+        rows += 1;
+    }
+    raster_samples(path, rows, cols.unwrap_or(0), &values, cell)
+}
+
+/// Loads a raster from a NumPy `.npy` file: a 2-D little-endian float32 or float64 array
+/// (C or Fortran order), rows = y, with `cell` metres between cells.
+pub fn load_npy(path: &Path, cell: f64) -> Result<Samples, LoadError> {
+    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let bad = |message: String| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    };
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("not a NumPy .npy file (bad magic)".into()));
+    }
+    let (header_len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => return Err(bad(format!("unsupported .npy version {v}"))),
+    };
+    let header = bytes
+        .get(start..start + header_len)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or_else(|| bad("the header is cut short or not text".into()))?;
+    let field = |key: &str| -> Option<&str> {
+        let at = header.find(&format!("'{key}'"))? + key.len() + 2;
+        let rest = header[at..].trim_start().strip_prefix(':')?.trim_start();
+        Some(rest)
+    };
+    let descr = field("descr").ok_or_else(|| bad("no 'descr' in the header".into()))?;
+    let width = if descr.starts_with("'<f4'") {
+        4
+    } else if descr.starts_with("'<f8'") {
+        8
+    } else {
+        return Err(bad(format!(
+            "dtype {} is not supported (little-endian float32 '<f4' or float64 '<f8')",
+            descr.split(',').next().unwrap_or(descr)
+        )));
+    };
+    let fortran = field("fortran_order")
+        .ok_or_else(|| bad("no 'fortran_order' in the header".into()))?
+        .starts_with("True");
+    let shape = field("shape").ok_or_else(|| bad("no 'shape' in the header".into()))?;
+    let inner = shape
+        .strip_prefix('(')
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad(format!("cannot read the shape {shape:?}")))?;
+    let dims: Vec<usize> = inner
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad(format!("cannot read the shape ({inner})")))?;
+    let [rows, cols] = dims[..] else {
+        return Err(bad(format!("need a 2-D array, the shape is ({inner})")));
+    };
+    let data = &bytes[start + header_len..];
+    let count = rows
+        .checked_mul(cols)
+        .ok_or_else(|| bad("the shape overflows".into()))?;
+    if data.len() != count * width {
+        return Err(bad(format!(
+            "{rows} x {cols} values of {width} bytes need {} bytes of data, the file has {}",
+            count * width,
+            data.len()
+        )));
+    }
+    let raw: Vec<f64> = if width == 4 {
+        data.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
+            .collect()
+    } else {
+        data.chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("chunks of 8")))
+            .collect()
+    };
+    // Fortran order stores columns first: transpose to rows first.
+    let values: Vec<f64> = if fortran {
+        (0..rows)
+            .flat_map(|i| (0..cols).map(move |j| (i, j)))
+            .map(|(i, j)| raw[j * rows + i])
+            .collect()
+    } else {
+        raw
+    };
+    raster_samples(path, rows, cols, &values, cell)
+}
