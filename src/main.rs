@@ -584,35 +584,43 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             &rollouts,
         )?;
         made.push(p);
-        // Trajectories of seed 0 over the field's maximum over time (the bump's track).
-        let env = gpomcp::env::dynamic::DynamicFunction::new();
-        let g = gpomcp::env::Environment::grid(&env).clone();
-        let field: Vec<Vec<f64>> = (0..g.dims[1])
-            .map(|iy| {
-                (0..g.dims[0])
-                    .map(|ix| {
-                        (0..g.dims[2])
-                            .map(|it| gpomcp::env::Environment::truth(&env, g.cell([ix, iy, it])))
-                            .fold(0.0, f64::max)
-                    })
-                    .collect()
-            })
-            .collect();
-        let mut panels = Vec::new();
-        for (name, p) in &methods {
-            let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
-            let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
-            panels.push((
-                format!("{name}, seed 0"),
-                xs.iter()
-                    .zip(&ys)
-                    .map(|(&x, &y)| (x as u32, y as u32))
-                    .collect(),
-            ));
+        // Trajectories of seed 0 over the field's maximum over time (the bump's track):
+        // drawn for the dynamic function only, whose field is known without its data.
+        let summary =
+            std::fs::read_to_string(methods[0].1.join("seed-0/summary.json")).unwrap_or_default();
+        let dynamic = summary.contains("\"environment\": \"dynamic\"");
+        if dynamic {
+            let env = gpomcp::env::dynamic::DynamicFunction::new();
+            let g = gpomcp::env::Environment::grid(&env).clone();
+            let field: Vec<Vec<f64>> = (0..g.dims[1])
+                .map(|iy| {
+                    (0..g.dims[0])
+                        .map(|ix| {
+                            (0..g.dims[2])
+                                .map(|it| {
+                                    gpomcp::env::Environment::truth(&env, g.cell([ix, iy, it]))
+                                })
+                                .fold(0.0, f64::max)
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut panels = Vec::new();
+            for (name, p) in &methods {
+                let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
+                let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
+                panels.push((
+                    format!("{name}, seed 0"),
+                    xs.iter()
+                        .zip(&ys)
+                        .map(|(&x, &y)| (x as u32, y as u32))
+                        .collect(),
+                ));
+            }
+            let p = dir.join("trajectories.svg");
+            gpomcp::plot::trajectories(&p, &field, &panels)?;
+            made.push(p);
         }
-        let p = dir.join("trajectories.svg");
-        gpomcp::plot::trajectories(&p, &field, &panels)?;
-        made.push(p);
     }
     if made.is_empty() {
         bail!(
