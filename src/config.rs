@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use std::sync::Arc;
 
-use crate::env::field::{Interpolation, StaticField};
+use crate::env::field::{GridSize, Interpolation, StaticField};
 use crate::env::loaders::{load_scattered_csv, CsvColumns};
 use crate::env::{dynamic::DynamicFunction, Environment};
 use crate::gp::Hyperparams;
@@ -63,6 +63,9 @@ pub struct Config {
 }
 
 /// Which environment to sample.
+// A config exists once per run, so the variants' size difference costs nothing; boxing
+// would only complicate the serde layout.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentConfig {
@@ -93,6 +96,12 @@ pub enum EnvironmentConfig {
         /// Rasters only: metres between raster cells (default: `cell_size`).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         raster_cell_size: Option<f64>,
+        /// Cells per axis [x, y, depth] spanning the data, instead of `cell_size`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cells: Option<[u32; 3]>,
+        /// Start cell [ix, iy, iz] (default: the x-y centre at depth index 0).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        start: Option<[u32; 3]>,
     },
 }
 
@@ -535,6 +544,8 @@ impl Config {
             format,
             mission_steps,
             raster_cell_size,
+            cells,
+            start,
         } = &self.environment
         else {
             return Ok(());
@@ -563,8 +574,17 @@ impl Config {
             .and_then(|s| s.to_str())
             .unwrap_or("field")
             .to_string();
-        let field = StaticField::new(&name, &samples, *cell_size, how)
-            .map_err(|e| err("environment", e.to_string()))?;
+        let field = StaticField::new(
+            &name,
+            &samples,
+            match cells {
+                Some(c) => GridSize::Counts(*c),
+                None => GridSize::CellSize(*cell_size),
+            },
+            *start,
+            how,
+        )
+        .map_err(|e| err("environment", e.to_string()))?;
         self.field = Some(LoadedField(Arc::new(field)));
         Ok(())
     }

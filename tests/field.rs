@@ -5,7 +5,7 @@ use std::path::Path;
 
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
-use gpomcp::env::field::{knn_mean, Interpolation, StaticField};
+use gpomcp::env::field::{knn_mean, FieldError, GridSize, Interpolation, StaticField};
 use gpomcp::env::loaders::{load_scattered_csv, CsvColumns, LoadError};
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
@@ -136,7 +136,14 @@ fn grid_samples() -> gpomcp::env::loaders::Samples {
 #[test]
 fn field_grid_and_knn_ground_truth() {
     let s = grid_samples();
-    let f = StaticField::new("t", &s, 3.0, Interpolation::Knn { k: 1 }).unwrap();
+    let f = StaticField::new(
+        "t",
+        &s,
+        GridSize::CellSize(3.0),
+        None,
+        Interpolation::Knn { k: 1 },
+    )
+    .unwrap();
     let g = f.grid();
     // Extent 12 × 9 m at 3 m: ⌊12/3⌋ + 1 = 5 by ⌊9/3⌋ + 1 = 4 cells, one layer.
     assert_eq!(g.dims, [5, 4, 1]);
@@ -151,6 +158,37 @@ fn field_grid_and_knn_ground_truth() {
     assert!((knn_mean(&s, &[0.0, 0.0, 0.0], 4) - 16.5).abs() < 1e-12);
     // Off-grid moves stay.
     assert_eq!(g.transition(g.cell([0, 0, 0]), 2), g.cell([0, 0, 0]));
+    // Given counts: 9 × 4 cells span 12 × 9 m, steps 12/8 = 1.5 m and 9/3 = 3 m; a given
+    // start cell is used, one outside the grid is an error.
+    let f = StaticField::new(
+        "t",
+        &s,
+        GridSize::Counts([9, 4, 1]),
+        Some([1, 3, 0]),
+        Interpolation::Knn { k: 1 },
+    )
+    .unwrap();
+    assert_eq!(f.grid().dims, [9, 4, 1]);
+    assert_eq!(f.grid().step[..2], [1.5, 3.0]);
+    assert_eq!(f.grid().coords(f.start()), [1, 3, 0]);
+    let e = StaticField::new(
+        "t",
+        &s,
+        GridSize::Counts([9, 4, 1]),
+        Some([9, 0, 0]),
+        Interpolation::Knn { k: 1 },
+    )
+    .unwrap_err();
+    assert!(matches!(e, FieldError::Start { .. }));
+    let e = StaticField::new(
+        "t",
+        &s,
+        GridSize::Counts([1, 4, 1]),
+        None,
+        Interpolation::Knn { k: 1 },
+    )
+    .unwrap_err();
+    assert!(matches!(e, FieldError::Counts(_)));
 }
 
 #[test]
@@ -162,7 +200,7 @@ fn gp_ground_truth_reproduces_the_samples_within_noise() {
         lengthscales: [6.0; 3],
         noise: 0.01,
     };
-    let f = StaticField::new("t", &s, 3.0, Interpolation::Gp(h)).unwrap();
+    let f = StaticField::new("t", &s, GridSize::CellSize(3.0), None, Interpolation::Gp(h)).unwrap();
     let g = f.grid();
     for (p, v) in s.points.iter().zip(&s.values) {
         let c = g.cell([(p[0] / 3.0) as u32, (p[1] / 3.0) as u32, 0]);

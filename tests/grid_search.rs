@@ -13,6 +13,11 @@ fn gpomcp() -> Command {
 
 /// A small search: alpha, beta ∈ {1, 2, 3} × seeds {0, 1} = 18 short episodes.
 fn small_search(dir: &Path) -> PathBuf {
+    search_of(dir, 40, 1200)
+}
+
+/// The same grid with episodes of `steps` steps and `rollouts` simulations.
+fn search_of(dir: &Path, steps: u32, rollouts: u32) -> PathBuf {
     std::fs::write(
         dir.join("base.toml"),
         r#"
@@ -25,9 +30,11 @@ outputscale = 0.03
 lengthscale = 4.0
 noise = 0.003
 [episode]
-steps = 40
-total_rollouts = 1200
-"#,
+steps = STEPS
+total_rollouts = ROLLOUTS
+"#
+        .replace("STEPS", &steps.to_string())
+        .replace("ROLLOUTS", &rollouts.to_string()),
     )
     .unwrap();
     let p = dir.join("grid.toml");
@@ -94,7 +101,9 @@ fn shards_partition_the_grid() {
 #[test]
 fn a_killed_search_resumes_to_the_uninterrupted_result() {
     let dir = tempfile::tempdir().unwrap();
-    let grid = small_search(dir.path());
+    // Episodes long enough (120 steps × 50 simulations) that the search is still running
+    // when the fourth line appears, on any machine.
+    let grid = search_of(dir.path(), 120, 6000);
     let g = grid.to_str().unwrap();
     let full = dir.path().join("full");
     run(&[

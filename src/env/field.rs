@@ -4,8 +4,8 @@
 //! mean (the paper).
 //!
 //! Cells are `cell_size` apart (3 m, as in the paper) from the bounding box's minimum
-//! corner; the robot starts at the centre of the x-y extent at the shallowest depth
-//! (z index 0). Every cell of the box is reachable; the ground truth of a cell far from
+//! corner, or a given number per axis spanning the box; the robot starts at the centre of
+//! the x-y extent at the shallowest depth (z index 0) unless a start cell is given. Every cell of the box is reachable; the ground truth of a cell far from
 //! any sample is what the interpolation gives there (kNN: its nearest samples' mean; GP:
 //! a value falling back to the prior mean).
 
@@ -26,6 +26,15 @@ pub enum Interpolation {
     Gp(Hyperparams),
 }
 
+/// How the grid's cells are laid out over the data's bounding box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GridSize {
+    /// Cells this far apart (metres), from the minimum corner.
+    CellSize(f64),
+    /// This many cells per axis (x, y, depth), spanning the box exactly.
+    Counts([u32; 3]),
+}
+
 /// Errors of building a field.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FieldError {
@@ -33,6 +42,10 @@ pub enum FieldError {
     CellSize(f64),
     #[error("k must be >= 1")]
     ZeroK,
+    #[error("cell counts {0:?}: need >= 1 per axis, and >= 2 on an axis the data spans")]
+    Counts([u32; 3]),
+    #[error("start cell {start:?} is outside the grid of {dims:?} cells")]
+    Start { start: [u32; 3], dims: [u32; 3] },
     #[error("the grid would have {0} cells (more than 2^24); use a larger cell size")]
     TooLarge(u64),
     #[error("GP ground truth: {0}")]
@@ -53,17 +66,39 @@ impl StaticField {
     pub fn new(
         name: &str,
         samples: &Samples,
-        cell_size: f64,
+        size: GridSize,
+        start: Option<[u32; 3]>,
         how: Interpolation,
     ) -> Result<Self, FieldError> {
-        if !(cell_size.is_finite() && cell_size > 0.0) {
-            return Err(FieldError::CellSize(cell_size));
-        }
         let (lo, hi) = samples.bounds();
         let axes = if samples.three_d { 3 } else { 2 };
         let mut dims = [1u32; 3];
-        for d in 0..axes {
-            dims[d] = ((hi[d] - lo[d]) / cell_size).floor() as u32 + 1;
+        let mut step = [1.0f64; 3];
+        match size {
+            GridSize::CellSize(cell) => {
+                if !(cell.is_finite() && cell > 0.0) {
+                    return Err(FieldError::CellSize(cell));
+                }
+                for d in 0..axes {
+                    dims[d] = ((hi[d] - lo[d]) / cell).floor() as u32 + 1;
+                    step[d] = cell;
+                }
+            }
+            GridSize::Counts(counts) => {
+                for d in 0..axes {
+                    let extent = hi[d] - lo[d];
+                    // An axis with extent needs two cells to span it; one without, one.
+                    if counts[d] == 0 || (extent > 0.0 && counts[d] < 2) {
+                        return Err(FieldError::Counts(counts));
+                    }
+                    dims[d] = counts[d];
+                    step[d] = if counts[d] > 1 {
+                        extent / (counts[d] - 1) as f64
+                    } else {
+                        1.0
+                    };
+                }
+            }
         }
         let cells: u64 = dims.iter().map(|&d| d as u64).product();
         if cells > 1 << 24 {
@@ -76,14 +111,14 @@ impl StaticField {
         let grid = Grid {
             dims,
             origin: [lo[0], lo[1], if samples.three_d { lo[2] } else { 0.0 }],
-            step: [
-                cell_size,
-                cell_size,
-                if samples.three_d { cell_size } else { 1.0 },
-            ],
+            step,
             actions,
         };
-        let start = grid.cell([dims[0] / 2, dims[1] / 2, 0]);
+        let start = match start {
+            None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),
+            Some(c) if (0..3).all(|d| c[d] < dims[d]) => grid.cell(c),
+            Some(c) => return Err(FieldError::Start { start: c, dims }),
+        };
         let truth = match how {
             Interpolation::Knn { k } => {
                 if k == 0 {
