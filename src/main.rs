@@ -780,24 +780,13 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
         ..FitOptions::default()
     };
     let r = fit(&x, &y, opts)?;
-    let h = r.hyperparams;
-    println!("# maximum marginal likelihood on a {points}^3 oracle grid of the dynamic function over [0,30]^3");
-    println!(
-        "# (`gpomcp fit --env dynamic --points {points}`), log marginal likelihood {:.4}",
-        r.log_marginal_likelihood
+    print_gp(
+        &format!(
+            "# maximum marginal likelihood on a {points}^3 oracle grid of the dynamic function over [0,30]^3\n# (`gpomcp fit --env dynamic --points {points}`)"
+        ),
+        &r,
+        per_dimension,
     );
-    println!("[gp]");
-    println!("mean = {:.6e}", h.mean);
-    println!("outputscale = {:.6e}", h.outputscale);
-    if per_dimension {
-        println!(
-            "lengthscales = [{:.6e}, {:.6e}, {:.6e}]",
-            h.lengthscales[0], h.lengthscales[1], h.lengthscales[2]
-        );
-    } else {
-        println!("lengthscale = {:.6e}", h.lengthscales[0]);
-    }
-    println!("noise = {:.6e}", h.noise);
     Ok(())
 }
 

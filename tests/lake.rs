@@ -87,7 +87,7 @@ fn ecomapper_loader_rejects_bad_logs() {
                 (34.0, -118.0, 15.0, 1.0, 7.0),
                 (34.0, -118.0, 16.0, 2.0, 8.0),
             ]),
-            "one position",
+            "one x-y point",
         ),
         (String::new(), "missing column"),
     ];

@@ -103,96 +103,143 @@ impl Default for CsvColumns {
 /// newline are accepted. Needs at least two samples that are not all at one point; NaN or
 /// infinite numbers are errors.
 pub fn load_scattered_csv(path: &Path, cols: &CsvColumns) -> Result<Samples, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    let mut rdr = csv::ReaderBuilder::new()
-        .comment(Some(b'#'))
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_reader(bytes.as_slice());
-    let header = rdr
-        .headers()
-        .map_err(|e| LoadError::Data {
-            path: path.to_path_buf(),
-            message: format!("cannot read the header row: {e}"),
-        })?
-        .clone();
-    let find = |name: &str| {
-        header
-            .iter()
-            .position(|h| h.eq_ignore_ascii_case(name.trim()))
-    };
-    let header_text = header.iter().collect::<Vec<_>>().join(",");
-    let need = |name: &str| {
-        find(name).ok_or_else(|| LoadError::MissingColumn {
-            path: path.to_path_buf(),
-            column: name.to_string(),
-            header: if header_text.is_empty() {
-                "empty".into()
-            } else {
-                header_text.clone()
-            },
-        })
-    };
-    let ix = need(&cols.x)?;
-    let iy = need(&cols.y)?;
-    let iv = need(&cols.value)?;
-    let iz = find(&cols.z);
+    let mut table = Table::open(path, b',')?;
+    let ix = table.column(&cols.x, true)?;
+    let iy = table.column(&cols.y, true)?;
+    let iv = table.column(&cols.value, true)?;
+    let iz = table.find(&cols.z, true);
     let mut points = Vec::new();
     let mut values = Vec::new();
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| LoadError::Data {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
-        let num = |i: usize, name: &str| -> Result<f64, LoadError> {
-            let text = rec.get(i).ok_or_else(|| LoadError::Value {
-                path: path.to_path_buf(),
-                line,
-                column: name.to_string(),
-                message: format!(
-                    "the row has {} fields, the header {}",
-                    rec.len(),
-                    header.len()
-                ),
-            })?;
-            let v: f64 = text.parse().map_err(|_| LoadError::Value {
-                path: path.to_path_buf(),
-                line,
-                column: name.to_string(),
-                message: format!("{text:?} is not a number"),
-            })?;
-            if !v.is_finite() {
-                return Err(LoadError::Value {
-                    path: path.to_path_buf(),
-                    line,
-                    column: name.to_string(),
-                    message: format!("{text:?} is not finite"),
-                });
-            }
-            Ok(v)
-        };
-        let x = num(ix, &cols.x)?;
-        let y = num(iy, &cols.y)?;
+    for rec in table.records()? {
+        let x = table.number(&rec, ix, &cols.x)?;
+        let y = table.number(&rec, iy, &cols.y)?;
         let z = match iz {
-            Some(i) => num(i, &cols.z)?,
+            Some(i) => table.number(&rec, i, &cols.z)?,
             None => 0.0,
         };
         points.push([x, y, z]);
-        values.push(num(iv, &cols.value)?);
+        values.push(table.number(&rec, iv, &cols.value)?);
     }
-    let s = Samples {
-        points,
-        values,
-        three_d: iz.is_some(),
-    };
+    checked(
+        path,
+        Samples {
+            points,
+            values,
+            three_d: iz.is_some(),
+        },
+        "",
+    )
+}
+
+/// A delimited text file with a header row, for the loaders' shared error handling.
+struct Table {
+    path: PathBuf,
+    header: csv::StringRecord,
+    reader: csv::Reader<std::io::Cursor<Vec<u8>>>,
+}
+
+impl Table {
+    /// Reads `path` whole; `#` lines are comments, fields are trimmed, and short rows are
+    /// reported by [`Table::number`] with their line.
+    fn open(path: &Path, delimiter: u8) -> Result<Self, LoadError> {
+        let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut reader = csv::ReaderBuilder::new()
+            .delimiter(delimiter)
+            .comment(Some(b'#'))
+            .trim(csv::Trim::All)
+            .flexible(true)
+            .from_reader(std::io::Cursor::new(bytes));
+        let header = reader
+            .headers()
+            .map_err(|e| LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!("cannot read the header row: {e}"),
+            })?
+            .clone();
+        Ok(Self {
+            path: path.to_path_buf(),
+            header,
+            reader,
+        })
+    }
+
+    /// The index of column `name` (ASCII case-insensitively if `loose`), if present.
+    fn find(&self, name: &str, loose: bool) -> Option<usize> {
+        let name = name.trim();
+        self.header.iter().position(|h| {
+            if loose {
+                h.eq_ignore_ascii_case(name)
+            } else {
+                h == name
+            }
+        })
+    }
+
+    /// The index of column `name`, or an error listing the header.
+    fn column(&self, name: &str, loose: bool) -> Result<usize, LoadError> {
+        self.find(name, loose).ok_or_else(|| {
+            let header = self.header.iter().collect::<Vec<_>>().join(",");
+            LoadError::MissingColumn {
+                path: self.path.clone(),
+                column: name.to_string(),
+                header: if header.is_empty() {
+                    "empty".into()
+                } else {
+                    header
+                },
+            }
+        })
+    }
+
+    /// Every data row.
+    fn records(&mut self) -> Result<Vec<csv::StringRecord>, LoadError> {
+        let path = self.path.clone();
+        self.reader
+            .records()
+            .map(|r| {
+                r.map_err(|e| LoadError::Data {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })
+            })
+            .collect()
+    }
+
+    /// Field `i` (column `name`) of `rec` as a finite number.
+    fn number(&self, rec: &csv::StringRecord, i: usize, name: &str) -> Result<f64, LoadError> {
+        let err = |message: String| LoadError::Value {
+            path: self.path.clone(),
+            line: rec.position().map_or(0, |p| p.line()),
+            column: name.to_string(),
+            message,
+        };
+        let text = rec.get(i).ok_or_else(|| {
+            err(format!(
+                "the row has {} fields, the header {}",
+                rec.len(),
+                self.header.len()
+            ))
+        })?;
+        let v: f64 = text
+            .parse()
+            .map_err(|_| err(format!("{text:?} is not a number")))?;
+        if !v.is_finite() {
+            return Err(err(format!("{text:?} is not finite")));
+        }
+        Ok(v)
+    }
+}
+
+/// Accepts samples that can make a field: at least two, not all at one x-y point.
+/// `context` qualifies the count in the message.
+fn checked(path: &Path, s: Samples, context: &str) -> Result<Samples, LoadError> {
     if s.len() < 2 {
         return Err(LoadError::Data {
             path: path.to_path_buf(),
-            message: format!("need at least 2 samples, found {}", s.len()),
+            message: format!("need at least 2 samples{context}, found {}", s.len()),
         });
     }
     let (lo, hi) = s.bounds();
@@ -228,104 +275,39 @@ pub fn utm_zone(latitude: f64, longitude: f64) -> u8 {
 /// the published code; `YSI-Chl ug/L` is the value. With `steps = Some((a, b))` only rows
 /// whose `Current Step` lies in [a, b] are kept (the published code keeps 15..=50).
 pub fn load_ecomapper(path: &Path, steps: Option<(f64, f64)>) -> Result<Samples, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    let mut rdr = csv::ReaderBuilder::new()
-        .delimiter(b';')
-        .comment(Some(b'#'))
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_reader(bytes.as_slice());
-    let header = rdr
-        .headers()
-        .map_err(|e| LoadError::Data {
-            path: path.to_path_buf(),
-            message: format!("cannot read the header row: {e}"),
-        })?
-        .clone();
-    let header_text = header.iter().collect::<Vec<_>>().join(";");
-    let find = |name: &str| header.iter().position(|h| h == name);
-    let need = |name: &str| {
-        find(name).ok_or_else(|| LoadError::MissingColumn {
-            path: path.to_path_buf(),
-            column: name.to_string(),
-            header: if header_text.is_empty() {
-                "empty".into()
-            } else {
-                header_text.clone()
-            },
-        })
-    };
+    let mut table = Table::open(path, b';')?;
     let idx: Vec<usize> = ECOMAPPER_COLUMNS
         .iter()
-        .map(|c| need(c))
+        .map(|c| table.column(c, false))
         .collect::<Result<_, _>>()?;
-    let istep = if steps.is_some() {
-        Some(need(ECOMAPPER_STEP)?)
-    } else {
-        None
+    let istep = match steps {
+        Some(_) => Some(table.column(ECOMAPPER_STEP, false)?),
+        None => None,
     };
     let mut raw = Vec::new();
     let mut zone = None;
-    for rec in rdr.records() {
-        let rec = rec.map_err(|e| LoadError::Data {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
-        let num = |i: usize, name: &str| -> Result<f64, LoadError> {
-            let text = rec.get(i).ok_or_else(|| LoadError::Value {
-                path: path.to_path_buf(),
-                line,
-                column: name.to_string(),
-                message: format!(
-                    "the row has {} fields, the header {}",
-                    rec.len(),
-                    header.len()
-                ),
-            })?;
-            match text.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                _ => Err(LoadError::Value {
-                    path: path.to_path_buf(),
-                    line,
-                    column: name.to_string(),
-                    message: format!("{text:?} is not a finite number"),
-                }),
-            }
-        };
+    for rec in table.records()? {
         if let (Some(i), Some((a, b))) = (istep, steps) {
-            let s = num(i, ECOMAPPER_STEP)?;
+            let s = table.number(&rec, i, ECOMAPPER_STEP)?;
             if s < a || s > b {
                 continue;
             }
         }
-        let lat = num(idx[0], ECOMAPPER_COLUMNS[0])?;
-        let lon = num(idx[1], ECOMAPPER_COLUMNS[1])?;
+        let lat = table.number(&rec, idx[0], ECOMAPPER_COLUMNS[0])?;
+        let lon = table.number(&rec, idx[1], ECOMAPPER_COLUMNS[1])?;
         if !(-80.0..=84.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
             return Err(LoadError::Value {
                 path: path.to_path_buf(),
-                line,
+                line: rec.position().map_or(0, |p| p.line()),
                 column: "Latitude/Longitude".into(),
                 message: format!("({lat}, {lon}) is outside the UTM range"),
             });
         }
-        let z = num(idx[2], ECOMAPPER_COLUMNS[2])?;
-        let v = num(idx[3], ECOMAPPER_COLUMNS[3])?;
+        let z = table.number(&rec, idx[2], ECOMAPPER_COLUMNS[2])?;
+        let v = table.number(&rec, idx[3], ECOMAPPER_COLUMNS[3])?;
         let zone = *zone.get_or_insert_with(|| utm_zone(lat, lon));
         let (e, n) = to_utm(lat, lon, zone);
         raw.push(([e, n, z], v));
-    }
-    if raw.len() < 2 {
-        return Err(LoadError::Data {
-            path: path.to_path_buf(),
-            message: format!(
-                "need at least 2 samples (in the mission-step window), found {}",
-                raw.len()
-            ),
-        });
     }
     let e0 = raw.iter().map(|r| r.0[0]).fold(f64::INFINITY, f64::min);
     let n0 = raw.iter().map(|r| r.0[1]).fold(f64::INFINITY, f64::min);
@@ -337,14 +319,7 @@ pub fn load_ecomapper(path: &Path, steps: Option<(f64, f64)>) -> Result<Samples,
         values: raw.iter().map(|r| r.1).collect(),
         three_d: true,
     };
-    let (lo, hi) = s.bounds();
-    if (0..2).all(|d| hi[d] == lo[d]) {
-        return Err(LoadError::Data {
-            path: path.to_path_buf(),
-            message: "all samples are at one position: the field has no extent".into(),
-        });
-    }
-    Ok(s)
+    checked(path, s, " (in the mission-step window)")
 }
 
 /// A raster's cells as samples: cell (row i, column j) is the point (j·cell, i·cell)
