@@ -3,11 +3,15 @@
 //! The crate implements *Adaptive Sampling using POMDPs with Domain-Specific
 //! Considerations* (Salhotra et al., ICRA 2021). Layers, top to bottom:
 //!
-//! - [`episode`]: plan → execute → sample the ground truth → update the belief.
-//! - [`planner`]: the POMCP tree (flat arrays), UCB1, the episode-level state.
-//! - [`rollout`]: the batched simulation boundary and its CPU backend.
+//! - [`experiment`]: grid searches (crash-safe, resumable, shardable) and the paper's
+//!   suites; [`plot`] draws their figures.
+//! - [`batch`]: many episodes in lockstep on one backend.
+//! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
+//! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
+//! - [`rollout`]: the batched simulation boundary, its CPU backend and its WGSL backend.
 //! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting.
-//! - [`env`]: grids, actions and ground-truth fields; knows nothing of the planner.
+//! - [`env`]: grids, actions, ground-truth fields and survey loaders; knows nothing of
+//!   the planner.
 //!
 //! ```no_run
 //! use gpomcp::config::Config;
