@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::experiment::grid::CurveResult;
@@ -53,6 +54,36 @@ pub fn cumulative_allocation(
     out
 }
 
+/// The chart of one figure: a white 720 × 480 SVG with a title, a mesh and axis labels,
+/// x from 0 and y in `0..y_max` (both f64).
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+fn step_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    path: &Path,
+    title: &str,
+    x_max: f64,
+    y_max: f64,
+    y_desc: &str,
+) -> Result<Chart<'a, 'b>, PlotError> {
+    let e = err(path);
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0f64..x_max, 0f64..y_max)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("step")
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|x| e(&x))?;
+    Ok(chart)
+}
+
 /// Fig. 2a: the cumulative allocation of every searched curve.
 pub fn allocation_curves(
     path: &Path,
@@ -63,23 +94,14 @@ pub fn allocation_curves(
 ) -> Result<(), PlotError> {
     let e = err(path);
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Rollout allocation curves searched (cumulative)",
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..steps as f64, 0f64..total as f64 * 1.05)
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc("step")
-        .y_desc("rollouts used")
-        .draw()
-        .map_err(|x| e(&x))?;
+    let mut chart = step_chart(
+        &root,
+        path,
+        "Rollout allocation curves searched (cumulative)",
+        steps as f64,
+        total as f64 * 1.05,
+        "rollouts used",
+    )?;
     for (i, &(a, b)) in curves.iter().enumerate() {
         let ys = cumulative_allocation(a, b, steps, total, actions);
         let c = heat(i as f64 / curves.len().max(2) as f64);
@@ -115,23 +137,14 @@ pub fn grid_results(
         .map(|c| c.mean)
         .fold(f64::NEG_INFINITY, f64::max);
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Best allocation curves, coloured by mean final reward",
-            ("sans-serif", 20),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..steps as f64, 0f64..total as f64 * 1.05)
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc("step")
-        .y_desc("rollouts used")
-        .draw()
-        .map_err(|x| e(&x))?;
+    let mut chart = step_chart(
+        &root,
+        path,
+        "Best allocation curves, coloured by mean final reward",
+        steps as f64,
+        total as f64 * 1.05,
+        "rollouts used",
+    )?;
     for c in shown {
         let ys = cumulative_allocation(c.alpha, c.beta, steps, total, actions);
         let colour = heat(if hi > lo {
@@ -182,20 +195,7 @@ pub fn band(
         .fold(0f64, |a, &b| a.max(b))
         * 1.1;
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| e(&x))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0f64..len as f64, 0f64..ymax.max(1e-9))
-        .map_err(|x| e(&x))?;
-    chart
-        .configure_mesh()
-        .x_desc("step")
-        .y_desc(y_desc)
-        .draw()
-        .map_err(|x| e(&x))?;
+    let mut chart = step_chart(&root, path, title, len as f64, ymax.max(1e-9), y_desc)?;
     for (k, (name, seeds)) in methods.iter().enumerate() {
         let colour = Palette99::pick(k).to_rgba();
         let n = seeds.len() as f64;
