@@ -84,6 +84,23 @@ fn step_chart<'a, 'b>(
     Ok(chart)
 }
 
+/// Draws the series' legend (upper left) and writes the file.
+fn finish_with_legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    root: &DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let e = err(path);
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}
+
 /// Fig. 2a: the cumulative allocation of every searched curve.
 pub fn allocation_curves(
     path: &Path,
@@ -166,14 +183,7 @@ pub fn grid_results(
                 PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))
+    finish_with_legend(&mut chart, &root, path)
 }
 
 /// Figs. 3–4: mean ± std over seeds of a per-step series, one line and band per method.
@@ -198,18 +208,9 @@ pub fn band(
     let mut chart = step_chart(&root, path, title, len as f64, ymax.max(1e-9), y_desc)?;
     for (k, (name, seeds)) in methods.iter().enumerate() {
         let colour = Palette99::pick(k).to_rgba();
-        let n = seeds.len() as f64;
         let steps = seeds.iter().map(Vec::len).min().unwrap_or(0);
         let stats: Vec<(f64, f64)> = (0..steps)
-            .map(|i| {
-                let m = seeds.iter().map(|s| s[i]).sum::<f64>() / n;
-                let v = if n > 1.0 {
-                    seeds.iter().map(|s| (s[i] - m).powi(2)).sum::<f64>() / (n - 1.0)
-                } else {
-                    0.0
-                };
-                (m, v.sqrt())
-            })
+            .map(|i| crate::results::mean_std(seeds.iter().map(move |s| s[i])))
             .collect();
         let upper: Vec<(f64, f64)> = stats
             .iter()
@@ -240,14 +241,7 @@ pub fn band(
                 PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))
+    finish_with_legend(&mut chart, &root, path)
 }
 
 /// Figs. 1a/5: trajectories (grid x, y) over a background field, one panel per method.

@@ -6,7 +6,7 @@
 //! loss) is detected, dropped, and its episode run again on resume.
 
 use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -230,11 +230,6 @@ impl ResultsWriter {
         self.file.write_all(&line).map_err(io)?;
         self.file.sync_data().map_err(io)
     }
-}
-
-/// Reads every line of a file (for tests and tools).
-pub fn read_lines(path: &Path) -> std::io::Result<Vec<String>> {
-    BufReader::new(File::open(path)?).lines().collect()
 }
 
 /// Combines the results files `inputs` (shards of one search) into `out`, refusing files

@@ -90,11 +90,6 @@ impl CpuBackend {
             .and_then(Option::as_mut)
             .ok_or(BackendError::UnknownBelief(id.0))
     }
-
-    /// The real-data GP of a belief (for tests and diagnostics).
-    pub fn gp(&self, id: BeliefId) -> Option<&Gp> {
-        self.beliefs.get(id.0 as usize)?.as_ref().map(|b| &b.gp)
-    }
 }
 
 impl RolloutBackend for CpuBackend {

@@ -12,7 +12,7 @@
 //! f32 with variances clamped at 0. How closely that matches the f64 CPU backend depends
 //! on the conditioning of K; see the parity tests and the README.
 
-use std::collections::HashMap;
+use std::collections::HashSet;
 
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
@@ -150,16 +150,15 @@ fn is_hardware(t: wgpu::DeviceType) -> bool {
 
 /// The cells within `depth` moves of `root`, root first, in breadth-first order.
 pub fn reachable_cells(grid: &Grid, root: CellId, depth: u32) -> Vec<CellId> {
-    let mut seen = HashMap::new();
+    let mut seen = HashSet::from([root]);
     let mut order = vec![root];
-    seen.insert(root, ());
     let mut frontier = vec![root];
     for _ in 0..depth {
         let mut next = Vec::new();
         for &c in &frontier {
             for a in 0..grid.num_actions() {
                 let n = grid.transition(c, a);
-                if seen.insert(n, ()).is_none() {
+                if seen.insert(n) {
                     order.push(n);
                     next.push(n);
                 }
