@@ -57,6 +57,8 @@ fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) 
         exploration: ExplorationConstant::Observed,
         root: RootExploration::Uct,
         recommend: Recommend::Mean,
+        rollouts_per_leaf: 1,
+        simulations_per_wave: 1,
     };
     be.begin_call(b, root, 24);
     let mut s = Search::new(
@@ -70,7 +72,7 @@ fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) 
         24,
         ObservedRange::default(),
     );
-    plan(&mut s, grid, be);
+    plan(&mut s, grid, be).expect("the CPU backend simulates");
     s.best_action()
 }
 

@@ -1,61 +1,63 @@
-// Batched rollouts over GP beliefs (see src/rollout/gpu.rs for the host side and
-// src/gp/fantasy.rs for the math). Two entry points:
+// Batched rollouts over GP beliefs (host side: src/rollout/gpu/; math: src/gp/fantasy.rs).
+// The host prepends src/rollout/gpu/layout.rs's definitions: `real` (f32 or f64), the
+// constants MAX_STEPS, MAX_ACTIONS, PATH_TRI, EMPTY, WORKGROUP, `kexp` and the dot
+// products dot_* (the CPU's gp::dot, operation for operation). Entry points:
 //   solve_cells: per planning call, for every cell within reach of the root:
 //                v = L^-1 k(X, x), mu = m + v.beta, var = s - v.v            (O(n^2) each)
 //   rollout:     per simulation request: walk the tree path and the keyed random rollout,
 //                condition the variance on the fantasised path, write every step's reward.
+//   probe_exp:   kexp of every element of table_v (pins the kernel's exp to the CPU's).
 // All buffers are per page (a group of beliefs that fits the adapter's binding limits).
+// Every formula follows the CPU backend's order of operations, so that in f64 the two
+// backends agree to the last bits the hardware allows.
 
-const MAX_STEPS: u32 = 32u;
-const MAX_ACTIONS: u32 = 8u;
-const EMPTY: u32 = 0xffffffffu;
-
-// One per belief; mirrors `BeliefMeta` in gpu.rs.
+// One per belief; written by layout.rs's BeliefMeta::encode.
 struct BeliefMeta {
     dims: vec4<u32>,            // nx, ny, nz, number of actions
-    origin: vec4<f32>,
-    step: vec4<f32>,
-    neg_half_inv_l2: vec4<f32>, // -1 / (2 l_i^2)
-    mean: f32,
-    outputscale: f32,
-    noise: f32,
-    c: f32,
+    actions: array<vec4<i32>, MAX_ACTIONS>,
     n: u32,                     // real samples
     reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2
     hash_mask: u32,             // hash slots - 1 (a power of two minus one)
     num_cells: u32,             // cells in this call's table
-    actions: array<vec4<i32>, 8>,
+    origin: array<real, 4>,
+    step: array<real, 4>,
+    neg_half_inv_l2: array<real, 4>, // -1 / (2 l_i^2)
+    mean: real,
+    outputscale: real,
+    noise: real,
+    c: real,
 }
 
-// Mirrors `PageShape` in gpu.rs: capacities that index the flat per-page arrays.
+// Capacities that index the flat per-page arrays.
 struct PageShape {
     n_cap: u32,       // samples per belief
     cell_cap: u32,    // table cells per belief
     hash_cap: u32,    // hash slots per belief
-    count: u32,       // requests (rollout) or jobs (solve) in this dispatch
+    count: u32,       // requests (rollout), jobs (solve) or values (probe) in this dispatch
 }
 
-// Mirrors `CellEntry`: the real-data posterior at a table cell.
+// The real-data posterior at a table cell.
 struct CellEntry {
-    mean: f32,
-    variance: f32,
+    mean: real,
+    variance: real,
     cell: u32,
     pad: u32,
 }
 
-// Mirrors `StepOut`: one simulated step's reward and the cell it visited.
+// One simulated step's reward and the cell it visited.
 struct StepOut {
-    reward: f32,
+    reward: real,
     cell: u32,
+    pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> shape: PageShape;
 @group(0) @binding(1) var<storage, read> beliefs: array<BeliefMeta>;
-@group(0) @binding(2) var<storage, read_write> table_v: array<f32>;
+@group(0) @binding(2) var<storage, read_write> table_v: array<real>;
 @group(0) @binding(3) var<storage, read_write> table_c: array<CellEntry>;
 // solve_cells: samples (xyz, beta in w) and the packed factor L.
-@group(0) @binding(4) var<storage, read> samples: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> factor: array<f32>;
+@group(0) @binding(4) var<storage, read> samples: array<vec4<real>>;
+@group(0) @binding(5) var<storage, read> factor: array<real>;
 // solve_cells: the beliefs whose tables to solve. rollout: requests.
 @group(0) @binding(6) var<storage, read> jobs: array<u32>;
 // rollout only: cell -> table slot hash and the outputs.
@@ -79,8 +81,14 @@ fn coords(m: BeliefMeta, cell: u32) -> vec3<u32> {
     return vec3<u32>(ix, rest % m.dims.y, rest / m.dims.y);
 }
 
-fn point(m: BeliefMeta, cell: u32) -> vec3<f32> {
-    return m.origin.xyz + m.step.xyz * vec3<f32>(coords(m, cell));
+// Grid::point: origin + step * index, per axis.
+fn point(m: BeliefMeta, cell: u32) -> vec3<real> {
+    let c = coords(m, cell);
+    return vec3<real>(
+        m.origin[0] + m.step[0] * real(c.x),
+        m.origin[1] + m.step[1] * real(c.y),
+        m.origin[2] + m.step[2] * real(c.z),
+    );
 }
 
 // Grid::offset: the cell at `off` from `cell`, or EMPTY off the grid.
@@ -107,12 +115,17 @@ fn transition(m: BeliefMeta, cell: u32, action: u32) -> u32 {
     return next;
 }
 
-fn kernel(m: BeliefMeta, a: vec3<f32>, b: vec3<f32>) -> f32 {
+// Kernel::eval(a, b): e = sum_i (h_i * d_i) * d_i in axis order, then s * exp(e).
+fn kernel(m: BeliefMeta, a: vec3<real>, b: vec3<real>) -> real {
     let d = a - b;
-    return m.outputscale * exp(dot(m.neg_half_inv_l2.xyz, d * d));
+    var e: real = 0.0;
+    e = e + m.neg_half_inv_l2[0] * d.x * d.x;
+    e = e + m.neg_half_inv_l2[1] * d.y * d.y;
+    e = e + m.neg_half_inv_l2[2] * d.z * d.z;
+    return m.outputscale * kexp(e);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.y >= shape.count) {
         return;
@@ -128,22 +141,16 @@ fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
     let vbase = entry * shape.n_cap;
     let sbase = b * shape.n_cap;
     let lbase = b * (shape.n_cap * (shape.n_cap + 1u) / 2u);
-    var vv = 0.0;
-    var vb = 0.0;
+    // Gp::extend_v: v_i = (k(x_i, x) - L_i[..i] . v[..i]) / L_ii.
     for (var i = 0u; i < m.n; i++) {
         let row = lbase + i * (i + 1u) / 2u;
         let s = samples[sbase + i];
-        var r = kernel(m, s.xyz, x);
-        for (var k = 0u; k < i; k++) {
-            r -= factor[row + k] * table_v[vbase + k];
-        }
-        let v = r / factor[row + i];
-        table_v[vbase + i] = v;
-        vv += v * v;
-        vb += v * s.w;
+        let r = kernel(m, s.xyz, x) - dot_lv(row, vbase, i);
+        table_v[vbase + i] = r / factor[row + i];
     }
-    table_c[entry].mean = m.mean + vb;
-    table_c[entry].variance = m.outputscale - vv;
+    // PosteriorCache::slot: mu = m + v . beta, var = s - v . v.
+    table_c[entry].mean = m.mean + dot_vbeta(vbase, sbase, m.n);
+    table_c[entry].variance = m.outputscale - dot_vv(vbase, vbase, m.n);
 }
 
 // The table slot of `cell` in belief b's hash (linear probing), or EMPTY.
@@ -164,9 +171,9 @@ fn lookup(b: u32, mask: u32, cell: u32) -> u32 {
 
 // Request layout in `jobs`: jobs[i] is request i's offset; at that offset:
 // belief (page-local), path length, rollout depth, key, then the path's cells.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.x + gid.y * nwg.x * 64u;
+    let i = gid.x + gid.y * nwg.x * WORKGROUP;
     if (i >= shape.count) {
         return;
     }
@@ -178,12 +185,13 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let m = beliefs[b];
     let steps = min(plen - 1u + depth, MAX_STEPS);
     let k = m.dims.w;
+    let n = m.n;
 
-    var slots: array<u32, 32>;
-    var pts: array<vec3<f32>, 32>;
-    var w: array<f32, 32>;
-    // Packed rows of the path's Cholesky factor M.
-    var mm: array<f32, 528>;
+    var slots: array<u32, MAX_STEPS>;
+    var pts: array<vec3<real>, MAX_STEPS>;
+    var w: array<real, MAX_STEPS>;
+    // Packed rows of the path's Cholesky factor M (PathConditioner).
+    var mm: array<real, PATH_TRI>;
 
     var cell = jobs[off + 4u + plen - 1u];
     for (var j = 0u; j < steps; j++) {
@@ -199,7 +207,7 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         if (slot == EMPTY) {
             // The walk left the precomputed region (a host bug): report it with the
             // cell and an infinite reward, and stop this simulation.
-            outs[out_index] = StepOut(bitcast<f32>(0x7f800000u), c);
+            outs[out_index] = StepOut(real(bitcast<f32>(0x7f800000u)), c, 0u);
             break;
         }
         slots[j] = slot;
@@ -207,35 +215,35 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         pts[j] = p;
         let ej = b * shape.cell_cap + slot;
         let vj = ej * shape.n_cap;
-        var ww = 0.0;
+        // PathConditioner::push: w_a = (kn(x_a, x_j) - M_a[..a] . w[..a]) / M_aa.
         for (var a = 0u; a < j; a++) {
             let va = (b * shape.cell_cap + slots[a]) * shape.n_cap;
-            var kn = kernel(m, pts[a], p);
-            for (var q = 0u; q < m.n; q++) {
-                kn -= table_v[va + q] * table_v[vj + q];
-            }
+            let kn = kernel(m, pts[a], p) - dot_vv(va, vj, n);
             let row = a * (a + 1u) / 2u;
-            var r = kn;
-            for (var q = 0u; q < a; q++) {
-                r -= mm[row + q] * w[q];
-            }
-            w[a] = r / mm[row + a];
-            ww += w[a] * w[a];
+            w[a] = (kn - dot_mw(&mm, &w, row, a)) / mm[row + a];
         }
         let entry = table_c[ej];
-        let var_j = max(entry.variance - ww, 0.0);
+        let var_j = max(entry.variance - dot_ww(&w, j), 0.0);
         let rowj = j * (j + 1u) / 2u;
         for (var q = 0u; q < j; q++) {
             mm[rowj + q] = w[q];
         }
-        mm[rowj + j] = sqrt(var_j + m.noise);
         let pred = var_j + m.noise;
-        var reward: f32;
+        mm[rowj + j] = sqrt(pred);
+        var reward: real;
         if (m.reward_kind == 0u) {
             reward = entry.mean + m.c * sqrt(pred);
         } else {
             reward = entry.mean + m.c * pred;
         }
-        outs[out_index] = StepOut(reward, c);
+        outs[out_index] = StepOut(reward, c, 0u);
     }
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn probe_exp(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= shape.count) {
+        return;
+    }
+    table_v[gid.x] = kexp(table_v[gid.x]);
 }

@@ -1,5 +1,6 @@
 //! Lockstep batched searches: many independent episodes advance together, each wave
-//! sending one simulation per active episode to the backend in a single batch.
+//! sending one wave per active episode (W simulations × K rollouts; 1 × 1 in the paper's
+//! setting) to the backend in a single batch.
 //!
 //! One POMCP tree is sequential (each simulation depends on the backups before it), so the
 //! batch is across episodes, never inside a tree: every episode keeps exactly the
@@ -34,36 +35,34 @@ pub fn run_lockstep_with(
     }
     let mut results: Vec<Option<EpisodeResult>> = (0..jobs.len()).map(|_| None).collect();
     let mut requests: Vec<SimRequest> = Vec::with_capacity(jobs.len());
-    let mut owners: Vec<usize> = Vec::with_capacity(jobs.len());
+    // Episode i's requests are requests[spans[k].1 .. spans[k].2] with spans[k].0 = i.
+    let mut spans: Vec<(usize, usize, usize)> = Vec::with_capacity(jobs.len());
     let mut out: Vec<Vec<f64>> = Vec::new();
     loop {
         requests.clear();
-        owners.clear();
+        spans.clear();
         for (i, slot) in episodes.iter_mut().enumerate() {
             let Some(ep) = slot.as_mut() else { continue };
-            match ep.next_request(backend, &mut |r| on_step(i, r))? {
-                Some(req) => {
-                    requests.push(req);
-                    owners.push(i);
-                }
-                None => {
-                    let ep = slot.take().expect("checked above");
-                    let r = ep.finish(backend);
-                    on_finish(i, &r);
-                    results[i] = Some(r);
-                }
+            let start = requests.len();
+            if ep.next_wave(backend, &mut |r| on_step(i, r), &mut requests)? {
+                spans.push((i, start, requests.len()));
+            } else {
+                let ep = slot.take().expect("checked above");
+                let r = ep.finish(backend);
+                on_finish(i, &r);
+                results[i] = Some(r);
             }
         }
         if requests.is_empty() {
             break;
         }
         out.resize_with(requests.len(), Vec::new);
-        backend.simulate(&requests, &mut out[..requests.len()]);
-        for (k, &i) in owners.iter().enumerate() {
+        backend.simulate(&requests, &mut out[..requests.len()])?;
+        for &(i, start, end) in &spans {
             episodes[i]
                 .as_mut()
-                .expect("an episode with a request in flight is active")
-                .backup(&out[k]);
+                .expect("an episode with a wave in flight is active")
+                .backup_wave(&out[start..end]);
         }
     }
     Ok(results

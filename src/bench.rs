@@ -9,7 +9,9 @@ use std::time::Instant;
 use crate::env::dynamic::DynamicFunction;
 use crate::env::{CellId, Environment, Grid};
 use crate::gp::Hyperparams;
-use crate::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest};
+use crate::rollout::{
+    rng, BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest,
+};
 
 /// Hyperparameters of the benchmark beliefs (well conditioned, dynamic-function scale).
 pub fn bench_hyperparams() -> Hyperparams {
@@ -96,47 +98,51 @@ pub fn measure(
     batch: usize,
     n: usize,
     min_seconds: f64,
-) -> Throughput {
+) -> Result<Throughput, BackendError> {
     let (grid, beliefs) = setup_beliefs(backend, batch.clamp(1, 64), n);
     let reqs = requests(&grid, &beliefs, batch);
     let steps: usize = reqs.iter().map(SimRequest::num_steps).sum();
     let mut out = vec![Vec::new(); reqs.len()];
     let t0 = Instant::now();
-    backend.simulate(&reqs, &mut out);
+    backend.simulate(&reqs, &mut out)?;
     let first = t0.elapsed().as_secs_f64();
     let mut reps = 0u32;
     let t = Instant::now();
     while reps < 2 || t.elapsed().as_secs_f64() < min_seconds {
-        backend.simulate(&reqs, &mut out);
+        backend.simulate(&reqs, &mut out)?;
         reps += 1;
     }
     let per = t.elapsed().as_secs_f64() / reps as f64;
     for (b, _) in beliefs {
         backend.close_belief(b);
     }
-    Throughput {
+    Ok(Throughput {
         batch,
         n,
         seconds_per_batch: per,
         steps_per_second: steps as f64 / per,
         first_batch_seconds: first,
-    }
+    })
 }
 
 /// Wall time of one lockstep wave: `episodes` beliefs (n samples each), one simulation
 /// each, in one `simulate` call (warm).
-pub fn lockstep_wave(backend: &mut dyn RolloutBackend, episodes: usize, n: usize) -> f64 {
+pub fn lockstep_wave(
+    backend: &mut dyn RolloutBackend,
+    episodes: usize,
+    n: usize,
+) -> Result<f64, BackendError> {
     let (grid, beliefs) = setup_beliefs(backend, episodes, n);
     let reqs = requests(&grid, &beliefs, episodes);
     let mut out = vec![Vec::new(); reqs.len()];
-    backend.simulate(&reqs, &mut out);
+    backend.simulate(&reqs, &mut out)?;
     let reps = 3;
     let t = Instant::now();
     for _ in 0..reps {
-        backend.simulate(&reqs, &mut out);
+        backend.simulate(&reqs, &mut out)?;
     }
     for (b, _) in beliefs {
         backend.close_belief(b);
     }
-    t.elapsed().as_secs_f64() / reps as f64
+    Ok(t.elapsed().as_secs_f64() / reps as f64)
 }

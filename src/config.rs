@@ -46,6 +46,10 @@ pub struct Config {
     /// Which rollout backend to use (overridden by `--backend`).
     #[serde(default)]
     pub backend: crate::rollout::BackendKind,
+    /// The GPU shaders' arithmetic (overridden by `--gpu-precision`): "auto" = f64 where
+    /// the adapter has it.
+    #[serde(default, skip_serializing_if = "is_default_precision")]
+    pub gpu_precision: crate::rollout::gpu::PrecisionChoice,
     pub environment: EnvironmentConfig,
     pub gp: GpConfig,
     #[serde(default)]
@@ -242,6 +246,29 @@ pub struct PlannerConfig {
     /// How many planned actions to execute before replanning.
     #[serde(default)]
     pub commitment: CommitmentConfig,
+    /// K: random rollouts per new leaf, their mean backed up (1 = the paper). Omitted from
+    /// written configs at 1, so results of the paper's setting read as before.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub rollouts_per_leaf: u32,
+    /// W: simulations per planning call handed out together with a virtual loss (1 = the
+    /// paper's sequential search).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub simulations_per_wave: u32,
+}
+
+/// The largest K and W accepted: a lockstep wave holds episodes × W × K rollouts, and
+/// beyond these the tree sees too few waves per call to be a search at all.
+pub const MAX_ROLLOUTS_PER_LEAF: u32 = 1024;
+pub const MAX_SIMULATIONS_PER_WAVE: u32 = 1024;
+
+fn one() -> u32 {
+    1
+}
+fn is_one(v: &u32) -> bool {
+    *v == 1
+}
+fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {
+    *p == crate::rollout::gpu::PrecisionChoice::default()
 }
 
 /// `root_exploration = { algorithm = "uct" | "ugapeb" | "successive_rejects", ... }`.
@@ -308,6 +335,8 @@ impl Default for PlannerConfig {
             root_exploration: RootExplorationConfig::default(),
             recommend: RecommendConfig::default(),
             commitment: CommitmentConfig::default(),
+            rollouts_per_leaf: 1,
+            simulations_per_wave: 1,
         }
     }
 }
@@ -450,6 +479,22 @@ impl Config {
         }
         if p.horizon == Some(0) {
             return Err(err("planner.horizon", "must be >= 1, got 0".into()));
+        }
+        for (key, v, max) in [
+            (
+                "planner.rollouts_per_leaf",
+                p.rollouts_per_leaf,
+                MAX_ROLLOUTS_PER_LEAF,
+            ),
+            (
+                "planner.simulations_per_wave",
+                p.simulations_per_wave,
+                MAX_SIMULATIONS_PER_WAVE,
+            ),
+        ] {
+            if !(1..=max).contains(&v) {
+                return Err(err(key, format!("must lie in 1..={max}, got {v}")));
+            }
         }
         match &p.exploration {
             ExplorationSpec::Fixed(b) if !(b.is_finite() && *b >= 0.0) => {
@@ -631,6 +676,8 @@ impl Config {
                 RecommendConfig::Mean => Recommend::Mean,
                 RecommendConfig::Algorithm => Recommend::Algorithm,
             },
+            rollouts_per_leaf: p.rollouts_per_leaf,
+            simulations_per_wave: p.simulations_per_wave,
         }
     }
 

@@ -54,6 +54,8 @@ pub struct EpisodeSummary {
     pub steps: u32,
     pub planning_calls: u32,
     pub total_rollouts: u64,
+    /// Random rollouts run: `rollouts_per_leaf` × simulations (= `total_rollouts` at K = 1).
+    pub leaf_rollouts: u64,
     /// How many planning calls committed to each number of steps.
     pub commitment_counts: BTreeMap<u32, u32>,
     pub accumulated_reward: f64,
@@ -183,35 +185,37 @@ impl Episode {
         })
     }
 
-    /// The next simulation to evaluate, or `None` once the episode is over. Records of the
-    /// steps executed on the way are passed to `on_step`.
-    pub fn next_request(
+    /// Appends the next wave of simulation requests to `out` (W simulations × K rollouts
+    /// of the current planning call, see [`Search::next_wave`]); returns `false` once the
+    /// episode is over. Records of the steps executed on the way are passed to `on_step`.
+    pub fn next_wave(
         &mut self,
         backend: &mut dyn RolloutBackend,
         on_step: &mut dyn FnMut(&StepRecord),
-    ) -> Result<Option<SimRequest>, EpisodeError> {
+        out: &mut Vec<SimRequest>,
+    ) -> Result<bool, EpisodeError> {
         loop {
             if let Some(call) = &mut self.call {
-                if let Some(req) = call.search.next_request(&self.grid) {
-                    return Ok(Some(req));
+                if call.search.next_wave(&self.grid, out) > 0 {
+                    return Ok(true);
                 }
                 let call = self.call.take().expect("checked above");
                 self.finish_call(call, backend, on_step)?;
             }
             if self.budget <= 1 {
-                return Ok(None);
+                return Ok(false);
             }
             self.start_call(backend);
         }
     }
 
-    /// Backs up the rewards of the request [`Self::next_request`] returned last.
-    pub fn backup(&mut self, rewards: &[f64]) {
+    /// Backs up the rewards of the requests [`Self::next_wave`] appended last, in order.
+    pub fn backup_wave(&mut self, rewards: &[Vec<f64>]) {
         self.call
             .as_mut()
-            .expect("a request is in flight")
+            .expect("a wave is in flight")
             .search
-            .backup(rewards);
+            .backup_wave(rewards);
     }
 
     fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
@@ -310,10 +314,11 @@ impl Episode {
             steps: self.step,
             planning_calls: self.calls,
             total_rollouts: self.total,
+            leaf_rollouts: self.total * self.settings.rollouts_per_leaf.max(1) as u64,
             commitment_counts: self.commitment_counts,
             accumulated_reward: self.accumulated,
             wall_seconds: self.started.elapsed().as_secs_f64(),
-            backend: backend.name(),
+            backend: backend.label(),
             config: self.cfg.to_toml(),
         };
         EpisodeResult {

@@ -18,6 +18,7 @@ use gpomcp::experiment::run::run_grid_search;
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
 use gpomcp::rollout::cpu::CpuBackend;
+use gpomcp::rollout::gpu::PrecisionChoice;
 use gpomcp::rollout::{make_backend, BackendKind};
 use rayon::prelude::*;
 
@@ -59,6 +60,10 @@ enum Command {
         /// there is one, else the CPU.
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
+        /// GPU arithmetic (overrides the config's `gpu_precision`): auto = f64 where the
+        /// adapter has it, else f32.
+        #[arg(long, value_enum)]
+        gpu_precision: Option<GpuPrecisionArg>,
     },
     /// Grid search over beta rollout-allocation curves (crash-safe results, resumable,
     /// shardable); prints the top curves.
@@ -237,8 +242,9 @@ fn run(
     out: Option<PathBuf>,
     threads: usize,
     backend: Option<BackendKind>,
+    gpu_precision: Option<GpuPrecisionArg>,
 ) -> Result<()> {
-    let (cfg, stem) = match &config {
+    let (mut cfg, stem) = match &config {
         Some(p) => (
             Config::from_path(p)?,
             p.file_stem()
@@ -264,12 +270,16 @@ fn run(
             .map_or(0, |d| d.as_secs());
         PathBuf::from(format!("runs/{stem}-{secs}"))
     });
+    if let Some(p) = gpu_precision {
+        cfg.gpu_precision = p.into();
+    }
     let kind = backend.unwrap_or(cfg.backend);
     let made = make_backend(
         kind,
         threads,
         cfg.episode.steps,
         cfg.search_settings().horizon,
+        cfg.gpu_precision,
     )?;
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
     let pb = progress(steps_per_episode * seed_list.len() as u64);
@@ -660,16 +670,16 @@ fn bench(
     let mut waves = Vec::new();
     for name in backends {
         let made = match name.as_str() {
-            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24)?,
-            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24)?,
-            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24)?,
+            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24, Default::default())?,
+            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24, Default::default())?,
+            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24, Default::default())?,
             other => bail!("--backends: unknown backend {other:?} (known: cpu1, cpu, gpu)"),
         };
         let label = made.message.trim_start_matches("backend: ").to_string();
         let mut be = made.backend;
         for &n in ns {
             for &batch in batches {
-                let t = gpomcp::bench::measure(be.as_mut(), batch, n, min_seconds);
+                let t = gpomcp::bench::measure(be.as_mut(), batch, n, min_seconds)?;
                 println!(
                     "| {label} | {n} | {batch} | {:.3e} | {:.3e} | {:.3e} |",
                     t.seconds_per_batch, t.steps_per_second, t.first_batch_seconds
@@ -677,7 +687,7 @@ fn bench(
             }
         }
         if wave > 0 {
-            waves.push((label, gpomcp::bench::lockstep_wave(be.as_mut(), wave, 100)));
+            waves.push((label, gpomcp::bench::lockstep_wave(be.as_mut(), wave, 100)?));
         }
     }
     if !waves.is_empty() {
@@ -790,6 +800,25 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     Ok(())
 }
 
+/// `--gpu-precision` (the CLI's mirror of the config's `gpu_precision`, so the library
+/// carries no clap types).
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GpuPrecisionArg {
+    Auto,
+    F64,
+    F32,
+}
+
+impl From<GpuPrecisionArg> for PrecisionChoice {
+    fn from(p: GpuPrecisionArg) -> Self {
+        match p {
+            GpuPrecisionArg::Auto => PrecisionChoice::Auto,
+            GpuPrecisionArg::F64 => PrecisionChoice::F64,
+            GpuPrecisionArg::F32 => PrecisionChoice::F32,
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match cli.command {
@@ -800,7 +829,8 @@ fn main() -> ExitCode {
             out,
             threads,
             backend,
-        } => run(config, seed, seeds, out, threads, backend),
+            gpu_precision,
+        } => run(config, seed, seeds, out, threads, backend, gpu_precision),
         Command::GridSearch {
             config,
             out,

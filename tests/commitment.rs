@@ -177,6 +177,8 @@ fn root_algorithms_spend_exactly_the_budget_on_root_arms() {
                 exploration: ExplorationConstant::Observed,
                 root,
                 recommend,
+                rollouts_per_leaf: 1,
+                simulations_per_wave: 1,
             };
             let mut s = Search::new(
                 &grid,
@@ -189,7 +191,7 @@ fn root_algorithms_spend_exactly_the_budget_on_root_arms() {
                 199,
                 ObservedRange::default(),
             );
-            plan(&mut s, &grid, &mut be);
+            plan(&mut s, &grid, &mut be).unwrap();
             let root_pulls: u32 = s
                 .tree
                 .children(0)

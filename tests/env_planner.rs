@@ -98,7 +98,11 @@ impl RolloutBackend for Recording {
     fn begin_call(&mut self, b: gpomcp::rollout::BeliefId, root: u32, depth: u32) {
         self.inner.begin_call(b, root, depth)
     }
-    fn simulate(&mut self, r: &[SimRequest], out: &mut [Vec<f64>]) {
+    fn simulate(
+        &mut self,
+        r: &[SimRequest],
+        out: &mut [Vec<f64>],
+    ) -> Result<(), gpomcp::rollout::BackendError> {
         self.seen.extend_from_slice(r);
         self.inner.simulate(r, out)
     }
@@ -138,6 +142,8 @@ fn tree_bookkeeping_is_consistent() {
         exploration: ExplorationConstant::Observed,
         root: RootExploration::Uct,
         recommend: Recommend::Mean,
+        rollouts_per_leaf: 1,
+        simulations_per_wave: 1,
     };
     for (budget, max_depth) in [(150u32, 199u32), (37, 5)] {
         be.seen.clear();
@@ -152,7 +158,7 @@ fn tree_bookkeeping_is_consistent() {
             max_depth,
             ObservedRange::default(),
         );
-        plan(&mut s, &grid, &mut be);
+        plan(&mut s, &grid, &mut be).unwrap();
         let t = &s.tree;
         assert_eq!(s.simulations(), budget);
         assert_eq!(be.seen.len(), budget as usize);

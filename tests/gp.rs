@@ -227,7 +227,9 @@ fn fantasy_conditioned_rewards_match_refitting() {
         };
         let mut out = vec![Vec::new()];
         backend.begin_call(b, root, 23);
-        backend.simulate(std::slice::from_ref(&req), &mut out);
+        backend
+            .simulate(std::slice::from_ref(&req), &mut out)
+            .unwrap();
         let cells = backend.walk(&req);
         assert_eq!(out[0].len(), 23);
         assert_eq!(cells.len(), 23);

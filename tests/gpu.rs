@@ -1,26 +1,39 @@
-//! The WGSL backend against the f64 CPU backend (on Mesa lavapipe in CI).
+//! The WGSL backend against the f64 CPU backend (on Mesa lavapipe in CI), in f64 (the
+//! default where the adapter has it) and in f32.
 //!
 //! Without an adapter these tests skip with a message, unless `GPOMCP_REQUIRE_GPU=1`
-//! (set by `.ci/run`), where a missing adapter fails them.
+//! (set by `.ci/run`), where a missing adapter (or one without f64) fails them.
+
+use std::path::Path;
 
 use rand::{rngs::StdRng, Rng, SeedableRng};
+
+use gpomcp::batch::run_lockstep;
+use gpomcp::config::Config;
+use gpomcp::episode::run_episode_with;
 
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::{Environment, Grid};
 use gpomcp::gp::Hyperparams;
 use gpomcp::rollout::cpu::CpuBackend;
-use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend};
+use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, Precision, PrecisionChoice};
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
 
-fn gpu() -> Option<GpuBackend> {
-    gpu_with(24, None)
+fn gpu(precision: PrecisionChoice) -> Option<GpuBackend> {
+    gpu_with(precision, 24, None)
 }
 
-fn gpu_with(max_depth: u32, binding_limit: Option<u64>) -> Option<GpuBackend> {
-    match GpuBackend::new(AdapterChoice::Any, 256, max_depth).map(|g| match binding_limit {
-        Some(l) => g.with_binding_limit(l),
-        None => g,
-    }) {
+fn gpu_with(
+    precision: PrecisionChoice,
+    max_depth: u32,
+    binding_limit: Option<u64>,
+) -> Option<GpuBackend> {
+    match GpuBackend::new(AdapterChoice::Any, precision, 256, max_depth).map(
+        |g| match binding_limit {
+            Some(l) => g.with_binding_limit(l),
+            None => g,
+        },
+    ) {
         Ok(g) => Some(g),
         Err(e) => {
             if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
@@ -34,8 +47,12 @@ fn gpu_with(max_depth: u32, binding_limit: Option<u64>) -> Option<GpuBackend> {
     }
 }
 
-/// Documented parity tolerance of f32 device rewards vs f64 CPU rewards (relative).
-const REL_TOL: f64 = 1e-4;
+/// Documented parity tolerance of f32 device rewards vs f64 CPU rewards (relative), for
+/// well-conditioned kernels (noise/outputscale ≥ 0.05 here).
+const F32_REL_TOL: f64 = 1e-4;
+/// f64 device rewards vs the CPU's: the same operations in the same order, so only the
+/// driver's fused multiply-adds and the exp's last bit differ.
+const F64_REL_TOL: f64 = 1e-9;
 
 struct Case {
     hyp: Hyperparams,
@@ -73,28 +90,54 @@ fn requests(
 }
 
 #[test]
-fn gpu_rewards_and_walks_match_the_cpu_backend() {
-    let Some(gpu) = gpu() else { return };
-    parity(gpu, 300, 24);
+fn f32_rewards_and_walks_match_the_cpu_backend() {
+    let Some(gpu) = gpu(PrecisionChoice::F32) else {
+        return;
+    };
+    assert_eq!(gpu.precision(), Precision::F32);
+    parity(gpu, 300, 24, F32_REL_TOL);
+}
+
+#[test]
+fn f64_rewards_and_walks_match_the_cpu_backend() {
+    let Some(mut gpu) = gpu(PrecisionChoice::F64) else {
+        return;
+    };
+    assert_eq!(gpu.precision(), Precision::F64);
+    assert_eq!(gpu.label(), "gpu-f64");
+    // The kernel's exp, built from + and × in the shader, against the CPU's exp over the
+    // exponents a kernel sees (0 down to −700), to within two units in the last place.
+    let xs: Vec<f64> = (0..4096)
+        .map(|i| -700.0 * (i as f64 / 4095.0).powi(3))
+        .collect();
+    let ys = gpu.probe_exp(&xs).unwrap();
+    for (x, y) in xs.iter().zip(&ys) {
+        let want = x.exp();
+        assert!(
+            ((y - want) / want).abs() <= 2.0 * f64::EPSILON,
+            "exp({x}) = {want:e}, shader {y:e}"
+        );
+    }
+    parity(gpu, 300, 24, F64_REL_TOL);
 }
 
 /// With simulations of 6 steps a belief's table is 231 cells × 256 samples × 4 B = 236,544
 /// B. A pretended binding limit of 300,000 B then holds one belief per page (three pages)
-/// and ⌊300,000 / 256 B of outputs⌋ = 1,171 requests per dispatch, so each page's 3,000
-/// requests split into three dispatches: the numbers must not change.
+/// and ⌊300,000 / (32 steps × 12 B of f32 outputs)⌋ = 781 requests per dispatch, so each
+/// page's 3,000 requests split into four dispatches: the numbers must not change.
 #[test]
 fn gpu_splits_pages_and_batches_without_changing_numbers() {
-    let Some(gpu) = gpu_with(6, Some(300_000)) else {
+    let Some(gpu) = gpu_with(PrecisionChoice::F32, 6, Some(300_000)) else {
         return;
     };
-    let gpu = parity(gpu, 3_000, 6);
+    let gpu = parity(gpu, 3_000, 6, F32_REL_TOL);
     assert_eq!(gpu.num_pages(), 3);
-    // Three pages × ⌈3,000 / 1,171⌉ = 3 dispatches each, plus the walk checks (one each).
+    // Three pages × ⌈3,000 / 781⌉ = 4 dispatches each, plus the walk checks (one each).
     let walks = (9_000usize).div_ceil(37) as u64;
-    assert_eq!(gpu.rollout_dispatches(), 9 + walks);
+    assert_eq!(gpu.rollout_dispatches(), 12 + walks);
 }
 
-fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize) -> GpuBackend {
+fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> GpuBackend {
     let env = DynamicFunction::new();
     let grid = env.grid();
     let cases = [
@@ -163,8 +206,8 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize) -> GpuBackend {
     // One mixed batch over all beliefs, as lockstep sends it.
     let mut out_c = vec![Vec::new(); all.len()];
     let mut out_g = vec![Vec::new(); all.len()];
-    cpu.simulate(&all, &mut out_c);
-    gpu.simulate(&all, &mut out_g);
+    cpu.simulate(&all, &mut out_c).unwrap();
+    gpu.simulate(&all, &mut out_g).unwrap();
     for (i, (c, g)) in out_c.iter().zip(&out_g).enumerate() {
         assert_eq!(c.len(), all[i].num_steps());
         assert_eq!(c.len(), g.len(), "request {i}");
@@ -172,7 +215,7 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize) -> GpuBackend {
             let rel = (a - b).abs() / a.abs().max(1e-3);
             worst = worst.max(rel);
             assert!(
-                rel < REL_TOL,
+                rel < tol,
                 "request {i} step {j}: cpu {a} gpu {b} (rel {rel:e})"
             );
         }
@@ -182,7 +225,115 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize) -> GpuBackend {
         all.len()
     );
     for req in all.iter().step_by(37) {
-        assert_eq!(gpu.walk(req), cpu.walk(req), "the walks differ for {req:?}");
+        assert_eq!(
+            gpu.walk(req).unwrap(),
+            cpu.walk(req),
+            "the walks differ for {req:?}"
+        );
     }
     gpu
+}
+
+/// The paper's dynamic-function baseline with either GP, shortened to `steps` for CI.
+fn dynamic_config(gp: &str, planner: &str, steps: u32) -> Config {
+    let text = format!(
+        r#"
+[environment]
+kind = "dynamic"
+[gp]
+{gp}
+[reward]
+kind = "mean_plus_c_std"
+c = 10.0
+[planner]
+gamma = 0.8
+exploration = "observed"
+{planner}
+[episode]
+steps = {steps}
+total_rollouts = {rollouts}
+allocation = {{ kind = "fixed" }}
+"#,
+        rollouts = 150 * steps
+    );
+    Config::from_toml(&text, Path::new("<test>")).unwrap()
+}
+
+/// Our noise-free fit (noise/outputscale = 4e-7: f32 walks other cells from the first
+/// steps) and the published code's GP (REFERENCE.md).
+const FITTED_GP: &str =
+    "mean = 3.567014e-2\noutputscale = 5.391002e-2\nlengthscale = 3.798703\nnoise = 2.246831e-8";
+const PUBLISHED_GP: &str =
+    "mean = 0.02150\noutputscale = 0.02838\nlengthscale = 14.134\nnoise = 0.69325";
+
+/// Per step: the executed action and cell, the simulations, and the sampled value's bits.
+fn trajectory(r: &gpomcp::episode::EpisodeResult) -> Vec<(Option<u32>, [u32; 3], u32, u64)> {
+    r.records
+        .iter()
+        .map(|s| {
+            (
+                s.action,
+                [s.ix, s.iy, s.iz],
+                s.simulations,
+                s.value.to_bits(),
+            )
+        })
+        .collect()
+}
+
+/// 16 seeds (8 per GP, both in one lockstep batch on the GPU) walk the CPU's cells step for
+/// step, with accumulated rewards equal to 1e-9 relative.
+#[test]
+fn f64_episodes_follow_the_cpu_trajectories_for_both_gps() {
+    let Some(mut gpu) = gpu(PrecisionChoice::F64) else {
+        return;
+    };
+    let fitted = dynamic_config(FITTED_GP, "", 40);
+    let published = dynamic_config(PUBLISHED_GP, "", 40);
+    let jobs: Vec<(&Config, u64)> = (0..16u64)
+        .map(|i| (if i < 8 { &fitted } else { &published }, i % 8))
+        .collect();
+    let on_gpu = run_lockstep(&jobs, &mut gpu, |_, _| {}).unwrap();
+    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
+        let on_cpu = run_episode_with(cfg, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
+        assert_eq!(
+            trajectory(&on_gpu[i]),
+            trajectory(&on_cpu),
+            "episode {i} (seed {seed})"
+        );
+        let (g, c) = (
+            on_gpu[i].summary.accumulated_reward,
+            on_cpu.summary.accumulated_reward,
+        );
+        assert!(((g - c) / c).abs() <= 1e-9, "episode {i}: {g} vs {c}");
+        assert_eq!(on_gpu[i].summary.backend, "gpu-f64");
+    }
+}
+
+/// Leaf parallelism and waves of simulations (K = 8, W = 4) mean the same on both
+/// backends: the same trajectories, step for step.
+#[test]
+fn f64_rollouts_per_leaf_and_simulations_per_wave_match_the_cpu() {
+    let Some(mut gpu) = gpu(PrecisionChoice::F64) else {
+        return;
+    };
+    let cfg = dynamic_config(
+        PUBLISHED_GP,
+        "rollouts_per_leaf = 8\nsimulations_per_wave = 4",
+        10,
+    );
+    let jobs: Vec<(&Config, u64)> = (0..4u64).map(|s| (&cfg, s)).collect();
+    let on_gpu = run_lockstep(&jobs, &mut gpu, |_, _| {}).unwrap();
+    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
+        let on_cpu = run_episode_with(cfg, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
+        assert_eq!(trajectory(&on_gpu[i]), trajectory(&on_cpu), "seed {seed}");
+        assert_eq!(
+            on_cpu.summary.leaf_rollouts,
+            8 * on_cpu.summary.total_rollouts
+        );
+        assert_eq!(
+            on_gpu[i].summary.leaf_rollouts,
+            on_cpu.summary.leaf_rollouts
+        );
+    }
 }

@@ -6,7 +6,7 @@ use gpomcp::batch::run_lockstep;
 use gpomcp::config::Config;
 use gpomcp::episode::{run_episode_with, EpisodeResult};
 use gpomcp::rollout::cpu::CpuBackend;
-use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend};
+use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, PrecisionChoice};
 use gpomcp::rollout::RolloutBackend;
 
 fn config(extra_planner: &str, allocation: &str) -> Config {
@@ -65,8 +65,10 @@ commitment = { kind = "ttest", p = 0.05 }"#,
         .collect();
     let mut be = make();
     let batch = run_lockstep(&jobs, be.as_mut(), |_, _| {}).unwrap();
+    // One backend runs the episodes alone one after another (each closes its belief), so
+    // a device backend compiles its shaders once.
+    let mut be = make();
     for (i, &(cfg, seed)) in jobs.iter().enumerate() {
-        let mut be = make();
         let alone = run_episode_with(cfg, seed, be.as_mut(), |_| {}).unwrap();
         assert_eq!(
             fingerprint(&batch[i]),
@@ -89,7 +91,7 @@ fn cpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
 
 #[test]
 fn gpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
-    let probe = GpuBackend::new(AdapterChoice::Any, 25, 24);
+    let probe = GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24);
     if let Err(e) = probe {
         if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
             panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
@@ -97,5 +99,7 @@ fn gpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
         eprintln!("SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure");
         return;
     }
-    check_batch_equals_alone(|| Box::new(GpuBackend::new(AdapterChoice::Any, 25, 24).unwrap()));
+    check_batch_equals_alone(|| {
+        Box::new(GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24).unwrap())
+    });
 }

@@ -62,6 +62,7 @@ pub fn run_grid_search(
         threads,
         search.base.episode.steps,
         search.base.search_settings().horizon,
+        search.base.gpu_precision,
     )?;
     let writer = Mutex::new(writer);
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);

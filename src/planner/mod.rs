@@ -107,6 +107,12 @@ pub struct SearchSettings {
     pub root: RootExploration,
     /// How the executed action is chosen.
     pub recommend: Recommend,
+    /// K: random rollouts from each new leaf, their per-step mean backed up (leaf
+    /// parallelism; 1 = the paper).
+    pub rollouts_per_leaf: u32,
+    /// W: tree simulations handed out per wave before their backups, with a virtual loss
+    /// ([`uct::ucb1_select_virtual`]; 1 = sequential POMCP, the paper).
+    pub simulations_per_wave: u32,
 }
 
 /// The horizon implied by a discount: the smallest depth d with γ^d < threshold, i.e. the
@@ -135,8 +141,12 @@ pub struct Search {
     max_depth: u32,
     observed: ObservedRange,
     root: RootState,
-    /// Nodes of the simulation in flight, root first.
-    in_flight: Vec<u32>,
+    /// Nodes of each simulation in flight (root first), in the order handed out.
+    in_flight: Vec<Vec<u32>>,
+    /// Per node: simulations in flight through it (the virtual loss's count).
+    pending: Vec<u32>,
+    /// Simulations handed out so far (≥ `done`).
+    emitted: u32,
 }
 
 impl Search {
@@ -181,6 +191,8 @@ impl Search {
             max_depth: max_depth.min(settings.horizon),
             observed,
             in_flight: Vec::new(),
+            pending: Vec::new(),
+            emitted: 0,
         }
     }
 
@@ -190,6 +202,14 @@ impl Search {
             ExplorationConstant::Fixed(b) => b,
             ExplorationConstant::Observed => self.observed.range(),
         }
+    }
+
+    /// Simulations per wave and rollouts per leaf: (W, K).
+    pub fn parallelism(&self) -> (u32, u32) {
+        (
+            self.settings.simulations_per_wave.max(1),
+            self.settings.rollouts_per_leaf.max(1),
+        )
     }
 
     /// Whether every simulation of the budget has been backed up.
@@ -207,20 +227,51 @@ impl Search {
         self.observed
     }
 
-    /// Descends the tree (UCB1), expands the new leaf and returns its simulation request;
-    /// `None` once the budget is spent. Call [`Self::backup`] before the next request.
-    pub fn next_request(&mut self, grid: &Grid) -> Option<SimRequest> {
-        if self.is_done() {
-            return None;
+    /// Hands out the next wave: up to W simulations (each K requests, appended to `out`)
+    /// descended with the in-flight ones counted by the virtual loss; returns how many
+    /// simulations it handed out (0 once the budget is spent). Call [`Self::backup_wave`]
+    /// with their rewards before the next wave.
+    ///
+    /// A wave ends early where Successive Rejects would have to reject an arm on
+    /// results still in flight, so its phases never see virtual returns.
+    pub fn next_wave(&mut self, grid: &Grid, out: &mut Vec<SimRequest>) -> u32 {
+        debug_assert!(self.in_flight.is_empty(), "back up the previous wave first");
+        let w = self.settings.simulations_per_wave.max(1);
+        let mut n = 0;
+        while n < w && self.emitted < self.budget {
+            if n > 0 && self.root_waits_for_results() {
+                break;
+            }
+            self.descend(grid, out);
+            n += 1;
         }
-        debug_assert!(
-            self.in_flight.is_empty(),
-            "backup the previous simulation first"
-        );
+        n
+    }
+
+    /// Whether the root algorithm's next choice depends on results still in flight.
+    fn root_waits_for_results(&self) -> bool {
+        let RootState::SuccessiveRejects(sr) = &self.root else {
+            return false;
+        };
+        let pulls: Vec<u32> = self
+            .tree
+            .children(0)
+            .map(|c| self.tree.stats[c as usize].visits + self.pending_of(c))
+            .collect();
+        sr.would_reject(&pulls)
+    }
+
+    fn pending_of(&self, node: u32) -> u32 {
+        self.pending.get(node as usize).copied().unwrap_or(0)
+    }
+
+    /// One simulation: descend (UCB1 with the virtual loss), expand the new leaf, emit K
+    /// requests.
+    fn descend(&mut self, grid: &Grid, out: &mut Vec<SimRequest>) {
         let b = self.exploration_constant();
         let mut node = 0u32;
         let mut path = vec![self.tree.cell[0]];
-        self.in_flight.push(0);
+        let mut nodes = vec![0u32];
         while (self.tree.depth[node as usize] as u32) < self.max_depth {
             if !self.tree.is_expanded(node) {
                 let cell = self.tree.cell[node as usize];
@@ -230,24 +281,39 @@ impl Search {
             node = if node == 0 {
                 self.select_root(b)
             } else {
-                uct::ucb1_select(&self.tree, node, b)
+                uct::ucb1_select_virtual(&self.tree, &self.pending, node, b)
             };
             path.push(self.tree.cell[node as usize]);
-            self.in_flight.push(node);
+            nodes.push(node);
+        }
+        if self.settings.simulations_per_wave > 1 {
+            self.pending.resize(self.tree.len(), 0);
+            for &n in &nodes {
+                self.pending[n as usize] += 1;
+            }
         }
         let rollout_depth = self.max_depth - self.tree.depth[node as usize] as u32;
-        Some(SimRequest {
-            belief: self.belief.0,
-            path,
-            rollout_depth,
-            key: rng::rollout_key(self.seed, self.call, self.done),
-        })
+        let k = self.settings.rollouts_per_leaf.max(1);
+        for r in 0..k {
+            out.push(SimRequest {
+                belief: self.belief.0,
+                path: path.clone(),
+                rollout_depth,
+                // K = 1 keys simulation s by s, as the paper's sequential search does.
+                key: rng::rollout_key(self.seed, self.call, self.emitted * k + r),
+            });
+        }
+        self.in_flight.push(nodes);
+        self.emitted += 1;
     }
 
     /// The root arm the root algorithm pulls next.
     fn select_root(&mut self, b: f64) -> u32 {
         let kids = self.tree.children(0);
         let first = kids.start;
+        if self.pending_of(0) > 0 {
+            return first + self.select_root_virtual(b) as u32;
+        }
         let pulls: Vec<u32> = kids
             .clone()
             .map(|c| self.tree.stats[c as usize].visits)
@@ -267,12 +333,68 @@ impl Search {
         first + arm as u32
     }
 
-    /// Backs up the per-step rewards of the simulation in flight: each node on its path
-    /// receives the discounted return from its own step onward; the root receives the
-    /// whole discounted return.
-    pub fn backup(&mut self, rewards: &[f64]) {
+    /// The root arm while simulations are in flight: in-flight pulls count as pulls with
+    /// the virtual loss's return ([`uct::virtual_means`]); UGapEb does not record this
+    /// round for its recommendation (its rounds are the waves' first choices).
+    fn select_root_virtual(&mut self, b: f64) -> usize {
+        if let RootState::Uct = self.root {
+            let c = uct::ucb1_select_virtual(&self.tree, &self.pending, 0, b);
+            return (c - self.tree.children(0).start) as usize;
+        }
+        let (pulls, means) = uct::virtual_means(&self.tree, &self.pending, 0);
+        match &mut self.root {
+            RootState::Uct => unreachable!("handled above"),
+            RootState::UGapEb { state, epsilon } => {
+                let a = ugapeb::exploration_a(self.budget, pulls.len(), b, *epsilon);
+                state.peek(&pulls, &means, b, a)
+            }
+            RootState::SuccessiveRejects(sr) => sr.select(&pulls, &means),
+        }
+    }
+
+    /// Backs up a wave: `rewards` holds the per-step rewards of the requests
+    /// [`Self::next_wave`] appended, in order (K per simulation). Each simulation's K
+    /// reward vectors are averaged step by step (in order, then divided by K); each node
+    /// on its path receives the discounted return from its own step onward; the root
+    /// receives the whole discounted return.
+    pub fn backup_wave(&mut self, rewards: &[Vec<f64>]) {
+        let k = self.settings.rollouts_per_leaf.max(1) as usize;
+        assert_eq!(
+            rewards.len(),
+            self.in_flight.len() * k,
+            "K results per simulation"
+        );
+        let sims = std::mem::take(&mut self.in_flight);
+        let mut mean = Vec::new();
+        for (s, nodes) in sims.iter().enumerate() {
+            let group = &rewards[s * k..(s + 1) * k];
+            let r: &[f64] = if k == 1 {
+                &group[0]
+            } else {
+                mean.clear();
+                mean.extend_from_slice(&group[0]);
+                for g in &group[1..] {
+                    for (m, x) in mean.iter_mut().zip(g) {
+                        *m += x;
+                    }
+                }
+                for m in mean.iter_mut() {
+                    *m /= k as f64;
+                }
+                &mean
+            };
+            self.backup_one(nodes, r);
+            if !self.pending.is_empty() {
+                for &n in nodes {
+                    self.pending[n as usize] -= 1;
+                }
+            }
+        }
+    }
+
+    fn backup_one(&mut self, nodes: &[u32], rewards: &[f64]) {
         let gamma = self.settings.gamma;
-        let tree_steps = self.in_flight.len() - 1;
+        let tree_steps = nodes.len() - 1;
         // Discounted return from step j onward, computed back to front; only the returns
         // at tree depths are kept.
         let mut g = 0.0;
@@ -284,11 +406,10 @@ impl Search {
             }
         }
         at_depth[0] = g;
-        for (k, &node) in self.in_flight.iter().enumerate() {
+        for (k, &node) in nodes.iter().enumerate() {
             self.tree.stats[node as usize].push(at_depth[k]);
         }
         self.observed.push(g);
-        self.in_flight.clear();
         self.done += 1;
     }
 
@@ -317,11 +438,21 @@ impl Search {
     }
 }
 
-/// Runs one search to completion on its own, one simulation per backend call.
-pub fn plan(search: &mut Search, grid: &Grid, backend: &mut dyn RolloutBackend) {
-    let mut out = vec![Vec::new()];
-    while let Some(req) = search.next_request(grid) {
-        backend.simulate(std::slice::from_ref(&req), &mut out);
-        search.backup(&out[0]);
+/// Runs one search to completion on its own, one wave per backend call.
+pub fn plan(
+    search: &mut Search,
+    grid: &Grid,
+    backend: &mut dyn RolloutBackend,
+) -> Result<(), crate::rollout::BackendError> {
+    let mut reqs = Vec::new();
+    let mut out = Vec::new();
+    loop {
+        reqs.clear();
+        if search.next_wave(grid, &mut reqs) == 0 {
+            return Ok(());
+        }
+        out.resize_with(reqs.len(), Vec::new);
+        backend.simulate(&reqs, &mut out[..reqs.len()])?;
+        search.backup_wave(&out[..reqs.len()]);
     }
 }

@@ -90,6 +90,18 @@ impl SuccessiveRejects {
 
     /// The best survivor by mean (lowest index on ties): the single survivor once all
     /// phases are done.
+    /// Whether [`Self::select`] with these pulls would end a phase (reject an arm), which
+    /// needs every pull's result.
+    pub fn would_reject(&self, pulls: &[u32]) -> bool {
+        if pulls.contains(&0) {
+            return false;
+        }
+        match self.phases.get(self.phase) {
+            Some(&target) => self.survivors.iter().all(|&k| pulls[k] >= target),
+            None => false,
+        }
+    }
+
     pub fn recommend(&self, means: &[f64]) -> usize {
         self.survivors
             .iter()

@@ -112,6 +112,12 @@ impl UGapEb {
         }
     }
 
+    /// The arm [`Self::select`] would pull, without recording the round (for choices made
+    /// on virtual statistics while simulations are in flight).
+    pub fn peek(&self, pulls: &[u32], means: &[f64], b: f64, a: f64) -> usize {
+        self.clone().select(pulls, means, b, a)
+    }
+
     /// UGapEb's recommendation: J at the round of least B_J seen so far (`None` before
     /// any round with every arm pulled).
     pub fn recommend(&self) -> Option<usize> {

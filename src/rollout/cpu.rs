@@ -138,8 +138,19 @@ impl RolloutBackend for CpuBackend {
         }
     }
 
-    fn simulate(&mut self, requests: &[SimRequest], out: &mut [Vec<f64>]) {
+    fn simulate(
+        &mut self,
+        requests: &[SimRequest],
+        out: &mut [Vec<f64>],
+    ) -> Result<(), BackendError> {
         assert_eq!(requests.len(), out.len(), "one output per request");
+        if let Some(r) = requests.iter().find(|r| {
+            self.beliefs
+                .get(r.belief as usize)
+                .is_none_or(Option::is_none)
+        }) {
+            return Err(BackendError::UnknownBelief(r.belief));
+        }
         if self.pool.is_none() {
             // Belief by belief (a stable sort keeps each belief's requests in order): the
             // belief's cache stays hot instead of alternating between beliefs.
@@ -151,7 +162,7 @@ impl RolloutBackend for CpuBackend {
                     .expect("requests name open beliefs");
                 b.simulate(&requests[i], &mut out[i]);
             }
-            return;
+            return Ok(());
         }
         // Group the outputs by belief, then let each belief's group run on one thread.
         let mut groups: Vec<Vec<(usize, &mut Vec<f64>)>> =
@@ -173,6 +184,7 @@ impl RolloutBackend for CpuBackend {
                     }
                 });
         });
+        Ok(())
     }
 
     fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {

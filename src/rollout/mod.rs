@@ -78,12 +78,19 @@ pub enum BackendError {
     UnknownBelief(u32),
     #[error("backend capacity: {0}")]
     Capacity(String),
+    #[error("GPU device: {0}")]
+    Device(String),
 }
 
 /// A rollout backend: evaluates batches of simulations against its beliefs.
 pub trait RolloutBackend {
     /// A human-readable name ("cpu (1 thread)", an adapter's name, ...).
     fn name(&self) -> String;
+
+    /// What results files record as the backend ("cpu (1 thread)", "gpu-f64", ...).
+    fn label(&self) -> String {
+        self.name()
+    }
 
     /// Opens a belief (the prior) over `grid`; the backend keeps it until closed.
     fn open_belief(
@@ -106,7 +113,12 @@ pub trait RolloutBackend {
 
     /// Evaluates every request; `out[i]` is cleared and receives request i's per-step
     /// rewards (undiscounted), tree steps first. `out.len()` must equal `requests.len()`.
-    fn simulate(&mut self, requests: &[SimRequest], out: &mut [Vec<f64>]);
+    /// A device failure is an error, never a panic.
+    fn simulate(
+        &mut self,
+        requests: &[SimRequest],
+        out: &mut [Vec<f64>],
+    ) -> Result<(), BackendError>;
 
     /// The cells a request visits after its root (tree steps, then rollout steps), as this
     /// backend walks them. Used to check that backends walk identically.
@@ -152,12 +164,14 @@ pub struct MadeBackend {
 }
 
 /// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
-/// `max_samples` and `max_depth` size the GPU backend's buffers.
+/// `max_samples` and `max_depth` size the GPU backend's buffers; `precision` picks the
+/// GPU's arithmetic.
 pub fn make_backend(
     kind: BackendKind,
     threads: usize,
     max_samples: u32,
     max_depth: u32,
+    precision: gpu::PrecisionChoice,
 ) -> Result<MadeBackend, gpu::GpuError> {
     use gpu::{AdapterChoice, GpuBackend};
     match kind {
@@ -171,7 +185,7 @@ pub fn make_backend(
             })
         }
         BackendKind::Gpu => {
-            let b = GpuBackend::new(AdapterChoice::Any, max_samples, max_depth)?;
+            let b = GpuBackend::new(AdapterChoice::Any, precision, max_samples, max_depth)?;
             let message = format!("backend: {}", b.name());
             Ok(MadeBackend {
                 backend: Box::new(b),
@@ -180,7 +194,12 @@ pub fn make_backend(
             })
         }
         BackendKind::Auto => {
-            match GpuBackend::new(AdapterChoice::HardwareOnly, max_samples, max_depth) {
+            match GpuBackend::new(
+                AdapterChoice::HardwareOnly,
+                precision,
+                max_samples,
+                max_depth,
+            ) {
                 Ok(b) => {
                     let message = format!("backend (auto): {}", b.name());
                     Ok(MadeBackend {

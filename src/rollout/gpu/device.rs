@@ -1,0 +1,166 @@
+//! Opening an adapter and a device, and compiling the shader in the chosen precision.
+
+use super::layout::{shader_source, Precision};
+
+/// How to choose an adapter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AdapterChoice {
+    /// Only a hardware (discrete, integrated or virtual) GPU.
+    HardwareOnly,
+    /// Any adapter, software ones (Mesa lavapipe) included; hardware preferred.
+    Any,
+}
+
+/// Which precision the shaders run in (`--gpu-precision`, config key `gpu_precision`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PrecisionChoice {
+    /// f64 where the adapter has `SHADER_F64`, else f32.
+    #[default]
+    Auto,
+    /// f64; an error on an adapter without it.
+    F64,
+    /// f32 even where f64 exists (faster on consumer GPUs; see the README's f32 section).
+    F32,
+}
+
+/// Errors of creating the GPU backend.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error("no {wanted}GPU adapter found (tried wgpu's Vulkan backend; adapters seen: {seen}); install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter")]
+    NoAdapter { wanted: &'static str, seen: String },
+    #[error("cannot open a device on adapter {adapter}: {message}")]
+    Device { adapter: String, message: String },
+    #[error("gpu_precision = \"f64\" but adapter {adapter} has no 64-bit float shaders (SHADER_F64); use gpu_precision = \"f32\" or \"auto\", or the CPU backend")]
+    NoF64 { adapter: String },
+    #[error("the {precision:?} rollout shader does not compile on adapter {adapter}: {message}")]
+    Shader {
+        adapter: String,
+        precision: Precision,
+        message: String,
+    },
+}
+
+pub(super) fn is_hardware(t: wgpu::DeviceType) -> bool {
+    matches!(
+        t,
+        wgpu::DeviceType::DiscreteGpu
+            | wgpu::DeviceType::IntegratedGpu
+            | wgpu::DeviceType::VirtualGpu
+    )
+}
+
+/// An open device with the compiled pipelines.
+pub(super) struct Device {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    pub precision: Precision,
+    pub solve: wgpu::ComputePipeline,
+    pub rollout: wgpu::ComputePipeline,
+    pub probe: wgpu::ComputePipeline,
+}
+
+/// The adapters wgpu's Vulkan backend sees, as "name (type)" for messages.
+fn describe(adapters: &[wgpu::Adapter]) -> String {
+    if adapters.is_empty() {
+        return "none".to_string();
+    }
+    adapters
+        .iter()
+        .map(|a| {
+            let i = a.get_info();
+            format!("{} ({:?})", i.name, i.device_type)
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<Device, GpuError> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let seen = describe(&adapters);
+    let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        _ => 3,
+    };
+    let adapter = adapters
+        .into_iter()
+        .filter(|a| choice == AdapterChoice::Any || is_hardware(a.get_info().device_type))
+        .min_by_key(rank)
+        .ok_or(GpuError::NoAdapter {
+            wanted: match choice {
+                AdapterChoice::HardwareOnly => "hardware ",
+                AdapterChoice::Any => "",
+            },
+            seen,
+        })?;
+    let info = adapter.get_info();
+    let has_f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
+    let precision = match (precision, has_f64) {
+        (PrecisionChoice::F32, _) | (PrecisionChoice::Auto, false) => Precision::F32,
+        (PrecisionChoice::F64, true) | (PrecisionChoice::Auto, true) => Precision::F64,
+        (PrecisionChoice::F64, false) => {
+            return Err(GpuError::NoF64 {
+                adapter: info.name.clone(),
+            })
+        }
+    };
+    let limits = adapter.limits();
+    let features = match precision {
+        Precision::F64 => wgpu::Features::SHADER_F64,
+        Precision::F32 => wgpu::Features::empty(),
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("gpomcp"),
+        required_features: features,
+        required_limits: limits.clone(),
+        ..Default::default()
+    }))
+    .map_err(|e| GpuError::Device {
+        adapter: info.name.clone(),
+        message: e.to_string(),
+    })?;
+    // Validation errors come back as values, not as wgpu's default panic.
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("rollout.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(shader_source(precision).into()),
+    });
+    let pipeline = |entry: &str| {
+        device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        })
+    };
+    let solve = pipeline("solve_cells");
+    let rollout = pipeline("rollout");
+    let probe = pipeline("probe_exp");
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(GpuError::Shader {
+            adapter: info.name.clone(),
+            precision,
+            message: e.to_string(),
+        });
+    }
+    Ok(Device {
+        device,
+        queue,
+        info,
+        limits,
+        precision,
+        solve,
+        rollout,
+        probe,
+    })
+}

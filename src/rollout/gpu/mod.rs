@@ -1,0 +1,648 @@
+//! The WGSL rollout backend (wgpu, Vulkan), in f64 where the adapter has it.
+//!
+//! The host side in order: pick an adapter and a precision ([`device`]), compile the one
+//! WGSL source specialised for it ([`layout::shader_source`]), keep each belief's GP data
+//! resident in device buffers grouped in pages ([`page`]; updated incrementally, one
+//! factor row per real sample), precompute every cell within reach of a planning call's
+//! root ([`table`], solved by `solve_cells` once per call and reused by every wave of the
+//! call), and evaluate batches of simulation requests in one submission per page
+//! (`rollout`). Batches that exceed the dispatch or binding limits are split, never
+//! refused.
+//!
+//! Numbers: the factor L and β come from the same f64 [`Gp`] as the CPU backend. In f64
+//! the shader follows the CPU backend's order of operations (the same dot-product
+//! grouping, the same kernel sum) with an exp built from + and × (see [`layout`]), so the
+//! two agree to within the driver's contraction of multiply-adds and the exp's last bit.
+//! In f32 the uploads are rounded once and variances are clamped at 0; how closely that
+//! matches the CPU depends on the conditioning of K (see the README).
+
+pub mod device;
+pub mod layout;
+pub mod page;
+pub mod table;
+
+use std::time::{Duration, Instant};
+
+use wgpu::util::DeviceExt;
+
+pub use device::{AdapterChoice, GpuError, PrecisionChoice};
+pub use layout::{Precision, MAX_ACTIONS, MAX_STEPS};
+pub use table::reachable_cells;
+
+use super::{BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest};
+use crate::env::{CellId, Grid};
+use crate::gp::{Gp, Hyperparams};
+use layout::{BeliefMeta, Bytes, WORKGROUP};
+use page::{Page, PageDims};
+
+/// Host-side state of one belief.
+struct GpuBelief {
+    page: usize,
+    local: u32,
+    grid: Grid,
+    gp: Gp,
+    meta: BeliefMeta,
+    /// The table was refilled for a new call and must be solved before simulating.
+    dirty: bool,
+}
+
+/// Where a wave's wall time went, summed over waves (see `gpomcp bench`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WaveTimings {
+    /// Waves (calls of `simulate`).
+    pub waves: u64,
+    /// Encoding requests and uploading them (host → device).
+    pub upload: Duration,
+    /// From submission until the device finished (solve + rollout kernels).
+    pub dispatch: Duration,
+    /// Copying the outputs back and decoding them.
+    pub readback: Duration,
+}
+
+/// The GPU backend.
+pub struct GpuBackend {
+    dev: device::Device,
+    pages: Vec<Page>,
+    beliefs: Vec<Option<GpuBelief>>,
+    /// Samples per belief (sizes the factor's buffers).
+    max_samples: u32,
+    /// Steps per simulation (sizes the per-call cell table).
+    max_depth: u32,
+    /// A tighter per-binding limit than the adapter's, if set (to exercise the splitting
+    /// of pages and batches on any adapter).
+    binding_limit: Option<u64>,
+    /// Rollout dispatches issued so far.
+    dispatches: u64,
+    timings: WaveTimings,
+}
+
+fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        // wgpu wants non-empty, 4-byte-aligned buffers.
+        size: bytes.max(16).next_multiple_of(4),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
+fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
+
+fn device_error(what: &str, e: impl std::fmt::Display) -> BackendError {
+    BackendError::Device(format!("{what}: {e}"))
+}
+
+impl GpuBackend {
+    /// Opens an adapter and compiles the shader in the precision `precision` resolves to.
+    /// Beliefs hold up to `max_samples` real samples; simulations span at most
+    /// `max_depth` steps (≤ [`MAX_STEPS`]).
+    pub fn new(
+        choice: AdapterChoice,
+        precision: PrecisionChoice,
+        max_samples: u32,
+        max_depth: u32,
+    ) -> Result<Self, GpuError> {
+        let dev = device::open(choice, precision)?;
+        Ok(Self {
+            dev,
+            pages: Vec::new(),
+            beliefs: Vec::new(),
+            max_samples,
+            max_depth: max_depth.min(MAX_STEPS),
+            binding_limit: None,
+            dispatches: 0,
+            timings: WaveTimings::default(),
+        })
+    }
+
+    /// Pretends the adapter allows at most `bytes` per storage binding, so beliefs spread
+    /// over more pages and batches split into more dispatches; the numbers must not
+    /// change. Applies to beliefs opened afterwards.
+    pub fn with_binding_limit(mut self, bytes: u64) -> Self {
+        self.binding_limit = Some(bytes);
+        self
+    }
+
+    /// The adapter's name and type.
+    pub fn adapter_name(&self) -> String {
+        let i = &self.dev.info;
+        format!("{} ({:?}, {:?})", i.name, i.device_type, i.backend)
+    }
+
+    /// The precision the shaders run in.
+    pub fn precision(&self) -> Precision {
+        self.dev.precision
+    }
+
+    /// Pages of beliefs allocated so far.
+    pub fn num_pages(&self) -> usize {
+        self.pages.len()
+    }
+
+    /// Rollout dispatches issued so far.
+    pub fn rollout_dispatches(&self) -> u64 {
+        self.dispatches
+    }
+
+    /// Where the waves' time went so far.
+    pub fn timings(&self) -> WaveTimings {
+        self.timings
+    }
+
+    /// Whether the adapter is a hardware GPU.
+    pub fn is_hardware(&self) -> bool {
+        device::is_hardware(self.dev.info.device_type)
+    }
+
+    /// The largest buffer one binding may hold.
+    fn max_binding(&self) -> u64 {
+        let l = &self.dev.limits;
+        let adapter = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+        self.binding_limit.map_or(adapter, |b| b.min(adapter))
+    }
+
+    fn write_meta(&self, b: &GpuBelief) {
+        let page = &self.pages[b.page];
+        let p = self.dev.precision;
+        self.dev.queue.write_buffer(
+            &page.meta,
+            page.dims.meta_offset(b.local, p),
+            &b.meta.encode(p),
+        );
+    }
+
+    fn uniform(&self, d: &PageDims, count: u32) -> wgpu::Buffer {
+        let shape = [d.n_cap, d.cell_cap, d.hash_cap, count];
+        self.dev
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shape"),
+                contents: bytemuck::cast_slice(&shape),
+                usage: wgpu::BufferUsages::UNIFORM,
+            })
+    }
+
+    fn init(&self, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+        let pad = [0u8; 16];
+        let contents = if bytes.is_empty() { &pad[..] } else { bytes };
+        self.dev
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+            })
+    }
+
+    fn staging(&self, size: u64) -> wgpu::Buffer {
+        self.dev.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("staging"),
+            size: size.max(16),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Waits for the device and reads `buffers` (each fully mapped) back.
+    fn read_back(&mut self, buffers: &[(wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>, BackendError> {
+        let t = Instant::now();
+        for (staging, size) in buffers {
+            staging.map_async(wgpu::MapMode::Read, 0..*size, |_| {});
+        }
+        self.dev
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| device_error("waiting for the device", e))?;
+        self.timings.dispatch += t.elapsed();
+        let t = Instant::now();
+        let mut out = Vec::with_capacity(buffers.len());
+        for (staging, size) in buffers {
+            let view = staging
+                .get_mapped_range(0..*size)
+                .map_err(|e| device_error("reading results back", e))?;
+            out.push(view.to_vec());
+            drop(view);
+            staging.unmap();
+        }
+        self.timings.readback += t.elapsed();
+        Ok(out)
+    }
+
+    /// Solves the tables of every dirty belief of `page` (one dispatch).
+    fn solve_dirty(
+        &mut self,
+        page: usize,
+        encoder: &mut wgpu::CommandEncoder,
+    ) -> Vec<wgpu::Buffer> {
+        let jobs: Vec<u32> = self
+            .beliefs
+            .iter_mut()
+            .flatten()
+            .filter(|b| b.page == page && b.dirty)
+            .map(|b| {
+                b.dirty = false;
+                b.local
+            })
+            .collect();
+        if jobs.is_empty() {
+            return Vec::new();
+        }
+        let p = &self.pages[page];
+        let uniform = self.uniform(&p.dims, jobs.len() as u32);
+        let jobs_buf = self.init("solve jobs", bytemuck::cast_slice(&jobs));
+        let bind = self
+            .dev
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("solve"),
+                layout: &self.dev.solve.get_bind_group_layout(0),
+                entries: &[
+                    entry(0, &uniform),
+                    entry(1, &p.meta),
+                    entry(2, &p.table_v),
+                    entry(3, &p.table_c),
+                    entry(4, &p.samples),
+                    entry(5, &p.factor),
+                    entry(6, &jobs_buf),
+                ],
+            });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("solve_cells"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.dev.solve);
+        pass.set_bind_group(0, &bind, &[]);
+        // One y row per belief; jobs.len() ≤ page capacity ≤ 256 < the 65,535 limit.
+        pass.dispatch_workgroups(p.dims.cell_cap.div_ceil(WORKGROUP), jobs.len() as u32, 1);
+        drop(pass);
+        vec![uniform, jobs_buf]
+    }
+
+    /// Runs the requests `idx` (all on `page`) and returns their step outputs, MAX_STEPS
+    /// per request.
+    fn run_page(
+        &mut self,
+        page: usize,
+        requests: &[SimRequest],
+        idx: &[usize],
+    ) -> Result<Vec<(f64, CellId)>, BackendError> {
+        let t = Instant::now();
+        let prec = self.dev.precision;
+        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
+        let mut keep = self.solve_dirty(page, &mut encoder);
+        // Requests per dispatch: bounded by the output binding and by 65,535 × 65,535
+        // workgroups (never reached before the binding limit).
+        let out_bytes = MAX_STEPS as u64 * prec.step_out_bytes();
+        let chunk = ((self.max_binding() / out_bytes) as usize).clamp(1, 1 << 20);
+        let mut readbacks = Vec::new();
+        let dims = self.pages[page].dims;
+        for part in idx.chunks(chunk) {
+            let mut words: Vec<u32> = vec![0; part.len()];
+            for (k, &i) in part.iter().enumerate() {
+                let r = &requests[i];
+                words[k] = words.len() as u32;
+                let b = self.belief(r.belief)?;
+                words.extend_from_slice(&[b.local, r.path.len() as u32, r.rollout_depth, r.key]);
+                words.extend_from_slice(&r.path);
+            }
+            let uniform = self.uniform(&dims, part.len() as u32);
+            let jobs = self.init("requests", bytemuck::cast_slice(&words));
+            let size = part.len() as u64 * out_bytes;
+            let outs = storage(&self.dev.device, "outs", size);
+            let staging = self.staging(size);
+            let p = &self.pages[page];
+            let bind = self
+                .dev
+                .device
+                .create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("rollout"),
+                    layout: &self.dev.rollout.get_bind_group_layout(0),
+                    entries: &[
+                        entry(0, &uniform),
+                        entry(1, &p.meta),
+                        entry(2, &p.table_v),
+                        entry(3, &p.table_c),
+                        entry(6, &jobs),
+                        entry(7, &p.hash),
+                        entry(8, &outs),
+                    ],
+                });
+            let groups = (part.len() as u32).div_ceil(WORKGROUP);
+            let gx = groups.min(self.dev.limits.max_compute_workgroups_per_dimension.max(1));
+            let gy = groups.div_ceil(gx);
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rollout"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.dev.rollout);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(gx, gy, 1);
+            drop(pass);
+            self.dispatches += 1;
+            encoder.copy_buffer_to_buffer(&outs, 0, &staging, 0, size);
+            readbacks.push((staging, size));
+            keep.extend([uniform, jobs, outs]);
+        }
+        self.dev.queue.submit([encoder.finish()]);
+        self.timings.upload += t.elapsed();
+        let bytes = self.read_back(&readbacks)?;
+        drop(keep);
+        let t = Instant::now();
+        let mut result = Vec::with_capacity(idx.len() * MAX_STEPS as usize);
+        for b in &bytes {
+            result.extend(layout::decode_step_outs(prec, b));
+        }
+        self.timings.readback += t.elapsed();
+        Ok(result)
+    }
+
+    fn belief(&self, id: u32) -> Result<&GpuBelief, BackendError> {
+        self.beliefs
+            .get(id as usize)
+            .and_then(Option::as_ref)
+            .ok_or(BackendError::UnknownBelief(id))
+    }
+
+    /// Evaluates requests and returns, per request, (reward, cell) of every step.
+    fn evaluate(
+        &mut self,
+        requests: &[SimRequest],
+    ) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
+        self.timings.waves += 1;
+        let mut by_page: Vec<Vec<usize>> = vec![Vec::new(); self.pages.len()];
+        for (i, r) in requests.iter().enumerate() {
+            if r.num_steps() > self.max_depth as usize {
+                return Err(BackendError::Capacity(format!(
+                    "a simulation of {} steps; the GPU backend was sized for {}",
+                    r.num_steps(),
+                    self.max_depth
+                )));
+            }
+            by_page[self.belief(r.belief)?.page].push(i);
+        }
+        let mut out = vec![Vec::new(); requests.len()];
+        for (page, idx) in by_page.iter().enumerate() {
+            if idx.is_empty() {
+                continue;
+            }
+            let steps = self.run_page(page, requests, idx)?;
+            for (k, &i) in idx.iter().enumerate() {
+                let n = requests[i].num_steps();
+                let row = &steps[k * MAX_STEPS as usize..k * MAX_STEPS as usize + n];
+                if let Some(s) = row.iter().find(|s| !s.0.is_finite()) {
+                    return Err(BackendError::Device(format!(
+                        "GPU rollout of request {i} visited cell {} outside the precomputed reach of its root (begin_call's max_depth was too small)",
+                        s.1
+                    )));
+                }
+                out[i] = row.to_vec();
+            }
+        }
+        Ok(out)
+    }
+
+    /// The shader's exp of each value (the kernel's exp: f64 from + and × only, or the
+    /// hardware's f32 exp), to pin it to the CPU's.
+    pub fn probe_exp(&mut self, xs: &[f64]) -> Result<Vec<f64>, BackendError> {
+        let prec = self.dev.precision;
+        let mut b = Bytes::new(prec);
+        b.reals(xs);
+        let data = self.init("probe", &b.0);
+        let dims = PageDims {
+            n_cap: 0,
+            cell_cap: 0,
+            hash_cap: 0,
+            beliefs: 0,
+        };
+        let uniform = self.uniform(&dims, xs.len() as u32);
+        let bind = self
+            .dev
+            .device
+            .create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("probe"),
+                layout: &self.dev.probe.get_bind_group_layout(0),
+                entries: &[entry(0, &uniform), entry(2, &data)],
+            });
+        let size = b.0.len() as u64;
+        let staging = self.staging(size);
+        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&self.dev.probe);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups((xs.len() as u32).div_ceil(WORKGROUP), 1, 1);
+        drop(pass);
+        encoder.copy_buffer_to_buffer(&data, 0, &staging, 0, size);
+        self.dev.queue.submit([encoder.finish()]);
+        let bytes = self.read_back(&[(staging, size)])?;
+        Ok(layout::decode_reals(prec, &bytes[0]))
+    }
+
+    /// The cells as the shader walked them (one dispatch).
+    pub fn walk(&mut self, request: &SimRequest) -> Result<Vec<CellId>, BackendError> {
+        Ok(self
+            .evaluate(std::slice::from_ref(request))?
+            .pop()
+            .expect("one request in, one out")
+            .iter()
+            .map(|s| s.1)
+            .collect())
+    }
+}
+
+impl RolloutBackend for GpuBackend {
+    fn name(&self) -> String {
+        format!("{}: {}", self.dev.precision.label(), self.adapter_name())
+    }
+
+    fn label(&self) -> String {
+        self.dev.precision.label().to_string()
+    }
+
+    fn open_belief(
+        &mut self,
+        grid: &Grid,
+        hyp: Hyperparams,
+        reward: RewardSpec,
+    ) -> Result<BeliefId, BackendError> {
+        let gp = Gp::new(hyp)?;
+        if grid.num_actions() > MAX_ACTIONS {
+            return Err(BackendError::Capacity(format!(
+                "the GPU backend supports at most {MAX_ACTIONS} actions, the grid has {}",
+                grid.num_actions()
+            )));
+        }
+        let prec = self.dev.precision;
+        // The largest reach of any root: from the grid's centre.
+        let centre = grid.cell(grid.dims.map(|d| d / 2));
+        let cell_cap = reachable_cells(grid, centre, self.max_depth).len() as u32;
+        let page = match self
+            .pages
+            .iter()
+            .position(|p| p.dims.cell_cap >= cell_cap && p.taken.iter().any(|s| !s))
+        {
+            Some(p) => p,
+            None => {
+                let dims = PageDims::fit(self.max_samples, cell_cap, self.max_binding(), prec)
+                    .ok_or_else(|| {
+                        BackendError::Capacity(format!(
+                            "one belief's buffers ({cell_cap} cells within {} steps × {} samples, {prec:?}) exceed the adapter's {} bytes per binding",
+                            self.max_depth,
+                            self.max_samples,
+                            self.max_binding()
+                        ))
+                    })?;
+                self.pages.push(Page::new(&self.dev.device, dims, prec));
+                self.pages.len() - 1
+            }
+        };
+        let local = self.pages[page]
+            .taken
+            .iter()
+            .position(|s| !s)
+            .expect("the page has a free slot");
+        self.pages[page].taken[local] = true;
+        let mut actions = [[0i32; 4]; MAX_ACTIONS];
+        for (a, off) in grid.actions.iter().enumerate() {
+            actions[a] = [off[0], off[1], off[2], 0];
+        }
+        let meta = BeliefMeta {
+            dims: [
+                grid.dims[0],
+                grid.dims[1],
+                grid.dims[2],
+                grid.num_actions() as u32,
+            ],
+            actions,
+            n: 0,
+            reward_kind: match reward.kind {
+                RewardKind::MeanPlusCStd => 0,
+                RewardKind::MeanPlusCVar => 1,
+            },
+            hash_mask: self.pages[page].dims.hash_cap - 1,
+            num_cells: 0,
+            origin: grid.origin,
+            step: grid.step,
+            neg_half_inv_l2: hyp.lengthscales.map(|l| -0.5 / (l * l)),
+            mean: hyp.mean,
+            outputscale: hyp.outputscale,
+            noise: hyp.noise,
+            c: reward.c,
+        };
+        let belief = GpuBelief {
+            page,
+            local: local as u32,
+            grid: grid.clone(),
+            gp,
+            meta,
+            dirty: false,
+        };
+        self.write_meta(&belief);
+        let id = super::insert_slot(&mut self.beliefs, belief);
+        Ok(BeliefId(id as u32))
+    }
+
+    fn observe(&mut self, id: BeliefId, cell: CellId, value: f64) -> Result<(), BackendError> {
+        let prec = self.dev.precision;
+        let b = self
+            .beliefs
+            .get_mut(id.0 as usize)
+            .and_then(Option::as_mut)
+            .ok_or(BackendError::UnknownBelief(id.0))?;
+        let i = b.gp.len() as u32;
+        let page = &self.pages[b.page];
+        if i >= page.dims.n_cap {
+            return Err(BackendError::Capacity(format!(
+                "the GPU backend was sized for {} samples per belief",
+                page.dims.n_cap
+            )));
+        }
+        let p = b.grid.point(cell);
+        b.gp.push(p, value)?;
+        // Incremental upload: the new sample (with its β entry) and the new factor row.
+        let beta = b.gp.beta()[i as usize];
+        let mut sample = Bytes::new(prec);
+        sample.reals(&[p[0], p[1], p[2], beta]);
+        self.dev.queue.write_buffer(
+            &page.samples,
+            page.dims.sample_offset(b.local, i, prec),
+            &sample.0,
+        );
+        let mut row = Bytes::new(prec);
+        row.reals(b.gp.factor_row(i as usize));
+        self.dev.queue.write_buffer(
+            &page.factor,
+            page.dims.factor_row_offset(b.local, i, prec),
+            &row.0,
+        );
+        b.meta.n = i + 1;
+        let b = self.beliefs[id.0 as usize].as_ref().expect("checked above");
+        self.write_meta(b);
+        Ok(())
+    }
+
+    fn close_belief(&mut self, id: BeliefId) {
+        if let Some(b) = self.beliefs.get_mut(id.0 as usize).and_then(Option::take) {
+            self.pages[b.page].taken[b.local as usize] = false;
+        }
+    }
+
+    fn begin_call(&mut self, id: BeliefId, root: CellId, max_depth: u32) {
+        let prec = self.dev.precision;
+        let Some(b) = self.beliefs.get(id.0 as usize).and_then(Option::as_ref) else {
+            return;
+        };
+        let page = &self.pages[b.page];
+        let cells = reachable_cells(&b.grid, root, max_depth.min(self.max_depth));
+        let cells = &cells[..cells.len().min(page.dims.cell_cap as usize)];
+        let hash = table::build_hash(cells, page.dims.hash_cap);
+        let mut entries = Bytes::new(prec);
+        for &cell in cells {
+            entries.reals(&[0.0, 0.0]);
+            entries.u32s(&[cell, 0]);
+        }
+        self.dev.queue.write_buffer(
+            &page.hash,
+            page.dims.hash_offset(b.local),
+            bytemuck::cast_slice(&hash),
+        );
+        if !entries.0.is_empty() {
+            self.dev.queue.write_buffer(
+                &page.table_c,
+                page.dims.table_offset(b.local, prec),
+                &entries.0,
+            );
+        }
+        let num_cells = cells.len() as u32;
+        let b = self.beliefs[id.0 as usize].as_mut().expect("checked above");
+        b.meta.num_cells = num_cells;
+        b.dirty = true;
+        let b = self.beliefs[id.0 as usize].as_ref().expect("checked above");
+        self.write_meta(b);
+    }
+
+    fn simulate(
+        &mut self,
+        requests: &[SimRequest],
+        out: &mut [Vec<f64>],
+    ) -> Result<(), BackendError> {
+        assert_eq!(requests.len(), out.len(), "one output per request");
+        for (o, steps) in out.iter_mut().zip(self.evaluate(requests)?) {
+            o.clear();
+            o.extend(steps.iter().map(|s| s.0));
+        }
+        Ok(())
+    }
+
+    fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {
+        GpuBackend::walk(self, request).expect("the GPU walks a request")
+    }
+}
