@@ -146,3 +146,51 @@ pub fn lockstep_wave(
     }
     Ok(t.elapsed().as_secs_f64() / reps as f64)
 }
+
+/// Where a lockstep batch's time goes, per wave.
+#[derive(Debug, Clone)]
+pub struct WaveBreakdown {
+    pub episodes: usize,
+    pub waves: u64,
+    pub total_seconds: f64,
+    /// Per wave, seconds: host encoding and upload, the device's work (submit to done),
+    /// reading back and decoding, and everything else (the CPU's tree work: descents,
+    /// backups, commitment, real samples).
+    pub upload: f64,
+    pub dispatch: f64,
+    pub readback: f64,
+    pub tree: f64,
+}
+
+/// Runs `episodes` episodes of `cfg` (seeds 0..) in lockstep on `backend` and splits the
+/// wall time per wave; for a backend without wave timings everything counts as `tree`
+/// (the CPU does its rollouts inside its waves).
+pub fn wave_breakdown(
+    backend: &mut dyn RolloutBackend,
+    cfg: &crate::config::Config,
+    episodes: usize,
+) -> Result<WaveBreakdown, crate::episode::EpisodeError> {
+    let before = backend.wave_timings().unwrap_or_default();
+    let jobs: Vec<(&crate::config::Config, u64)> = (0..episodes as u64).map(|s| (cfg, s)).collect();
+    let t = Instant::now();
+    crate::batch::run_lockstep(&jobs, backend, |_, _| {})?;
+    let total = t.elapsed().as_secs_f64();
+    let after = backend.wave_timings().unwrap_or_default();
+    let waves = (after.waves - before.waves).max(1);
+    let per = |d: std::time::Duration| d.as_secs_f64() / waves as f64;
+    let (upload, dispatch, readback) = (
+        per(after.upload - before.upload),
+        per(after.dispatch - before.dispatch),
+        per(after.readback - before.readback),
+    );
+    let device = upload + dispatch + readback;
+    Ok(WaveBreakdown {
+        episodes,
+        waves: after.waves - before.waves,
+        total_seconds: total,
+        upload,
+        dispatch,
+        readback,
+        tree: (total / waves as f64 - device).max(0.0),
+    })
+}

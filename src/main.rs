@@ -145,7 +145,8 @@ enum Command {
     /// Measure rollout throughput (simulated steps per second) per backend, batch size and
     /// n, and the wall time of one lockstep wave; prints a markdown table.
     Bench {
-        /// Backends: cpu1 (one thread), cpu (all cores), gpu (any adapter).
+        /// Backends: cpu1 (one thread), cpu (all cores), gpu (any adapter, f64 where it
+        /// has it), gpu-f32, gpu-f64.
         #[arg(long, value_delimiter = ',', default_value = "cpu1,cpu,gpu")]
         backends: Vec<String>,
         /// Batch sizes (requests per simulate call).
@@ -160,7 +161,17 @@ enum Command {
         /// Episodes in the lockstep-wave measurement (0 = skip it).
         #[arg(long, default_value_t = 245)]
         wave: usize,
+        /// Episodes of the built-in baseline (shortened to --breakdown-steps) run in
+        /// lockstep to split a wave's latency into upload, device, readback and CPU tree
+        /// work (0 = skip it).
+        #[arg(long, default_value_t = 16)]
+        breakdown_episodes: usize,
+        #[arg(long, default_value_t = 20)]
+        breakdown_steps: u32,
     },
+    /// List the Vulkan adapters wgpu sees, whether each has f64 shaders, and which one
+    /// `--backend gpu` uses.
+    Adapters,
     /// Write a synthetic EcoMapper survey log (lawnmower-undulate, ~186 × 210 × 15 m)
     /// through a chlorophyll-like field: variant 1 (two plumes, ~6-23 ug/L) or 2 (four,
     /// ~20-90 ug/L).
@@ -280,6 +291,7 @@ fn run(
         cfg.episode.steps,
         cfg.search_settings().horizon,
         cfg.gpu_precision,
+        &gpomcp::rollout::select::Workload::of(&cfg, seed_list.len()),
     )?;
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
     let pb = progress(steps_per_episode * seed_list.len() as u64);
@@ -663,17 +675,31 @@ fn bench(
     ns: &[usize],
     min_seconds: f64,
     wave: usize,
+    (breakdown_episodes, breakdown_steps): (usize, u32),
 ) -> Result<()> {
     let max_n = ns.iter().copied().max().unwrap_or(200).max(100) as u32;
     println!("| backend | n | batch | s / batch | steps / s | first batch (s) |");
     println!("|---|---|---|---|---|---|");
     let mut waves = Vec::new();
+    let mut breakdowns = Vec::new();
+    // The benchmark beliefs' shape (well conditioned, so no f32 warning applies).
+    let work = gpomcp::rollout::select::Workload {
+        episodes: 1,
+        simulations_per_episode: 1,
+        simulations_per_wave: 1,
+        rollouts_per_leaf: 1,
+        noise_ratio: 0.1,
+    };
     for name in backends {
         let made = match name.as_str() {
-            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24, Default::default())?,
-            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24, Default::default())?,
-            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24, Default::default())?,
-            other => bail!("--backends: unknown backend {other:?} (known: cpu1, cpu, gpu)"),
+            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24, Default::default(), &work)?,
+            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24, Default::default(), &work)?,
+            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24, Default::default(), &work)?,
+            "gpu-f32" => make_backend(BackendKind::Gpu, 0, max_n, 24, PrecisionChoice::F32, &work)?,
+            "gpu-f64" => make_backend(BackendKind::Gpu, 0, max_n, 24, PrecisionChoice::F64, &work)?,
+            other => bail!(
+                "--backends: unknown backend {other:?} (known: cpu1, cpu, gpu, gpu-f32, gpu-f64)"
+            ),
         };
         let label = made.message.trim_start_matches("backend: ").to_string();
         let mut be = made.backend;
@@ -687,7 +713,20 @@ fn bench(
             }
         }
         if wave > 0 {
-            waves.push((label, gpomcp::bench::lockstep_wave(be.as_mut(), wave, 100)?));
+            waves.push((
+                label.clone(),
+                gpomcp::bench::lockstep_wave(be.as_mut(), wave, 100)?,
+            ));
+        }
+        // Only a backend that times its waves (the GPU) has a breakdown to show.
+        if breakdown_episodes > 0 && be.wave_timings().is_some() {
+            let mut cfg = Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in>"))?;
+            cfg.episode.steps = breakdown_steps.max(2);
+            cfg.episode.total_rollouts = 150 * cfg.episode.steps;
+            breakdowns.push((
+                label,
+                gpomcp::bench::wave_breakdown(be.as_mut(), &cfg, breakdown_episodes)?,
+            ));
         }
     }
     if !waves.is_empty() {
@@ -696,6 +735,25 @@ fn bench(
         println!("|---|---|");
         for (label, s) in waves {
             println!("| {label} | {s:.3e} |");
+        }
+    }
+    if !breakdowns.is_empty() {
+        println!();
+        println!(
+            "| backend | lockstep episodes × steps | waves | total s | upload µs/wave | device µs/wave | readback µs/wave | CPU tree µs/wave |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        for (label, b) in breakdowns {
+            println!(
+                "| {label} | {} × {breakdown_steps} | {} | {:.2} | {:.0} | {:.0} | {:.0} | {:.0} |",
+                b.episodes,
+                b.waves,
+                b.total_seconds,
+                b.upload * 1e6,
+                b.dispatch * 1e6,
+                b.readback * 1e6,
+                b.tree * 1e6
+            );
         }
     }
     Ok(())
@@ -877,7 +935,34 @@ fn main() -> ExitCode {
             n,
             min_seconds,
             wave,
-        } => bench(&backends, &batches, &n, min_seconds, wave),
+            breakdown_episodes,
+            breakdown_steps,
+        } => bench(
+            &backends,
+            &batches,
+            &n,
+            min_seconds,
+            wave,
+            (breakdown_episodes, breakdown_steps),
+        ),
+        Command::Adapters => {
+            let all = gpomcp::rollout::gpu::device::list_adapters();
+            if all.is_empty() {
+                println!("no Vulkan adapter (install a driver, e.g. apt-get install mesa-vulkan-drivers libvulkan1)");
+            }
+            for a in &all {
+                println!(
+                    "{}{} ({}, {}; driver {}) SHADER_F64: {}",
+                    if a.chosen { "chosen: " } else { "adapter: " },
+                    a.name,
+                    a.device_type,
+                    if a.hardware { "hardware" } else { "software" },
+                    a.driver.trim(),
+                    if a.f64 { "yes" } else { "no" }
+                );
+            }
+            Ok(())
+        }
         Command::SynthLake { out, seed, variant } => write_atomic(
             &out,
             gpomcp::env::synth::survey_log(variant, seed).as_bytes(),

@@ -337,3 +337,39 @@ fn f64_rollouts_per_leaf_and_simulations_per_wave_match_the_cpu() {
         );
     }
 }
+
+/// `--gpu-precision f32` on our noise-free fit (noise/outputscale = 4e-7, below the
+/// documented 1e-2) warns that the trajectories will differ; the published code's GP
+/// (ratio 24) runs without the warning.
+#[test]
+fn f32_on_an_ill_conditioned_belief_warns() {
+    if gpu(PrecisionChoice::F32).is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (gp, warns) in [(FITTED_GP, true), (PUBLISHED_GP, false)] {
+        let cfg = dir.path().join("c.toml");
+        let text = format!(
+            "[environment]\nkind = \"dynamic\"\n[gp]\n{gp}\n[episode]\nsteps = 3\ntotal_rollouts = 30\n"
+        );
+        std::fs::write(&cfg, text).unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_gpomcp"))
+            .args([
+                "run",
+                "--backend",
+                "gpu",
+                "--gpu-precision",
+                "f32",
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(dir.path().join(format!("out-{warns}")))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("gpu-f32"), "{err}");
+        assert_eq!(err.contains("warning: running in f32"), warns, "{err}");
+    }
+}

@@ -63,6 +63,7 @@ pub fn run_grid_search(
         search.base.episode.steps,
         search.base.search_settings().horizon,
         search.base.gpu_precision,
+        &crate::rollout::select::Workload::of(&search.base, todo.len()),
     )?;
     let writer = Mutex::new(writer);
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);

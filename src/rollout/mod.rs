@@ -8,6 +8,7 @@
 pub mod cpu;
 pub mod gpu;
 pub mod rng;
+pub mod select;
 
 use serde::{Deserialize, Serialize};
 
@@ -87,6 +88,12 @@ pub trait RolloutBackend {
     /// A human-readable name ("cpu (1 thread)", an adapter's name, ...).
     fn name(&self) -> String;
 
+    /// Where the waves' time went so far, for backends that measure it (the GPU's upload,
+    /// device and readback time; `None` on the CPU).
+    fn wave_timings(&self) -> Option<gpu::WaveTimings> {
+        None
+    }
+
     /// What results files record as the backend ("cpu (1 thread)", "gpu-f64", ...).
     fn label(&self) -> String {
         self.name()
@@ -165,15 +172,21 @@ pub struct MadeBackend {
 
 /// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
 /// `max_samples` and `max_depth` size the GPU backend's buffers; `precision` picks the
-/// GPU's arithmetic.
+/// GPU's arithmetic; `workload` is what `auto` decides for ([`select`]).
 pub fn make_backend(
     kind: BackendKind,
     threads: usize,
     max_samples: u32,
     max_depth: u32,
     precision: gpu::PrecisionChoice,
+    workload: &select::Workload,
 ) -> Result<MadeBackend, gpu::GpuError> {
-    use gpu::{AdapterChoice, GpuBackend};
+    use gpu::{AdapterChoice, GpuBackend, Precision};
+    let cores = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
     match kind {
         BackendKind::Cpu => {
             let b = cpu::CpuBackend::new(threads);
@@ -186,7 +199,12 @@ pub fn make_backend(
         }
         BackendKind::Gpu => {
             let b = GpuBackend::new(AdapterChoice::Any, precision, max_samples, max_depth)?;
-            let message = format!("backend: {}", b.name());
+            let mut message = format!("backend: {}", b.name());
+            if b.precision() == Precision::F32 {
+                if let Some(w) = select::f32_warning(workload) {
+                    message = format!("{message}\n{w}");
+                }
+            }
             Ok(MadeBackend {
                 backend: Box::new(b),
                 message,
@@ -201,12 +219,31 @@ pub fn make_backend(
                 max_depth,
             ) {
                 Ok(b) => {
-                    let message = format!("backend (auto): {}", b.name());
-                    Ok(MadeBackend {
-                        backend: Box::new(b),
-                        message,
-                        kind: BackendKind::Gpu,
-                    })
+                    let has_f64 = b.precision() == Precision::F64;
+                    match select::prefer_cpu(workload, has_f64, cores) {
+                        None => {
+                            let message = format!(
+                                "backend (auto): {} — estimated faster than {cores} CPU core(s) for this job",
+                                b.name()
+                            );
+                            Ok(MadeBackend {
+                                backend: Box::new(b),
+                                message,
+                                kind: BackendKind::Gpu,
+                            })
+                        }
+                        Some(why) => {
+                            let message = format!(
+                                "backend (auto): cpu ({cores} thread(s)) over {}: {why} (--backend gpu forces the GPU)",
+                                b.adapter_name()
+                            );
+                            Ok(MadeBackend {
+                                backend: Box::new(cpu::CpuBackend::new(threads)),
+                                message,
+                                kind: BackendKind::Cpu,
+                            })
+                        }
+                    }
                 }
                 Err(e) => {
                     let b = cpu::CpuBackend::new(threads);

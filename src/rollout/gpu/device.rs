@@ -77,6 +77,58 @@ fn describe(adapters: &[wgpu::Adapter]) -> String {
         .join(", ")
 }
 
+/// One adapter as wgpu's Vulkan backend reports it.
+#[derive(Debug, Clone)]
+pub struct AdapterReport {
+    pub name: String,
+    pub device_type: String,
+    pub driver: String,
+    pub hardware: bool,
+    /// Whether the adapter offers 64-bit float shaders (`SHADER_F64`).
+    pub f64: bool,
+    /// Whether `--backend gpu` would use it (the best-ranked adapter).
+    pub chosen: bool,
+}
+
+/// Every adapter wgpu's Vulkan backend sees, the one `--backend gpu` picks marked.
+pub fn list_adapters() -> Vec<AdapterReport> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+        backends: wgpu::Backends::VULKAN,
+        ..wgpu::InstanceDescriptor::new_without_display_handle()
+    });
+    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let best = adapters
+        .iter()
+        .enumerate()
+        .min_by_key(|(_, a)| rank(a))
+        .map(|(i, _)| i);
+    adapters
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let info = a.get_info();
+            AdapterReport {
+                name: info.name.clone(),
+                device_type: format!("{:?}", info.device_type),
+                driver: format!("{} {}", info.driver, info.driver_info),
+                hardware: is_hardware(info.device_type),
+                f64: a.features().contains(wgpu::Features::SHADER_F64),
+                chosen: Some(i) == best,
+            }
+        })
+        .collect()
+}
+
+/// Adapters in order of preference: discrete, integrated, virtual, then software.
+fn rank(a: &wgpu::Adapter) -> u8 {
+    match a.get_info().device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        _ => 3,
+    }
+}
+
 pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<Device, GpuError> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends: wgpu::Backends::VULKAN,
@@ -84,12 +136,6 @@ pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<
     });
     let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
     let seen = describe(&adapters);
-    let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
-        wgpu::DeviceType::DiscreteGpu => 0,
-        wgpu::DeviceType::IntegratedGpu => 1,
-        wgpu::DeviceType::VirtualGpu => 2,
-        _ => 3,
-    };
     let adapter = adapters
         .into_iter()
         .filter(|a| choice == AdapterChoice::Any || is_hardware(a.get_info().device_type))

@@ -76,6 +76,9 @@ pub struct GpuBackend {
     timings: WaveTimings,
 }
 
+/// A staging buffer and the bytes of it to read back.
+type Staged = (wgpu::Buffer, u64);
+
 fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
@@ -213,7 +216,7 @@ impl GpuBackend {
     }
 
     /// Waits for the device and reads `buffers` (each fully mapped) back.
-    fn read_back(&mut self, buffers: &[(wgpu::Buffer, u64)]) -> Result<Vec<Vec<u8>>, BackendError> {
+    fn read_back(&mut self, buffers: &[Staged]) -> Result<Vec<Vec<u8>>, BackendError> {
         let t = Instant::now();
         for (staging, size) in buffers {
             staging.map_async(wgpu::MapMode::Read, 0..*size, |_| {});
@@ -287,18 +290,18 @@ impl GpuBackend {
         vec![uniform, jobs_buf]
     }
 
-    /// Runs the requests `idx` (all on `page`) and returns their step outputs, MAX_STEPS
-    /// per request.
-    fn run_page(
+    /// Encodes the requests `idx` (all on `page`): the page's pending table solve, then
+    /// the rollout dispatches (split at the output binding's limit) and the copies of their
+    /// outputs to staging buffers, returned with the buffers the submission must keep.
+    fn encode_page(
         &mut self,
         page: usize,
         requests: &[SimRequest],
         idx: &[usize],
-    ) -> Result<Vec<(f64, CellId)>, BackendError> {
-        let t = Instant::now();
+        encoder: &mut wgpu::CommandEncoder,
+    ) -> Result<(Vec<Staged>, Vec<wgpu::Buffer>), BackendError> {
         let prec = self.dev.precision;
-        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
-        let mut keep = self.solve_dirty(page, &mut encoder);
+        let mut keep = self.solve_dirty(page, encoder);
         // Requests per dispatch: bounded by the output binding and by 65,535 × 65,535
         // workgroups (never reached before the binding limit).
         let out_bytes = MAX_STEPS as u64 * prec.step_out_bytes();
@@ -352,17 +355,7 @@ impl GpuBackend {
             readbacks.push((staging, size));
             keep.extend([uniform, jobs, outs]);
         }
-        self.dev.queue.submit([encoder.finish()]);
-        self.timings.upload += t.elapsed();
-        let bytes = self.read_back(&readbacks)?;
-        drop(keep);
-        let t = Instant::now();
-        let mut result = Vec::with_capacity(idx.len() * MAX_STEPS as usize);
-        for b in &bytes {
-            result.extend(layout::decode_step_outs(prec, b));
-        }
-        self.timings.readback += t.elapsed();
-        Ok(result)
+        Ok((readbacks, keep))
     }
 
     fn belief(&self, id: u32) -> Result<&GpuBelief, BackendError> {
@@ -389,13 +382,35 @@ impl GpuBackend {
             }
             by_page[self.belief(r.belief)?.page].push(i);
         }
-        let mut out = vec![Vec::new(); requests.len()];
+        // Every page's work in one submission, then one wait and one readback.
+        let t = Instant::now();
+        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
+        let mut staged = Vec::new();
+        let mut keep = Vec::new();
+        let mut readbacks = Vec::new();
         for (page, idx) in by_page.iter().enumerate() {
             if idx.is_empty() {
                 continue;
             }
-            let steps = self.run_page(page, requests, idx)?;
-            for (k, &i) in idx.iter().enumerate() {
+            let (r, k) = self.encode_page(page, requests, idx, &mut encoder)?;
+            staged.push((page, r.len()));
+            keep.extend(k);
+            readbacks.extend(r);
+        }
+        self.dev.queue.submit([encoder.finish()]);
+        self.timings.upload += t.elapsed();
+        let bytes = self.read_back(&readbacks)?;
+        drop(keep);
+        let t = Instant::now();
+        let prec = self.dev.precision;
+        let mut out = vec![Vec::new(); requests.len()];
+        let mut chunks = bytes.iter();
+        for (page, parts) in staged {
+            let mut steps = Vec::with_capacity(by_page[page].len() * MAX_STEPS as usize);
+            for b in chunks.by_ref().take(parts) {
+                steps.extend(layout::decode_step_outs(prec, b));
+            }
+            for (k, &i) in by_page[page].iter().enumerate() {
                 let n = requests[i].num_steps();
                 let row = &steps[k * MAX_STEPS as usize..k * MAX_STEPS as usize + n];
                 if let Some(s) = row.iter().find(|s| !s.0.is_finite()) {
@@ -407,6 +422,7 @@ impl GpuBackend {
                 out[i] = row.to_vec();
             }
         }
+        self.timings.readback += t.elapsed();
         Ok(out)
     }
 
@@ -465,6 +481,10 @@ impl RolloutBackend for GpuBackend {
 
     fn label(&self) -> String {
         self.dev.precision.label().to_string()
+    }
+
+    fn wave_timings(&self) -> Option<WaveTimings> {
+        Some(self.timings)
     }
 
     fn open_belief(

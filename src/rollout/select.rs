@@ -1,0 +1,131 @@
+//! What `--backend auto` picks, by a cost model rather than by the mere presence of a GPU.
+//!
+//! A lockstep batch on the GPU advances every episode by one wave per round trip, so its
+//! time is about (simulations per episode / W) × the round trip, almost independent of
+//! how many episodes share the waves (until the device is full). The CPU runs episodes
+//! independently on its cores, so its time grows with episodes × K. `auto` uses the GPU
+//! only where the model says it is faster, and never in f32 for a belief f32 cannot carry.
+
+use crate::config::Config;
+
+/// The CPU's measured cost of one simulation (tree + one rollout of 24 steps) on one core:
+/// 0.45–0.57 s per paper-baseline episode of 29,850 simulations (BENCHMARKS.md).
+pub const CPU_SECONDS_PER_SIMULATION: f64 = 0.5 / 29_850.0;
+
+/// The assumed round trip of one wave on a discrete GPU (upload, dispatch, wait, read
+/// back): a Vulkan submit/fence/map cycle costs tens of microseconds; this is not a
+/// measurement on an H100 (no device was lent when it was set), so `scripts/device-check.sh`
+/// prints the measured value for the card at hand.
+pub const GPU_SECONDS_PER_WAVE: f64 = 2e-4;
+
+/// Below this noise/outputscale ratio, f32 variances lose their leading digits to
+/// cancellation (the relative error of var − w·w is about 6e-8 / ratio: 6e-6 at 1e-2) and
+/// near-ties of the tree flip; `auto` does not run such a belief in f32, and an explicit
+/// f32 run warns.
+pub const F32_MIN_NOISE_RATIO: f64 = 1e-2;
+
+/// The shape of the work a backend is chosen for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Workload {
+    /// Episodes run together (one lockstep batch on the GPU).
+    pub episodes: usize,
+    /// Simulations per episode (the episode's rollout budget).
+    pub simulations_per_episode: u64,
+    /// W and K of the planner.
+    pub simulations_per_wave: u32,
+    pub rollouts_per_leaf: u32,
+    /// The smallest noise / outputscale over the beliefs.
+    pub noise_ratio: f64,
+}
+
+impl Workload {
+    /// `episodes` episodes of `cfg`.
+    pub fn of(cfg: &Config, episodes: usize) -> Self {
+        Self {
+            episodes,
+            simulations_per_episode: cfg.episode.total_rollouts as u64,
+            simulations_per_wave: cfg.planner.simulations_per_wave.max(1),
+            rollouts_per_leaf: cfg.planner.rollouts_per_leaf.max(1),
+            noise_ratio: cfg.gp.noise / cfg.gp.outputscale,
+        }
+    }
+
+    /// Estimated seconds on `cores` CPU cores.
+    pub fn cpu_seconds(&self, cores: usize) -> f64 {
+        let sims = self.episodes as f64 * self.simulations_per_episode as f64;
+        sims * self.rollouts_per_leaf as f64 * CPU_SECONDS_PER_SIMULATION / cores.max(1) as f64
+    }
+
+    /// Estimated seconds on a GPU bound by the wave round trip.
+    pub fn gpu_seconds(&self) -> f64 {
+        self.simulations_per_episode as f64 / self.simulations_per_wave as f64
+            * GPU_SECONDS_PER_WAVE
+    }
+}
+
+/// Why `auto` takes the CPU over an available hardware GPU, or `None` to take the GPU.
+pub fn prefer_cpu(w: &Workload, gpu_has_f64: bool, cores: usize) -> Option<String> {
+    if !gpu_has_f64 && w.noise_ratio < F32_MIN_NOISE_RATIO {
+        return Some(format!(
+            "the GPU has no f64 shaders and noise/outputscale = {:.1e} < {F32_MIN_NOISE_RATIO:e}: f32 cannot carry this belief",
+            w.noise_ratio
+        ));
+    }
+    let (cpu, gpu) = (w.cpu_seconds(cores), w.gpu_seconds());
+    (gpu >= cpu).then(|| {
+        format!(
+            "estimated {cpu:.1} s on {cores} CPU core(s) vs {gpu:.1} s on the GPU ({} episode(s), {} waves each of {}×{} rollouts)",
+            w.episodes,
+            w.simulations_per_episode.div_ceil(w.simulations_per_wave as u64),
+            w.simulations_per_wave,
+            w.rollouts_per_leaf
+        )
+    })
+}
+
+/// The warning an explicit f32 GPU run gets for an ill-conditioned belief.
+pub fn f32_warning(w: &Workload) -> Option<String> {
+    (w.noise_ratio < F32_MIN_NOISE_RATIO).then(|| {
+        format!(
+            "warning: running in f32 with noise/outputscale = {:.1e} < {F32_MIN_NOISE_RATIO:e}: trajectories will differ from the f64 CPU backend's (use --gpu-precision f64 or --backend cpu)",
+            w.noise_ratio
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn work(episodes: usize, w: u32, k: u32, ratio: f64) -> Workload {
+        Workload {
+            episodes,
+            simulations_per_episode: 29_850,
+            simulations_per_wave: w,
+            rollouts_per_leaf: k,
+            noise_ratio: ratio,
+        }
+    }
+
+    #[test]
+    fn one_episode_stays_on_the_cpu_and_a_big_batch_goes_to_the_gpu() {
+        // One episode: 0.5 s on one core vs 29,850 × 2e-4 = 6 s of waves.
+        assert!(prefer_cpu(&work(1, 1, 1, 24.0), true, 1).is_some());
+        // 245 episodes on 16 cores: 245 × 0.5 / 16 = 7.7 s vs 6 s → GPU.
+        assert!(prefer_cpu(&work(245, 1, 1, 24.0), true, 16).is_none());
+        // W = 16 divides the GPU's waves: 16 episodes on 16 cores (0.5 s) vs 0.37 s.
+        assert!(prefer_cpu(&work(16, 16, 1, 24.0), true, 16).is_none());
+        assert!((work(1, 16, 1, 1.0).gpu_seconds() - 1866.0 * 2e-4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn f32_never_carries_an_ill_conditioned_belief_under_auto() {
+        let w = work(4900, 1, 1, 4e-7);
+        assert!(prefer_cpu(&w, false, 1)
+            .unwrap()
+            .contains("f32 cannot carry"));
+        assert!(prefer_cpu(&w, true, 1).is_none());
+        assert!(f32_warning(&w).is_some());
+        assert!(f32_warning(&work(1, 1, 1, 24.0)).is_none());
+    }
+}
