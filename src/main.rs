@@ -89,7 +89,7 @@ enum Command {
         /// Environment prefix of the config files.
         #[arg(long, default_value = "dynamic")]
         env: String,
-        /// Directory of the config files (configs/reference-gp for the published GP).
+        /// Directory of the config files (configs/fitted-gp for our own fitted GP).
         #[arg(long, default_value = "configs")]
         configs: PathBuf,
         /// Seeds A..B (end excluded).
