@@ -173,9 +173,10 @@ enum Command {
         /// Survey data to fit (instead of an oracle grid).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Format of --data.
-        #[arg(long, value_enum, default_value = "csv")]
-        format: gpomcp::config::DataFormat,
+        /// Format of --data (default: detected — an EcoMapper log by its `;`-separated
+        /// header with Latitude/Longitude, a .npy file by its extension, else csv).
+        #[arg(long, value_enum)]
+        format: Option<gpomcp::config::DataFormat>,
         /// Value column of a CSV file (x, y, z are the coordinate columns).
         #[arg(long, default_value = "value")]
         value_column: String,
@@ -714,7 +715,7 @@ fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
 
 fn fit_data(
     data: &Path,
-    format: gpomcp::config::DataFormat,
+    format: Option<gpomcp::config::DataFormat>,
     value_column: &str,
     mission_steps: Option<Vec<f64>>,
     raster_cell_size: f64,
@@ -731,6 +732,18 @@ fn fit_data(
         None => None,
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
+    };
+    let format = match format {
+        Some(f) => f,
+        None => {
+            let (f, why) = gpomcp::config::DataFormat::detect(data)?;
+            eprintln!(
+                "{}: detected format {} ({why})",
+                data.display(),
+                format!("{f:?}").to_lowercase()
+            );
+            f
+        }
     };
     let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
     let opts = FitOptions {

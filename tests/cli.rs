@@ -176,6 +176,12 @@ fn bad_input_is_a_clear_error() {
             base.replace("kind = \"dynamic\"", "kind = \"lake\""),
             "lake",
         ),
+        // The dynamic function has 200 time slices; more steps would resample the last.
+        (
+            base.replace("steps = 30", "steps = 201")
+                .replace("total_rollouts = 600", "total_rollouts = 30000"),
+            "episode.steps",
+        ),
     ];
     for (text, needle) in cases {
         let p = dir.path().join("bad.toml");
@@ -336,4 +342,94 @@ fn curves_prints_the_allocation_and_draws_it() {
     assert!(out.lines().any(|l| l == "0,7,7"), "{out}");
     let err = run_err(&["curves", "--alpha", "-1", "--beta", "1"]);
     assert!(err.contains("--alpha"), "{err}");
+}
+
+#[test]
+fn steps_limit_names_the_key_and_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(short_config(dir.path(), "")).unwrap();
+    let p = dir.path().join("long.toml");
+    std::fs::write(
+        &p,
+        base.replace("steps = 30", "steps = 1000")
+            .replace("total_rollouts = 600", "total_rollouts = 30000"),
+    )
+    .unwrap();
+    let err = run_err(&["run", "--config", p.to_str().unwrap()]);
+    assert!(
+        err.contains("episode.steps") && err.contains("200") && err.contains("1000"),
+        "{err}"
+    );
+}
+
+#[test]
+fn fit_detects_an_ecomapper_log_by_its_header() {
+    let dir = tempfile::tempdir().unwrap();
+    // A tiny EcoMapper-style log: ';'-separated, Latitude/Longitude, a depth and a value.
+    let mut log =
+        String::from("Time;Latitude;Longitude;Current Step;Temp C;DTB Height (m);YSI-Chl ug/L\n");
+    for i in 0..40 {
+        let (a, b) = (i % 8, i / 8);
+        let v = 5.0 + (a as f64 * 0.7).sin() + (b as f64 * 0.5).cos();
+        log.push_str(&format!(
+            "{i};{:.8};{:.8};3;18.0;{:.2};{v:.3}\n",
+            34.1 + a as f64 * 2e-5,
+            -118.3 + b as f64 * 2e-5,
+            (i % 3) as f64 * 0.5
+        ));
+    }
+    let p = dir.path().join("survey.log");
+    std::fs::write(&p, log).unwrap();
+    let out = gpomcp()
+        .args(["fit", "--data", p.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("detected format ecomapper"), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("[gp]"));
+    // A CSV with x,y,value is detected as csv.
+    let csv = dir.path().join("s.csv");
+    let rows: String = (0..30)
+        .map(|i| format!("{},{},{}\n", i % 6, i / 6, (i as f64 * 0.3).sin()))
+        .collect();
+    std::fs::write(&csv, format!("x,y,value\n{rows}")).unwrap();
+    let out = gpomcp()
+        .args(["fit", "--data", csv.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("detected format csv"), "{stderr}");
+}
+
+#[test]
+fn auto_probe_is_quiet_without_a_runtime_dir() {
+    // Mesa complains about XDG_RUNTIME_DIR while enumerating adapters; the auto probe gives
+    // it a private one, so none of that noise reaches the user.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), "");
+    let out = gpomcp()
+        .args([
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--backend",
+            "auto",
+        ])
+        .args(["--out", dir.path().join("a").to_str().unwrap()])
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("XDG_RUNTIME_DIR"), "{stderr}");
+    if stderr.contains("(Cpu)") {
+        // Only a software adapter exists (lavapipe): say so, and do not advise installing it.
+        assert!(
+            stderr.contains("software adapter found, not used for auto (use --backend gpu)"),
+            "{stderr}"
+        );
+        assert!(!stderr.contains("apt-get install"), "{stderr}");
+    }
 }

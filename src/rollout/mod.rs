@@ -180,7 +180,10 @@ pub fn make_backend(
             })
         }
         BackendKind::Auto => {
-            match GpuBackend::new(AdapterChoice::HardwareOnly, max_samples, max_depth) {
+            let probe = with_runtime_dir(|| {
+                GpuBackend::new(AdapterChoice::HardwareOnly, max_samples, max_depth)
+            });
+            match probe {
                 Ok(b) => {
                     let message = format!("backend (auto): {}", b.name());
                     Ok(MadeBackend {
@@ -191,7 +194,17 @@ pub fn make_backend(
                 }
                 Err(e) => {
                     let b = cpu::CpuBackend::new(threads);
-                    let message = format!("backend (auto): {} — no hardware GPU ({e})", b.name());
+                    let message = match &e {
+                        // The only adapters are software ones: say so instead of advising
+                        // the install of the driver that was just found.
+                        gpu::GpuError::NoAdapter { seen, .. } if seen.contains("(Cpu)") => {
+                            format!(
+                                "backend (auto): {} — software adapter found, not used for auto (use --backend gpu): {seen}",
+                                b.name()
+                            )
+                        }
+                        _ => format!("backend (auto): {} — no hardware GPU ({e})", b.name()),
+                    };
                     Ok(MadeBackend {
                         backend: Box::new(b),
                         message,
@@ -201,6 +214,36 @@ pub fn make_backend(
             }
         }
     }
+}
+
+/// Runs `probe` with `XDG_RUNTIME_DIR` pointing at a private, empty directory when it is
+/// unset or not a directory: Mesa's window-system layer prints "XDG_RUNTIME_DIR is invalid
+/// or not set" while enumerating adapters, even for headless compute, which is noise when
+/// `auto` only probes. A valid value is left alone; the variable is restored afterwards.
+fn with_runtime_dir<T>(probe: impl FnOnce() -> T) -> T {
+    const VAR: &str = "XDG_RUNTIME_DIR";
+    let valid = std::env::var_os(VAR).is_some_and(|d| std::path::Path::new(&d).is_dir());
+    if valid {
+        return probe();
+    }
+    let old = std::env::var_os(VAR);
+    let dir = std::env::temp_dir().join(format!("gpomcp-runtime-{}", std::process::id()));
+    if std::fs::create_dir_all(&dir).is_err() {
+        return probe();
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+    }
+    std::env::set_var(VAR, &dir);
+    let out = probe();
+    match old {
+        Some(v) => std::env::set_var(VAR, v),
+        None => std::env::remove_var(VAR),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    out
 }
 
 /// Puts `item` into the first free slot of `slots` (or a new one) and returns its index:
