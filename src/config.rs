@@ -12,6 +12,7 @@ use crate::env::loaders::{load_scattered_csv, CsvColumns};
 use crate::env::{dynamic::DynamicFunction, Environment};
 use crate::gp::Hyperparams;
 use crate::planner::allocation::{AllocationMode, RolloutAllocation};
+use crate::planner::baselines::PlannerKind;
 use crate::planner::commit::PlanCommitment;
 use crate::planner::{
     horizon_for, ExplorationConstant, Recommend, RootExploration, SearchSettings,
@@ -265,6 +266,9 @@ pub enum ExplorationSpec {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerConfig {
+    /// Which planner: POMCP (default) or a baseline ([`crate::planner::baselines`]).
+    #[serde(default, skip_serializing_if = "PlannerKind::is_pomcp")]
+    pub kind: PlannerKind,
     /// Discount γ.
     #[serde(default = "default_gamma")]
     pub gamma: f64,
@@ -344,6 +348,7 @@ fn default_exploration() -> ExplorationSpec {
 impl Default for PlannerConfig {
     fn default() -> Self {
         Self {
+            kind: PlannerKind::default(),
             gamma: default_gamma(),
             horizon: None,
             horizon_threshold: default_threshold(),

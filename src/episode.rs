@@ -10,7 +10,8 @@ use std::collections::BTreeMap;
 use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
 use crate::planner::allocation::RolloutAllocation;
-use crate::planner::commit::{plan_commitment, PlanCommitment};
+use crate::planner::baselines::{self, Greedy, PlannerKind};
+use crate::planner::commit::{plan_commitment, Commitment, PlanCommitment};
 use crate::planner::{ObservedRange, Search, SearchSettings};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::{BackendError, BeliefId, RolloutBackend, SimRequest};
@@ -99,8 +100,16 @@ pub fn run_episode_with(
 
 /// The planning call in progress.
 struct Call {
-    search: Search,
+    planning: Planning,
     started: Instant,
+}
+
+/// What a planning call runs: a POMCP search, a greedy one-step scan (both ask the
+/// backend for simulations), or a baseline's action chosen without simulations.
+enum Planning {
+    Pomcp(Search),
+    Greedy(Greedy),
+    Chosen(usize),
 }
 
 /// One episode as a state machine: [`Episode::next_request`] hands out the next simulation
@@ -115,6 +124,9 @@ pub struct Episode {
     settings: SearchSettings,
     allocation: RolloutAllocation,
     commitment: PlanCommitment,
+    planner: PlannerKind,
+    /// The lawnmower's whole plan (empty for other planners).
+    sweep: Vec<usize>,
     belief: BeliefId,
     cell: CellId,
     accumulated: f64,
@@ -144,6 +156,13 @@ impl Episode {
         let cell = env.start();
         let value = env.truth(cell);
         backend.observe(belief, cell, value)?;
+        let planner = cfg.planner.kind;
+        let sweep = match planner {
+            PlannerKind::Lawnmower => {
+                baselines::lawnmower_actions(&grid, cell, cfg.episode.steps as usize - 1)
+            }
+            _ => Vec::new(),
+        };
         let c = grid.coords(cell);
         let records = vec![StepRecord {
             step: 0,
@@ -165,6 +184,8 @@ impl Episode {
             settings,
             allocation: cfg.rollout_allocation(),
             commitment: cfg.plan_commitment(),
+            planner,
+            sweep,
             cfg: cfg.clone(),
             env,
             grid,
@@ -192,7 +213,12 @@ impl Episode {
     ) -> Result<Option<SimRequest>, EpisodeError> {
         loop {
             if let Some(call) = &mut self.call {
-                if let Some(req) = call.search.next_request(&self.grid) {
+                let req = match &mut call.planning {
+                    Planning::Pomcp(search) => search.next_request(&self.grid),
+                    Planning::Greedy(greedy) => greedy.next_request(),
+                    Planning::Chosen(_) => None,
+                };
+                if let Some(req) = req {
                     return Ok(Some(req));
                 }
                 let call = self.call.take().expect("checked above");
@@ -207,15 +233,35 @@ impl Episode {
 
     /// Backs up the rewards of the request [`Self::next_request`] returned last.
     pub fn backup(&mut self, rewards: &[f64]) {
-        self.call
-            .as_mut()
-            .expect("a request is in flight")
-            .search
-            .backup(rewards);
+        match &mut self.call.as_mut().expect("a request is in flight").planning {
+            Planning::Pomcp(search) => search.backup(rewards),
+            Planning::Greedy(greedy) => greedy.backup(rewards),
+            Planning::Chosen(_) => unreachable!("a chosen action makes no requests"),
+        }
     }
 
     fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
         let started = Instant::now();
+        let planning = match self.planner {
+            PlannerKind::Pomcp => None,
+            PlannerKind::Greedy => {
+                // One step deep: the backend scores each neighbour under the belief.
+                backend.begin_call(self.belief, self.cell, 1);
+                Some(Planning::Greedy(Greedy::new(
+                    &self.grid,
+                    self.belief.0,
+                    self.cell,
+                )))
+            }
+            PlannerKind::RandomWalk => Some(Planning::Chosen(baselines::random_walk_action(
+                &self.grid, self.cell, self.seed, self.calls,
+            ))),
+            PlannerKind::Lawnmower => Some(Planning::Chosen(self.sweep[self.step as usize])),
+        };
+        if let Some(planning) = planning {
+            self.call = Some(Call { planning, started });
+            return;
+        }
         // Simulations end with the episode: no reward is collected past the budget.
         let remaining_actions = self.budget - 1;
         let max_depth = remaining_actions.min(self.settings.horizon);
@@ -239,7 +285,10 @@ impl Episode {
             remaining_actions,
             self.observed,
         );
-        self.call = Some(Call { search, started });
+        self.call = Some(Call {
+            planning: Planning::Pomcp(search),
+            started,
+        });
     }
 
     fn finish_call(
@@ -248,18 +297,37 @@ impl Episode {
         backend: &mut dyn RolloutBackend,
         on_step: &mut dyn FnMut(&StepRecord),
     ) -> Result<(), EpisodeError> {
-        let search = call.search;
-        self.observed = search.observed();
         let remaining_actions = self.budget - 1;
-        let committed = plan_commitment(
-            &search.tree,
-            self.commitment,
-            search.best_action(),
-            remaining_actions.min(self.settings.horizon),
-            search.exploration_constant(),
-        );
+        let (committed, simulations) = match call.planning {
+            Planning::Pomcp(search) => {
+                self.observed = search.observed();
+                let committed = plan_commitment(
+                    &search.tree,
+                    self.commitment,
+                    search.best_action(),
+                    remaining_actions.min(self.settings.horizon),
+                    search.exploration_constant(),
+                );
+                (committed, search.simulations())
+            }
+            // Baselines decide one step at a time.
+            Planning::Greedy(greedy) => (
+                Commitment {
+                    actions: vec![greedy.best_action()],
+                    tests: Vec::new(),
+                },
+                greedy.simulations(),
+            ),
+            Planning::Chosen(action) => (
+                Commitment {
+                    actions: vec![action],
+                    tests: Vec::new(),
+                },
+                0,
+            ),
+        };
         let planning_seconds = call.started.elapsed().as_secs_f64();
-        self.total += search.simulations() as u64;
+        self.total += simulations as u64;
         *self
             .commitment_counts
             .entry(committed.actions.len() as u32)
@@ -288,7 +356,7 @@ impl Episode {
                 value,
                 accumulated_reward: self.accumulated,
                 planning_call: Some(self.calls),
-                simulations: if first { search.simulations() } else { 0 },
+                simulations: if first { simulations } else { 0 },
                 total_simulations: self.total,
                 committed_steps: first.then_some(committed.actions.len() as u32),
                 commit_tests: if first { tests.clone() } else { String::new() },

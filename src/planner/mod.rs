@@ -5,6 +5,7 @@
 //! run alone ([`plan`]) or in lockstep with many others that share one batched backend.
 
 pub mod allocation;
+pub mod baselines;
 pub mod commit;
 pub mod commit_stats;
 pub mod successive_rejects;

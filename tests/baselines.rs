@@ -1,0 +1,96 @@
+//! The baseline planners through the episode loop: each executed action is the one the
+//! planner's rule picks, recomputed here from an independent GP over the same samples.
+
+use gpomcp::config::Config;
+use gpomcp::episode::run_episode;
+use gpomcp::gp::Gp;
+use gpomcp::planner::baselines::{in_workspace_actions, lawnmower_actions};
+
+fn config(kind: &str, c: f64) -> Config {
+    let text = format!(
+        r#"
+[environment]
+kind = "dynamic"
+[gp]
+mean = 0.02
+outputscale = 0.03
+lengthscale = 4.0
+noise = 0.01
+[reward]
+c = {c}
+[planner]
+kind = "{kind}"
+[episode]
+steps = 25
+total_rollouts = 500
+"#
+    );
+    Config::from_toml(&text, "baseline.toml".as_ref()).unwrap()
+}
+
+#[test]
+fn greedy_executes_the_one_step_argmax_of_the_posterior_reward() {
+    for c in [0.0, 1.0, 10.0] {
+        let cfg = config("greedy", c);
+        let env = cfg.environment();
+        let grid = env.grid();
+        let r = run_episode(&cfg, 0).unwrap();
+        assert_eq!(r.records.len(), 25);
+        let mut gp = Gp::new(cfg.hyperparams()).unwrap();
+        let cell_of = |rec: &gpomcp::episode::StepRecord| grid.cell([rec.ix, rec.iy, rec.iz]);
+        for w in r.records.windows(2) {
+            let (prev, next) = (&w[0], &w[1]);
+            let here = cell_of(prev);
+            gp.push(grid.point(here), prev.value).unwrap();
+            // The reward of each in-workspace neighbour, mu + c * sigma (predictive).
+            let scored: Vec<(usize, f64)> = in_workspace_actions(grid, here)
+                .into_iter()
+                .map(|a| {
+                    let p = grid.point(grid.transition(here, a));
+                    (a, gp.mean(&p) + c * gp.predictive_var(&p).sqrt())
+                })
+                .collect();
+            let best = scored.iter().map(|x| x.1).fold(f64::MIN, f64::max);
+            let chosen = next.action.unwrap() as usize;
+            let got = scored.iter().find(|x| x.0 == chosen).unwrap().1;
+            // The backend's f64 arithmetic differs from this dense GP only in rounding.
+            assert!(
+                got >= best - 1e-9 * best.abs().max(1.0),
+                "c = {c}, step {}: chose {chosen} ({got}) but best is {best} ({scored:?})",
+                next.step
+            );
+            assert_eq!(next.simulations as usize, scored.len());
+        }
+        assert_eq!(r.summary.planning_calls, 24);
+    }
+}
+
+#[test]
+fn random_walk_and_lawnmower_follow_their_rules() {
+    let cfg = config("random_walk", 10.0);
+    let env = cfg.environment();
+    let grid = env.grid();
+    let a = run_episode(&cfg, 5).unwrap();
+    let b = run_episode(&cfg, 5).unwrap();
+    let c = run_episode(&cfg, 6).unwrap();
+    let actions = |r: &gpomcp::episode::EpisodeResult| {
+        r.records.iter().filter_map(|x| x.action).collect::<Vec<_>>()
+    };
+    assert_eq!(actions(&a), actions(&b), "seeded: same seed, same walk");
+    assert_ne!(actions(&a), actions(&c));
+    assert_eq!(a.summary.total_rollouts, 0);
+    for w in a.records.windows(2) {
+        let here = grid.cell([w[0].ix, w[0].iy, w[0].iz]);
+        let act = w[1].action.unwrap() as usize;
+        assert!(in_workspace_actions(grid, here).contains(&act));
+    }
+    let cfg = config("lawnmower", 10.0);
+    let r = run_episode(&cfg, 0).unwrap();
+    let want = lawnmower_actions(grid, env.start(), 24);
+    assert_eq!(
+        actions(&r).iter().map(|&x| x as usize).collect::<Vec<_>>(),
+        want
+    );
+    // From the centre (25, 25): along +x towards the nearer edge (x = 49) first.
+    assert_eq!((r.records[1].ix, r.records[1].iy), (26, 25));
+}
