@@ -107,7 +107,8 @@ struct Call {
 /// What a planning call runs: a POMCP search, a greedy one-step scan (both ask the
 /// backend for simulations), or a baseline's action chosen without simulations.
 enum Planning {
-    Pomcp(Search),
+    // Boxed: a search is large next to the baselines' state (one allocation per call).
+    Pomcp(Box<Search>),
     Greedy(Greedy),
     Chosen(usize),
 }
@@ -286,7 +287,7 @@ impl Episode {
             self.observed,
         );
         self.call = Some(Call {
-            planning: Planning::Pomcp(search),
+            planning: Planning::Pomcp(Box::new(search)),
             started,
         });
     }

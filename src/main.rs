@@ -82,9 +82,10 @@ enum Command {
         threads: usize,
     },
     /// Run one of the paper's comparison suites over seeds and write a markdown table:
-    /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix).
+    /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix),
+    /// baselines (random walk, greedy and lawnmower beside the baseline and combined method).
     Experiment {
-        /// allocation | commitment | combined | wallclock
+        /// allocation | commitment | combined | wallclock | baselines
         suite: String,
         /// Environment prefix of the config files.
         #[arg(long, default_value = "dynamic")]

@@ -74,7 +74,10 @@ fn random_walk_and_lawnmower_follow_their_rules() {
     let b = run_episode(&cfg, 5).unwrap();
     let c = run_episode(&cfg, 6).unwrap();
     let actions = |r: &gpomcp::episode::EpisodeResult| {
-        r.records.iter().filter_map(|x| x.action).collect::<Vec<_>>()
+        r.records
+            .iter()
+            .filter_map(|x| x.action)
+            .collect::<Vec<_>>()
     };
     assert_eq!(actions(&a), actions(&b), "seeded: same seed, same walk");
     assert_ne!(actions(&a), actions(&c));

@@ -8,7 +8,8 @@ use rayon::prelude::*;
 
 use crate::config::{Config, ConfigError};
 use crate::episode::{run_episode_with, EpisodeError, EpisodeSummary};
-use crate::results::{write_atomic, write_episode, Aggregate, WriteError};
+use crate::planner::baselines::PlannerKind;
+use crate::results::{write_atomic, write_episode, Aggregate, PairedDiff, WriteError};
 use crate::rollout::cpu::CpuBackend;
 
 /// The suites and the configurations (file stems, without the environment prefix) each runs.
@@ -29,12 +30,26 @@ pub const SUITES: &[(&str, &[&str])] = &[
     ),
     ("combined", &["baseline", "combined"]),
     ("wallclock", &["baseline", "combined"]),
+    (
+        "baselines",
+        &["baseline", "combined", "random-walk", "greedy", "lawnmower"],
+    ),
+];
+
+/// Suite entries that are not files of their own: the environment's baseline config with
+/// `[planner] kind` replaced by a baseline planner.
+const DERIVED: &[(&str, PlannerKind)] = &[
+    ("random-walk", PlannerKind::RandomWalk),
+    ("greedy", PlannerKind::Greedy),
+    ("lawnmower", PlannerKind::Lawnmower),
 ];
 
 /// Errors of a suite.
 #[derive(Debug, thiserror::Error)]
 pub enum SuiteError {
-    #[error("unknown experiment {0:?} (known: allocation, commitment, combined, wallclock)")]
+    #[error(
+        "unknown experiment {0:?} (known: allocation, commitment, combined, wallclock, baselines)"
+    )]
     Unknown(String),
     #[error(transparent)]
     Config(#[from] ConfigError),
@@ -50,16 +65,19 @@ pub struct ConfigOutcome {
     pub name: String,
     pub aggregate: Aggregate,
     pub mean_planning_calls: f64,
+    /// Every seed's summary, in seed order (for the paired comparisons).
+    pub summaries: Vec<EpisodeSummary>,
     /// Wall time of all its episodes run one after another on one thread (wallclock suite).
     pub sequential_seconds: Option<f64>,
 }
 
-/// The config files of `suite` for environment `env` in `configs`.
+/// The config files of `suite` for environment `env` in `configs`, each with the planner
+/// that replaces the file's own (baseline planners run on `{env}-baseline.toml`).
 pub fn suite_files(
     suite: &str,
     env: &str,
     configs: &Path,
-) -> Result<Vec<(String, PathBuf)>, SuiteError> {
+) -> Result<Vec<(String, PathBuf, Option<PlannerKind>)>, SuiteError> {
     let (_, names) = SUITES
         .iter()
         .find(|(s, _)| *s == suite)
@@ -68,8 +86,14 @@ pub fn suite_files(
         .iter()
         .map(|n| {
             let stem = format!("{env}-{n}");
-            let path = configs.join(format!("{stem}.toml"));
-            (stem, path)
+            match DERIVED.iter().find(|(d, _)| d == n) {
+                Some(&(_, kind)) => (
+                    stem,
+                    configs.join(format!("{env}-baseline.toml")),
+                    Some(kind),
+                ),
+                None => (stem.clone(), configs.join(format!("{stem}.toml")), None),
+            }
         })
         .collect())
 }
@@ -88,7 +112,13 @@ pub fn run_suite(
     let files = suite_files(suite, env, configs)?;
     let loaded: Vec<(String, Config)> = files
         .into_iter()
-        .map(|(name, path)| Ok((name, Config::from_path(&path)?)))
+        .map(|(name, path, kind)| {
+            let mut cfg = Config::from_path(&path)?;
+            if let Some(kind) = kind {
+                cfg.planner.kind = kind;
+            }
+            Ok((name, cfg))
+        })
         .collect::<Result<_, SuiteError>>()?;
     let sequential = suite == "wallclock";
     let pool = rayon::ThreadPoolBuilder::new()
@@ -124,6 +154,7 @@ pub fn run_suite(
                 .sum::<f64>()
                 / summaries.len() as f64,
             aggregate,
+            summaries,
             sequential_seconds: sequential.then_some(elapsed),
         });
     }
@@ -136,15 +167,21 @@ pub fn run_suite(
 
 /// The suite's markdown table.
 pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
+    let reference = outcomes.first();
     let mut s = format!(
-        "Experiment `{suite}`, seeds {seeds:?}.\n\n| config | accumulated reward (mean ± std) | total rollouts (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|{}\n",
+        "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in accumulated reward to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution).\n\n| config | accumulated reward (mean ± std) | Δ reward (paired 95 % CI) | total rollouts (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|{}\n",
+        reference.map_or("", |o| o.name.as_str()),
         if suite == "wallclock" { " all episodes, one thread (s) |" } else { "" },
         if suite == "wallclock" { "---|" } else { "" },
     );
     for o in outcomes {
         let a = &o.aggregate;
+        let delta = match reference {
+            Some(r) if !std::ptr::eq(r, o) => paired(o, r).map_or("—".into(), |p| p.display()),
+            _ => "(reference)".into(),
+        };
         s.push_str(&format!(
-            "| `{}` | {:.2} ± {:.2} | {:.0} | {:.0} | {:.2} |",
+            "| `{}` | {:.2} ± {:.2} | {delta} | {:.0} | {:.0} | {:.2} |",
             o.name,
             a.mean_accumulated_reward,
             a.std_accumulated_reward,
@@ -158,4 +195,20 @@ pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
         s.push('\n');
     }
     s
+}
+
+/// The paired difference of `o` to `reference` in accumulated reward over their common seeds.
+fn paired(o: &ConfigOutcome, reference: &ConfigOutcome) -> Option<PairedDiff> {
+    let pairs: Vec<(f64, f64)> = o
+        .summaries
+        .iter()
+        .filter_map(|s| {
+            reference
+                .summaries
+                .iter()
+                .find(|r| r.seed == s.seed)
+                .map(|r| (s.accumulated_reward, r.accumulated_reward))
+        })
+        .collect();
+    PairedDiff::of(&pairs)
 }
