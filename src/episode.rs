@@ -58,6 +58,10 @@ pub struct EpisodeSummary {
     /// How many planning calls committed to each number of steps.
     pub commitment_counts: BTreeMap<u32, u32>,
     pub accumulated_reward: f64,
+    /// RMSE and MAE of the final GP posterior mean against the ground truth over every
+    /// cell of the environment's grid ([`crate::metrics`]); null if the GP cannot be built.
+    pub map_rmse: Option<f64>,
+    pub map_mae: Option<f64>,
     pub wall_seconds: f64,
     pub backend: String,
     /// The full configuration, as TOML.
@@ -373,6 +377,14 @@ impl Episode {
     /// Closes the belief and returns the records and summary.
     pub fn finish(self, backend: &mut dyn RolloutBackend) -> EpisodeResult {
         backend.close_belief(self.belief);
+        // Measured before the map metrics, which are an evaluation, not the planner's time.
+        let wall_seconds = self.started.elapsed().as_secs_f64();
+        let samples: Vec<(CellId, f64)> = self
+            .records
+            .iter()
+            .map(|r| (self.grid.cell([r.ix, r.iy, r.iz]), r.value))
+            .collect();
+        let map = crate::metrics::map_errors(&*self.env, self.cfg.hyperparams(), &samples).ok();
         let summary = EpisodeSummary {
             environment: self.env.name().to_string(),
             seed: self.seed,
@@ -381,7 +393,9 @@ impl Episode {
             total_rollouts: self.total,
             commitment_counts: self.commitment_counts,
             accumulated_reward: self.accumulated,
-            wall_seconds: self.started.elapsed().as_secs_f64(),
+            map_rmse: map.map(|m| m.rmse),
+            map_mae: map.map(|m| m.mae),
+            wall_seconds,
             backend: backend.name(),
             config: self.cfg.to_toml(),
         };

@@ -9,7 +9,8 @@
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
 //! - [`rollout`]: the batched simulation boundary, its CPU backend and its WGSL backend.
-//! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting.
+//! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting;
+//!   [`metrics`]: how well the final posterior maps the field.
 //! - [`env`]: grids, actions, ground-truth fields and survey loaders; knows nothing of
 //!   the planner.
 //!
@@ -27,6 +28,7 @@ pub mod env;
 pub mod episode;
 pub mod experiment;
 pub mod gp;
+pub mod metrics;
 pub mod planner;
 pub mod plot;
 pub mod results;

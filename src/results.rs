@@ -76,6 +76,12 @@ pub struct Aggregate {
     pub std_accumulated_reward: f64,
     pub mean_total_rollouts: f64,
     pub mean_wall_seconds: f64,
+    /// Mean and sample standard deviation of the runs' `map_rmse` and `map_mae` (over the
+    /// runs that have one; null if none does).
+    pub mean_map_rmse: Option<f64>,
+    pub std_map_rmse: Option<f64>,
+    pub mean_map_mae: Option<f64>,
+    pub std_map_mae: Option<f64>,
     pub config: String,
 }
 
@@ -84,6 +90,17 @@ impl Aggregate {
         let n = summaries.len() as f64;
         let mean = |f: &dyn Fn(&EpisodeSummary) -> f64| summaries.iter().map(f).sum::<f64>() / n;
         let (m, std) = mean_std(summaries.iter().map(|s| s.accumulated_reward));
+        let spread = |f: fn(&EpisodeSummary) -> Option<f64>| {
+            let v: Vec<f64> = summaries.iter().filter_map(f).collect();
+            if v.is_empty() {
+                (None, None)
+            } else {
+                let (m, s) = mean_std(v.iter().copied());
+                (Some(m), Some(s))
+            }
+        };
+        let (mean_map_rmse, std_map_rmse) = spread(|s| s.map_rmse);
+        let (mean_map_mae, std_map_mae) = spread(|s| s.map_mae);
         Self {
             runs: summaries.len(),
             seeds: summaries.iter().map(|s| s.seed).collect(),
@@ -91,6 +108,10 @@ impl Aggregate {
             std_accumulated_reward: std,
             mean_total_rollouts: mean(&|s| s.total_rollouts as f64),
             mean_wall_seconds: mean(&|s| s.wall_seconds),
+            mean_map_rmse,
+            std_map_rmse,
+            mean_map_mae,
+            std_map_mae,
             config: summaries
                 .first()
                 .map(|s| s.config.clone())
