@@ -14,7 +14,7 @@ use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::episode::{run_episode_with, EpisodeError, EpisodeResult};
 use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
-use gpomcp::experiment::run::run_grid_search;
+use gpomcp::experiment::run::run_sweep;
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
 use gpomcp::rollout::cpu::CpuBackend;
@@ -59,6 +59,28 @@ enum Command {
         /// there is one, else the CPU.
         #[arg(long, value_enum)]
         backend: Option<BackendKind>,
+    },
+    /// Sweep over any config keys (a sweep TOML: `base`, `seeds`, a `[grid]` of dotted keys
+    /// and their values); crash-safe, resumable, shardable like grid-search; prints the
+    /// top combinations.
+    Sweep {
+        /// Sweep TOML.
+        #[arg(long)]
+        config: PathBuf,
+        /// Output directory (default: runs/<config name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted sweep in --out, skipping finished episodes.
+        #[arg(long)]
+        resume: bool,
+        /// Run only part I of N of the jobs (0-based), e.g. 0/4.
+        #[arg(long)]
+        shard: Option<String>,
+        #[arg(long, value_enum)]
+        backend: Option<BackendKind>,
+        /// CPU threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
     },
     /// Grid search over beta rollout-allocation curves (crash-safe results, resumable,
     /// shardable); prints the top curves.
@@ -364,8 +386,14 @@ fn grid_search(
     shard: Option<String>,
     backend: Option<BackendKind>,
     threads: usize,
+    sweep_file: bool,
 ) -> Result<()> {
-    let search = GridSearch::from_path(config)?;
+    // A grid search is a sweep over the allocation's alpha and beta.
+    let search = if sweep_file {
+        gpomcp::experiment::sweep::Sweep::from_path(config)?
+    } else {
+        GridSearch::from_path(config)?.sweep()
+    };
     let shard = match shard {
         Some(s) => Shard::parse(&s).map_err(anyhow::Error::msg)?,
         None => Shard::ALL,
@@ -393,7 +421,7 @@ fn grid_search(
         ProgressBar::hidden()
     };
     let kind = backend.unwrap_or(search.base.backend);
-    let outcome = run_grid_search(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
+    let outcome = run_sweep(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
     pb.finish_and_clear();
     eprintln!("{}", outcome.backend);
     let table = top_table(&outcome.episodes, 5);
@@ -518,12 +546,17 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             .map(|(_, b)| b.to_string())
             .context("the results header holds no base configuration")?;
         let base = Config::from_toml(&base_text, &results)?;
+        if loaded.episodes.iter().any(|e| e.params.is_some()) {
+            made.extend(plot_sweep(dir, &loaded.episodes)?);
+            return finish_plots(made, png);
+        }
         let steps = base.episode.steps;
         let total = base.episode.total_rollouts;
         let mut curves: Vec<(f64, f64)> = Vec::new();
         for e in &loaded.episodes {
-            if !curves.contains(&(e.alpha, e.beta)) {
-                curves.push((e.alpha, e.beta));
+            let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
+            if !curves.contains(&curve) {
+                curves.push(curve);
             }
         }
         let p = dir.join("fig2a-curves.svg");
@@ -630,6 +663,56 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             dir.display()
         );
     }
+    finish_plots(made, png)
+}
+
+/// A per-episode figure of a results line.
+type Metric = fn(&gpomcp::experiment::results::EpisodeLine) -> Option<f64>;
+
+/// A sweep's figures: the final accumulated reward and the map RMSE against each swept
+/// key with a numeric value (mean ± std over seeds and the other keys' values).
+fn plot_sweep(
+    dir: &Path,
+    episodes: &[gpomcp::experiment::results::EpisodeLine],
+) -> Result<Vec<PathBuf>> {
+    use gpomcp::experiment::sweep::marginal;
+    let keys: Vec<String> = episodes
+        .iter()
+        .find_map(|e| e.params.as_ref())
+        .map(|p| p.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut made = Vec::new();
+    for key in &keys {
+        let slug: String = key
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+            .collect();
+        let metrics: [(&str, &str, Metric); 2] = [
+            ("reward", "accumulated reward", |e| {
+                Some(e.accumulated_reward)
+            }),
+            ("map-rmse", "map RMSE", |e| e.map_rmse),
+        ];
+        for (name, desc, metric) in metrics {
+            let points = marginal(episodes, key, metric);
+            if points.len() < 2 {
+                continue; // non-numeric values, or nothing to draw a line through
+            }
+            let p = dir.join(format!("sweep-{slug}-{name}.svg"));
+            gpomcp::plot::metric_vs_key(&p, key, desc, &points)?;
+            made.push(p);
+        }
+    }
+    if made.is_empty() {
+        bail!(
+            "{}: a sweep with no numeric key to plot against",
+            dir.display()
+        );
+    }
+    Ok(made)
+}
+
+fn finish_plots(made: Vec<PathBuf>, png: bool) -> Result<()> {
     for p in &made {
         println!("{}", p.display());
         if png {
@@ -822,7 +905,15 @@ fn main() -> ExitCode {
             shard,
             backend,
             threads,
-        } => grid_search(&config, out, resume, shard, backend, threads),
+        } => grid_search(&config, out, resume, shard, backend, threads, false),
+        Command::Sweep {
+            config,
+            out,
+            resume,
+            shard,
+            backend,
+            threads,
+        } => grid_search(&config, out, resume, shard, backend, threads, true),
         Command::Merge { out, inputs } => merge(&out, &inputs),
         Command::Experiment {
             suite,

@@ -311,3 +311,64 @@ pub fn trajectories(
     }
     root.present().map_err(|x| e(&x))
 }
+
+/// A sweep's metric against one swept key: mean with ± std error bars per value.
+/// `points` = (value, mean, std), sorted by value.
+pub fn metric_vs_key(
+    path: &Path,
+    key: &str,
+    metric: &str,
+    points: &[(f64, f64, f64)],
+) -> Result<(), PlotError> {
+    let e = err(path);
+    let (mut x0, mut x1) = points
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+    let pad = ((x1 - x0) * 0.05).max(1e-9);
+    x0 -= pad;
+    x1 += pad;
+    let (mut y0, mut y1) = points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
+        (a.min(p.1 - p.2), b.max(p.1 + p.2))
+    });
+    let ypad = ((y1 - y0) * 0.08).max(1e-9);
+    y0 -= ypad;
+    y1 += ypad;
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("{metric} vs {key} (mean ± std)"),
+            ("sans-serif", 20),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc(key)
+        .y_desc(metric)
+        .draw()
+        .map_err(|x| e(&x))?;
+    let colour = Palette99::pick(0).to_rgba();
+    chart
+        .draw_series(points.iter().map(|&(x, m, s)| {
+            PathElement::new(vec![(x, m - s), (x, m + s)], colour.stroke_width(2))
+        }))
+        .map_err(|x| e(&x))?;
+    chart
+        .draw_series(
+            points
+                .iter()
+                .map(|&(x, m, _)| Circle::new((x, m), 4, colour.filled())),
+        )
+        .map_err(|x| e(&x))?;
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().map(|&(x, m, _)| (x, m)),
+            colour.stroke_width(2),
+        ))
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))
+}

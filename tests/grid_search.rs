@@ -43,7 +43,22 @@ total_rollouts = ROLLOUTS
         "[grid_search]\nbase = \"base.toml\"\nalpha = [1.0, 2.0, 3.0]\nbeta = [1.0, 2.0, 3.0]\nseeds = [0, 1]\n",
     )
     .unwrap();
+    // The same number of jobs as a sweep over two other keys (3 x 3 x 2 seeds).
+    std::fs::write(
+        dir.join("sweep.toml"),
+        "base = \"base.toml\"\nseeds = [0, 1]\n[grid]\n\"reward.c\" = [1.0, 3.0, 10.0]\n\"planner.gamma\" = [0.6, 0.7, 0.8]\n",
+    )
+    .unwrap();
     p
+}
+
+/// Both commands behind one implementation: (command, its file) for the grid search and
+/// for a sweep, which every crash-safety test runs alike.
+fn both(grid: &Path) -> [(&'static str, PathBuf); 2] {
+    [
+        ("grid-search", grid.to_path_buf()),
+        ("sweep", grid.with_file_name("sweep.toml")),
+    ]
 }
 
 fn run(args: &[&str]) -> std::process::Output {
@@ -104,10 +119,16 @@ fn a_killed_search_resumes_to_the_uninterrupted_result() {
     // Episodes long enough (120 steps × 50 simulations) that the search is still running
     // when the fourth line appears, on any machine.
     let grid = search_of(dir.path(), 120, 6000);
-    let g = grid.to_str().unwrap();
-    let full = dir.path().join("full");
+    for (cmd, file) in both(&grid) {
+        killed_and_resumed(cmd, &file, &dir.path().join(cmd));
+    }
+}
+
+fn killed_and_resumed(cmd: &str, file: &Path, dir: &Path) {
+    let g = file.to_str().unwrap();
+    let full = dir.join("full");
     run(&[
-        "grid-search",
+        cmd,
         "--config",
         g,
         "--out",
@@ -118,11 +139,11 @@ fn a_killed_search_resumes_to_the_uninterrupted_result() {
     let full_numbers = numbers(&full.join("results.jsonl"));
     assert_eq!(full_numbers.len(), 18);
 
-    let cut = dir.path().join("cut");
+    let cut = dir.join("cut");
     let results = cut.join("results.jsonl");
     let mut child = gpomcp()
         .args([
-            "grid-search",
+            cmd,
             "--config",
             g,
             "--out",
@@ -163,14 +184,14 @@ fn a_killed_search_resumes_to_the_uninterrupted_result() {
 
     // Without --resume an existing results file is refused, not overwritten.
     let out = gpomcp()
-        .args(["grid-search", "--config", g, "--out", cut.to_str().unwrap()])
+        .args([cmd, "--config", g, "--out", cut.to_str().unwrap()])
         .output()
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--resume"));
 
     let out = run(&[
-        "grid-search",
+        cmd,
         "--config",
         g,
         "--out",
@@ -195,9 +216,15 @@ fn a_killed_search_resumes_to_the_uninterrupted_result() {
 fn a_cut_short_last_line_is_rerun_on_resume() {
     let dir = tempfile::tempdir().unwrap();
     let grid = small_search(dir.path());
-    let g = grid.to_str().unwrap();
-    let out = dir.path().join("r");
-    run(&["grid-search", "--config", g, "--out", out.to_str().unwrap()]);
+    for (cmd, file) in both(&grid) {
+        cut_short_and_resumed(cmd, &file, &dir.path().join(cmd));
+    }
+}
+
+fn cut_short_and_resumed(cmd: &str, file: &Path, dir: &Path) {
+    let g = file.to_str().unwrap();
+    let out = dir.join("r");
+    run(&[cmd, "--config", g, "--out", out.to_str().unwrap()]);
     let path = out.join("results.jsonl");
     let full = numbers(&path);
     // Power loss: the last line is half written.
@@ -210,7 +237,7 @@ fn a_cut_short_last_line_is_rerun_on_resume() {
     assert!(loaded.truncated_tail);
     assert_eq!(loaded.episodes.len(), 17);
     let o = run(&[
-        "grid-search",
+        cmd,
         "--config",
         g,
         "--out",
@@ -226,18 +253,18 @@ fn a_cut_short_last_line_is_rerun_on_resume() {
 fn resume_refuses_another_configuration_and_merge_joins_shards() {
     let dir = tempfile::tempdir().unwrap();
     let grid = small_search(dir.path());
+    for (cmd, file) in both(&grid) {
+        sharded_merged_and_refused(cmd, &file, &dir.path().join(cmd));
+    }
+}
+
+fn sharded_merged_and_refused(cmd: &str, grid: &Path, dir: &Path) {
     let g = grid.to_str().unwrap();
-    let full = dir.path().join("full");
+    let full = dir.join("full");
+    run(&[cmd, "--config", g, "--out", full.to_str().unwrap()]);
+    let (s0, s1) = (dir.join("s0"), dir.join("s1"));
     run(&[
-        "grid-search",
-        "--config",
-        g,
-        "--out",
-        full.to_str().unwrap(),
-    ]);
-    let (s0, s1) = (dir.path().join("s0"), dir.path().join("s1"));
-    run(&[
-        "grid-search",
+        cmd,
         "--config",
         g,
         "--out",
@@ -246,7 +273,7 @@ fn resume_refuses_another_configuration_and_merge_joins_shards() {
         "0/2",
     ]);
     run(&[
-        "grid-search",
+        cmd,
         "--config",
         g,
         "--out",
@@ -254,7 +281,7 @@ fn resume_refuses_another_configuration_and_merge_joins_shards() {
         "--shard",
         "1/2",
     ]);
-    let merged = dir.path().join("merged");
+    let merged = dir.join("merged");
     run(&[
         "merge",
         "--out",
@@ -271,7 +298,7 @@ fn resume_refuses_another_configuration_and_merge_joins_shards() {
         .args([
             "merge",
             "--out",
-            dir.path().join("bad").to_str().unwrap(),
+            dir.join("bad").to_str().unwrap(),
             s0.to_str().unwrap(),
             s0.to_str().unwrap(),
         ])
@@ -280,17 +307,17 @@ fn resume_refuses_another_configuration_and_merge_joins_shards() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("overlap"));
     // A different configuration in the same directory: refused.
-    let other = dir.path().join("grid2.toml");
+    let other = grid.with_file_name(format!("{cmd}-2.toml"));
     std::fs::write(
         &other,
-        std::fs::read_to_string(&grid)
+        std::fs::read_to_string(grid)
             .unwrap()
             .replace("seeds = [0, 1]", "seeds = [0, 2]"),
     )
     .unwrap();
     let out = gpomcp()
         .args([
-            "grid-search",
+            cmd,
             "--config",
             other.to_str().unwrap(),
             "--out",
@@ -301,4 +328,114 @@ fn resume_refuses_another_configuration_and_merge_joins_shards() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("different configuration"));
+}
+
+#[test]
+fn a_sweep_over_the_allocation_equals_the_grid_search() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = small_search(dir.path());
+    let mut values = String::new();
+    for a in [1.0, 2.0, 3.0] {
+        for b in [1.0, 2.0, 3.0] {
+            values.push_str(&format!(
+                "{{ kind = \"beta\", alpha = {a:?}, beta = {b:?}, mode = \"carry_over\" }}, "
+            ));
+        }
+    }
+    let sweep = dir.path().join("alloc-sweep.toml");
+    std::fs::write(
+        &sweep,
+        format!(
+            "base = \"base.toml\"\nseeds = [0, 1]\n[grid]\n\"episode.allocation\" = [{values}]\n"
+        ),
+    )
+    .unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    run(&[
+        "grid-search",
+        "--config",
+        grid.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    run(&[
+        "sweep",
+        "--config",
+        sweep.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    let grid_lines = load(&a.join("results.jsonl")).unwrap().episodes;
+    let sweep_lines = load(&b.join("results.jsonl")).unwrap().episodes;
+    assert_eq!(grid_lines.len(), 18);
+    // Same jobs in the same order, the same numbers bit for bit; the grid search's lines
+    // keep alpha/beta, the sweep's carry the swept value under "params".
+    let mut sorted_grid = grid_lines.clone();
+    sorted_grid.sort_by_key(|e| {
+        (
+            e.alpha.unwrap().to_bits(),
+            e.beta.unwrap().to_bits(),
+            e.seed,
+        )
+    });
+    let mut sorted_sweep = sweep_lines.clone();
+    let ab = |e: &EpisodeLine| {
+        let p = &e.params.as_ref().unwrap()["episode.allocation"];
+        (
+            p["alpha"].as_f64().unwrap().to_bits(),
+            p["beta"].as_f64().unwrap().to_bits(),
+        )
+    };
+    sorted_sweep.sort_by_key(|e| (ab(e).0, ab(e).1, e.seed));
+    for (g, s) in sorted_grid.iter().zip(&sorted_sweep) {
+        assert!(g.params.is_none() && s.alpha.is_none());
+        assert_eq!(g.seed, s.seed);
+        assert_eq!(
+            g.accumulated_reward.to_bits(),
+            s.accumulated_reward.to_bits()
+        );
+        assert_eq!(g.reward_curve, s.reward_curve);
+        assert_eq!(g.map_rmse, s.map_rmse);
+        assert!(g.map_rmse.is_some());
+    }
+}
+
+#[test]
+fn a_wrong_sweep_key_or_type_is_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    small_search(dir.path());
+    for (grid, needle) in [
+        ("\"reward.cc\" = [1.0]", "reward.cc"),
+        ("\"planner.gamma\" = [\"high\"]", "planner.gamma"),
+        ("\"planner.gamma\" = [0.5, 1.5]", "planner.gamma"),
+        ("\"planner.kind\" = [\"pomcp\", \"sarsa\"]", "planner.kind"),
+        ("\"reward.c\" = []", "reward.c"),
+        ("\"reward.c\" = 3.0", "reward.c"),
+    ] {
+        let p = dir.path().join("bad.toml");
+        std::fs::write(
+            &p,
+            format!("base = \"base.toml\"\nseeds = [0]\n[grid]\n{grid}\n"),
+        )
+        .unwrap();
+        let out_dir = dir.path().join("never");
+        let out = gpomcp()
+            .args([
+                "sweep",
+                "--config",
+                p.to_str().unwrap(),
+                "--out",
+                out_dir.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{grid}: accepted");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        assert!(
+            stderr.contains(needle) && stderr.contains("bad.toml"),
+            "{grid}: {stderr}"
+        );
+        assert!(!out_dir.exists(), "{grid}: something ran");
+    }
 }

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::results::{fingerprint, EpisodeLine, Header};
+use super::sweep::{Combo, LineStyle, Sweep};
 use crate::config::{AllocationConfig, Config, ConfigError};
-use crate::episode::EpisodeResult;
 use crate::planner::allocation::AllocationMode;
 
 /// The `[grid_search]` table.
@@ -45,22 +45,7 @@ struct GridSearchFile {
     grid_search: GridSearchSpec,
 }
 
-/// One episode of the search.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Job {
-    /// Position in the full job list.
-    pub index: usize,
-    pub alpha: f64,
-    pub beta: f64,
-    pub seed: u64,
-}
-
-impl Job {
-    /// The job's unique key in results files.
-    pub fn key(&self) -> String {
-        format!("alpha={},beta={},seed={}", self.alpha, self.beta, self.seed)
-    }
-}
+pub use super::sweep::Job;
 
 /// A part of the job list: `index` of `count` (0-based), or everything.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -156,30 +141,42 @@ impl GridSearch {
         Ok(Self { spec, base })
     }
 
-    /// Every job, in order.
+    /// Every job, in order (alpha-major, then beta, then seed).
     pub fn jobs(&self) -> Vec<Job> {
-        let mut jobs = Vec::new();
-        for &alpha in &self.spec.alpha {
-            for &beta in &self.spec.beta {
-                for &seed in &self.spec.seeds {
-                    jobs.push(Job {
-                        index: jobs.len(),
-                        alpha,
-                        beta,
-                        seed,
-                    });
-                }
-            }
-        }
-        jobs
+        self.sweep().jobs()
     }
 
-    /// The configuration of one job: the base with the job's beta curve.
-    pub fn config_for(&self, job: &Job) -> Config {
+    /// The search as a sweep over the allocation's α and β: the same jobs, keys
+    /// ("alpha=6,beta=1,seed=0"), header and result lines as before sweeps existed.
+    pub fn sweep(&self) -> Sweep {
+        let mut combos = Vec::new();
+        for &alpha in &self.spec.alpha {
+            for &beta in &self.spec.beta {
+                combos.push(Combo {
+                    params: vec![
+                        ("alpha".to_string(), toml::Value::Float(alpha)),
+                        ("beta".to_string(), toml::Value::Float(beta)),
+                    ],
+                    config: self.config_with(alpha, beta),
+                });
+            }
+        }
+        Sweep {
+            base: self.base.clone(),
+            keys: vec!["alpha".into(), "beta".into()],
+            combos,
+            seeds: self.spec.seeds.clone(),
+            canonical: self.canonical(),
+            style: LineStyle::AlphaBeta,
+        }
+    }
+
+    /// The base with the beta curve (α, β).
+    fn config_with(&self, alpha: f64, beta: f64) -> Config {
         let mut cfg = self.base.clone();
         cfg.episode.allocation = AllocationConfig::Beta {
-            alpha: job.alpha,
-            beta: job.beta,
+            alpha,
+            beta,
             mode: self.spec.mode,
         };
         cfg
@@ -206,23 +203,6 @@ impl GridSearch {
     }
 }
 
-/// The results line of a finished job.
-pub fn episode_line(job: &Job, r: &EpisodeResult) -> EpisodeLine {
-    EpisodeLine {
-        key: job.key(),
-        alpha: job.alpha,
-        beta: job.beta,
-        seed: job.seed,
-        accumulated_reward: r.summary.accumulated_reward,
-        total_rollouts: r.summary.total_rollouts,
-        planning_calls: r.summary.planning_calls,
-        steps: r.summary.steps,
-        wall_seconds: r.summary.wall_seconds,
-        reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
-        rollout_curve: r.records.iter().map(|s| s.total_simulations).collect(),
-    }
-}
-
 /// Mean ± std of the final accumulated reward of one curve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurveResult {
@@ -239,9 +219,10 @@ pub struct CurveResult {
 pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
     let mut groups: Vec<((f64, f64), Vec<&EpisodeLine>)> = Vec::new();
     for e in episodes {
-        match groups.iter_mut().find(|(k, _)| *k == (e.alpha, e.beta)) {
+        let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
+        match groups.iter_mut().find(|(k, _)| *k == curve) {
             Some((_, v)) => v.push(e),
-            None => groups.push(((e.alpha, e.beta), vec![e])),
+            None => groups.push((curve, vec![e])),
         }
     }
     let mut out: Vec<CurveResult> = groups
@@ -263,8 +244,12 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
     out
 }
 
-/// A markdown table of the `top` best curves, plus the linear curve (1, 1) if present.
+/// A markdown table of the `top` best curves, plus the linear curve (1, 1) if present;
+/// for a sweep's lines (with `params`), [`super::sweep::sweep_table`].
 pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
+    if episodes.iter().any(|e| e.params.is_some()) {
+        return super::sweep::sweep_table(episodes, top);
+    }
     let ranked = rank_curves(episodes);
     let mut s = String::from(
         "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean rollouts |\n|---|---|---|---|---|---|\n",

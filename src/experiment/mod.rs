@@ -1,6 +1,8 @@
-//! Experiments: the allocation grid search with crash-safe, resumable, shardable results.
+//! Experiments: sweeps over any config keys (the allocation grid search among them) with
+//! crash-safe, resumable, shardable results, and the paper's comparison suites.
 
 pub mod grid;
 pub mod results;
 pub mod run;
 pub mod suite;
+pub mod sweep;

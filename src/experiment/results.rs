@@ -29,14 +29,25 @@ pub struct Header {
 pub struct EpisodeLine {
     /// The job's key, unique within the search ("alpha=6,beta=1,seed=0").
     pub key: String,
-    pub alpha: f64,
-    pub beta: f64,
+    /// The grid search's beta curve (absent in other sweeps' lines).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta: Option<f64>,
+    /// A sweep's parameters: dotted config key → value (absent in grid-search lines).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<serde_json::Map<String, serde_json::Value>>,
     pub seed: u64,
     pub accumulated_reward: f64,
     pub total_rollouts: u64,
     pub planning_calls: u32,
     pub steps: u32,
     pub wall_seconds: f64,
+    /// The episode summary's map metrics (absent in files written before they existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_rmse: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_mae: Option<f64>,
     /// Accumulated reward after every step (for the reward-vs-step plots).
     pub reward_curve: Vec<f64>,
     /// Total simulations after every step.

@@ -6,8 +6,9 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
-use super::grid::{episode_line, GridSearch, Job, Shard};
+use super::grid::{GridSearch, Shard};
 use super::results::{EpisodeLine, ResultsError, ResultsWriter};
+use super::sweep::{Job, Sweep};
 use crate::batch::run_lockstep_with;
 use crate::config::Config;
 use crate::episode::{run_episode_with, EpisodeError};
@@ -48,26 +49,59 @@ pub fn run_grid_search(
     threads: usize,
     on_episode: impl Fn() + Sync,
 ) -> Result<RunOutcome, RunError> {
+    run_sweep(
+        &search.sweep(),
+        shard,
+        dir,
+        resume,
+        backend,
+        threads,
+        on_episode,
+    )
+}
+
+/// Runs the shard's unfinished jobs of `sweep`, appending to `dir/results.jsonl`: the one
+/// implementation behind `sweep` and `grid-search`.
+pub fn run_sweep(
+    search: &Sweep,
+    shard: Shard,
+    dir: &Path,
+    resume: bool,
+    backend: BackendKind,
+    threads: usize,
+    on_episode: impl Fn() + Sync,
+) -> Result<RunOutcome, RunError> {
     let path = dir.join("results.jsonl");
     let (writer, done) = ResultsWriter::open(&path, &search.header(shard), resume)?;
     let finished: std::collections::HashSet<String> = done.iter().map(|e| e.key.clone()).collect();
     let todo: Vec<Job> = search
         .jobs()
         .into_iter()
-        .filter(|j| shard.contains(j.index) && !finished.contains(&j.key()))
+        .filter(|j| shard.contains(j.index) && !finished.contains(&j.key))
         .collect();
-    let configs: Vec<Config> = todo.iter().map(|j| search.config_for(j)).collect();
+    let configs: Vec<&Config> = todo.iter().map(|j| search.config_for(j)).collect();
     let made = make_backend(
         backend,
         threads,
-        search.base.episode.steps,
-        search.base.search_settings().horizon,
+        // A sweep may vary the budget or the horizon: size the backend for the largest.
+        search
+            .combos
+            .iter()
+            .map(|c| c.config.episode.steps)
+            .max()
+            .unwrap_or(search.base.episode.steps),
+        search
+            .combos
+            .iter()
+            .map(|c| c.config.search_settings().horizon)
+            .max()
+            .unwrap_or(search.base.search_settings().horizon),
     )?;
     let writer = Mutex::new(writer);
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);
     let mut new_lines: Vec<EpisodeLine> = Vec::new();
     let record = |job: &Job, r: &crate::episode::EpisodeResult| -> EpisodeLine {
-        let line = episode_line(job, r);
+        let line = search.episode_line(job, r);
         if let Err(e) = writer.lock().expect("no writer panicked").append(&line) {
             write_error
                 .lock()
@@ -102,7 +136,7 @@ pub fn run_grid_search(
         let jobs: Vec<(&Config, u64)> = configs
             .iter()
             .zip(&todo)
-            .map(|(c, j)| (c, j.seed))
+            .map(|(c, j)| (*c, j.seed))
             .collect();
         let lines = Mutex::new(Vec::new());
         run_lockstep_with(
@@ -125,7 +159,7 @@ pub fn run_grid_search(
     let order: std::collections::HashMap<String, usize> = search
         .jobs()
         .into_iter()
-        .map(|j| (j.key(), j.index))
+        .map(|j| (j.key, j.index))
         .collect();
     episodes.sort_by_key(|e| order.get(&e.key).copied().unwrap_or(usize::MAX));
     Ok(RunOutcome {

@@ -1,0 +1,404 @@
+//! Sweeps over any config keys: every combination of the `[grid]` values × seeds, run
+//! crash-safe through [`super::run::run_sweep`] (the grid search is a sweep too).
+//!
+//! ```toml
+//! base = "dynamic-baseline.toml"   # relative to this file
+//! seeds = [0, 1, 2, 3, 4]
+//! [grid]
+//! "reward.c" = [0.0, 1.0, 3.0, 10.0, 100.0]
+//! "planner.gamma" = [0.5, 0.8]
+//! ```
+//!
+//! Keys are dotted paths into the config TOML; values are any TOML values (inline tables
+//! included: `"episode.allocation" = [{ kind = "fixed" }, { kind = "beta", alpha = 6.0,
+//! beta = 1.0 }]`). Every combination's config is built and validated before anything
+//! runs, so an unknown key or a wrong type is refused up front, naming the key. Jobs are
+//! ordered by combination (the keys in sorted order, the first varying slowest), then
+//! seed.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::results::{fingerprint, EpisodeLine, Header};
+use crate::config::{Config, ConfigError};
+use crate::episode::EpisodeResult;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SweepFile {
+    base: PathBuf,
+    seeds: Vec<u64>,
+    grid: toml::map::Map<String, toml::Value>,
+}
+
+/// One combination of swept values and its config.
+#[derive(Debug, Clone)]
+pub struct Combo {
+    /// (key, value) in key order.
+    pub params: Vec<(String, toml::Value)>,
+    pub config: Config,
+}
+
+/// One episode of a sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    /// Position in the full job list (what `--shard` splits on).
+    pub index: usize,
+    /// Index into [`Sweep::combos`].
+    pub combo: usize,
+    pub seed: u64,
+    /// Unique within the sweep: "reward.c=3,planner.gamma=0.5,seed=0".
+    pub key: String,
+}
+
+/// How result lines name their parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LineStyle {
+    /// `"params": {"reward.c": 3.0, ...}`.
+    Params,
+    /// The grid search's `"alpha"` and `"beta"` fields (its files stay as they were).
+    AlphaBeta,
+}
+
+/// A loaded sweep: the combinations, the seeds, and the text results files carry.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub base: Config,
+    pub keys: Vec<String>,
+    pub combos: Vec<Combo>,
+    pub seeds: Vec<u64>,
+    /// The canonical text of the sweep (its header's fingerprint is of this).
+    pub canonical: String,
+    pub style: LineStyle,
+}
+
+/// A value as it appears in job keys and tables: floats as Rust prints them (6, 0.75),
+/// strings bare, anything else as inline TOML.
+pub fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(f) => format!("{f}"),
+        toml::Value::Integer(i) => format!("{i}"),
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Boolean(b) => format!("{b}"),
+        other => other.to_string(),
+    }
+}
+
+impl Sweep {
+    /// Reads a sweep file and its base config, and builds every combination's config.
+    pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let file: SweepFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let err = |key: &str, message: String| ConfigError::Value {
+            path: path.to_path_buf(),
+            key: key.into(),
+            message,
+        };
+        if file.seeds.is_empty() {
+            return Err(err("seeds", "must list at least one seed".into()));
+        }
+        if file.grid.is_empty() {
+            return Err(err("grid", "must name at least one key to sweep".into()));
+        }
+        let mut axes = Vec::new();
+        for (key, values) in &file.grid {
+            let values = match values {
+                toml::Value::Array(v) if !v.is_empty() => v.clone(),
+                _ => {
+                    return Err(err(
+                        &format!("grid.\"{key}\""),
+                        "must be a non-empty array of values".into(),
+                    ))
+                }
+            };
+            axes.push((key.clone(), values));
+        }
+        let base_path = path.parent().unwrap_or(Path::new(".")).join(&file.base);
+        let base = Config::from_path(&base_path)?;
+        let mut combos = Vec::new();
+        for params in cartesian(&axes) {
+            let config = base.with_overrides(&params).map_err(|e| match e {
+                // Name the sweep file too: the key is the sweep's, the base only its target.
+                ConfigError::Value { key, message, .. } => err(&format!("grid.\"{key}\""), message),
+                other => other,
+            })?;
+            combos.push(Combo { params, config });
+        }
+        let spec = toml::to_string(&toml::Value::Table(
+            [
+                (
+                    "base".to_string(),
+                    toml::Value::String(file.base.display().to_string()),
+                ),
+                (
+                    "seeds".to_string(),
+                    toml::Value::Array(
+                        file.seeds
+                            .iter()
+                            .map(|&s| toml::Value::Integer(s as i64))
+                            .collect(),
+                    ),
+                ),
+                ("grid".to_string(), toml::Value::Table(file.grid.clone())),
+            ]
+            .into_iter()
+            .collect(),
+        ))
+        .expect("a sweep serialises");
+        Ok(Self {
+            canonical: format!("{spec}\n# base\n{}", base.to_toml()),
+            keys: axes.iter().map(|(k, _)| k.clone()).collect(),
+            base,
+            combos,
+            seeds: file.seeds,
+            style: LineStyle::Params,
+        })
+    }
+
+    /// Every job, in order: combinations, then seeds.
+    pub fn jobs(&self) -> Vec<Job> {
+        let mut jobs = Vec::new();
+        for (c, combo) in self.combos.iter().enumerate() {
+            for &seed in &self.seeds {
+                let mut key: Vec<String> = combo
+                    .params
+                    .iter()
+                    .map(|(k, v)| format!("{k}={}", value_text(v)))
+                    .collect();
+                key.push(format!("seed={seed}"));
+                jobs.push(Job {
+                    index: jobs.len(),
+                    combo: c,
+                    seed,
+                    key: key.join(","),
+                });
+            }
+        }
+        jobs
+    }
+
+    /// The configuration of one job.
+    pub fn config_for(&self, job: &Job) -> &Config {
+        &self.combos[job.combo].config
+    }
+
+    /// The header of this sweep's results file for `shard`.
+    pub fn header(&self, shard: super::grid::Shard) -> Header {
+        Header {
+            format: "gpomcp-results".into(),
+            config_hash: fingerprint(&self.canonical),
+            config: self.canonical.clone(),
+            shard: shard.to_string(),
+        }
+    }
+
+    /// The results line of a finished job.
+    pub fn episode_line(&self, job: &Job, r: &EpisodeResult) -> EpisodeLine {
+        let params = &self.combos[job.combo].params;
+        let number = |name: &str| {
+            params
+                .iter()
+                .find(|(k, _)| k == name)
+                .and_then(|(_, v)| v.as_float())
+        };
+        let (alpha, beta, params) = match self.style {
+            LineStyle::AlphaBeta => (number("alpha"), number("beta"), None),
+            LineStyle::Params => (
+                None,
+                None,
+                Some(
+                    params
+                        .iter()
+                        .map(|(k, v)| {
+                            (
+                                k.clone(),
+                                serde_json::to_value(v).expect("TOML values are JSON"),
+                            )
+                        })
+                        .collect(),
+                ),
+            ),
+        };
+        EpisodeLine {
+            key: job.key.clone(),
+            alpha,
+            beta,
+            params,
+            seed: job.seed,
+            accumulated_reward: r.summary.accumulated_reward,
+            total_rollouts: r.summary.total_rollouts,
+            planning_calls: r.summary.planning_calls,
+            steps: r.summary.steps,
+            wall_seconds: r.summary.wall_seconds,
+            map_rmse: r.summary.map_rmse,
+            map_mae: r.summary.map_mae,
+            reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
+            rollout_curve: r.records.iter().map(|s| s.total_simulations).collect(),
+        }
+    }
+}
+
+/// Every combination of the axes' values, the first axis varying slowest.
+fn cartesian(axes: &[(String, Vec<toml::Value>)]) -> Vec<Vec<(String, toml::Value)>> {
+    let mut out: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
+    for (key, values) in axes {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                values.iter().map(move |v| {
+                    let mut p = prefix.clone();
+                    p.push((key.clone(), v.clone()));
+                    p
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+/// One combination's results over its seeds.
+#[derive(Debug, Clone)]
+pub struct ComboResult {
+    /// The combination's parameters (as written in the lines).
+    pub params: serde_json::Map<String, serde_json::Value>,
+    pub runs: usize,
+    pub mean: f64,
+    pub std: f64,
+    pub mean_rollouts: f64,
+    pub mean_map_rmse: Option<f64>,
+    /// (seed, accumulated reward), for paired comparisons.
+    pub rewards: Vec<(u64, f64)>,
+}
+
+/// Results per combination of a sweep's lines, best mean reward first.
+pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
+    let mut groups: Vec<(
+        serde_json::Map<String, serde_json::Value>,
+        Vec<&EpisodeLine>,
+    )> = Vec::new();
+    for e in episodes {
+        let p = e.params.clone().unwrap_or_default();
+        match groups.iter_mut().find(|(k, _)| *k == p) {
+            Some((_, v)) => v.push(e),
+            None => groups.push((p, vec![e])),
+        }
+    }
+    let mut out: Vec<ComboResult> = groups
+        .into_iter()
+        .map(|(params, v)| {
+            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
+            let maps: Vec<f64> = v.iter().filter_map(|e| e.map_rmse).collect();
+            ComboResult {
+                params,
+                runs: v.len(),
+                mean,
+                std,
+                mean_rollouts: v.iter().map(|e| e.total_rollouts as f64).sum::<f64>()
+                    / v.len() as f64,
+                mean_map_rmse: (!maps.is_empty())
+                    .then(|| maps.iter().sum::<f64>() / maps.len() as f64),
+                rewards: v.iter().map(|e| (e.seed, e.accumulated_reward)).collect(),
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
+    out
+}
+
+/// A JSON parameter value as a table cell.
+fn json_text(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// A markdown table of the `top` best combinations, each with its paired difference to
+/// the best over their common seeds.
+pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
+    let ranked = rank_combos(episodes);
+    let keys: Vec<String> = ranked
+        .first()
+        .map(|c| c.params.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut s = String::from("| rank |");
+    for k in &keys {
+        s.push_str(&format!(" `{k}` |"));
+    }
+    s.push_str(" accumulated reward (mean ± std) | Δ to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean rollouts |\n|---|");
+    s.push_str(&"---|".repeat(keys.len() + 5));
+    s.push('\n');
+    let best = ranked.first();
+    for (i, c) in ranked.iter().enumerate().take(top) {
+        s.push_str(&format!("| {} |", i + 1));
+        for k in &keys {
+            s.push_str(&format!(
+                " {} |",
+                c.params.get(k).map_or("".into(), json_text)
+            ));
+        }
+        let delta = match best {
+            Some(b) if i > 0 => {
+                let pairs: Vec<(f64, f64)> = c
+                    .rewards
+                    .iter()
+                    .filter_map(|&(seed, r)| {
+                        b.rewards.iter().find(|x| x.0 == seed).map(|x| (r, x.1))
+                    })
+                    .collect();
+                crate::results::PairedDiff::of(&pairs).map_or("—".into(), |p| p.display())
+            }
+            _ => "(best)".into(),
+        };
+        s.push_str(&format!(
+            " {:.3} ± {:.3} | {delta} | {} | {} | {:.0} |\n",
+            c.mean,
+            c.std,
+            c.mean_map_rmse.map_or("—".into(), |m| format!("{m:.4}")),
+            c.runs,
+            c.mean_rollouts
+        ));
+    }
+    s
+}
+
+/// Mean ± std over every line of each value of `key` (marginal over the other keys), in
+/// the order the values first appear; numeric values only (others are skipped).
+pub fn marginal(
+    episodes: &[EpisodeLine],
+    key: &str,
+    metric: fn(&EpisodeLine) -> Option<f64>,
+) -> Vec<(f64, f64, f64)> {
+    let mut groups: Vec<(f64, Vec<f64>)> = Vec::new();
+    for e in episodes {
+        let Some(x) = e
+            .params
+            .as_ref()
+            .and_then(|p| p.get(key))
+            .and_then(|v| v.as_f64())
+        else {
+            continue;
+        };
+        let Some(y) = metric(e) else { continue };
+        match groups.iter_mut().find(|(k, _)| *k == x) {
+            Some((_, v)) => v.push(y),
+            None => groups.push((x, vec![y])),
+        }
+    }
+    let mut out: Vec<(f64, f64, f64)> = groups
+        .into_iter()
+        .map(|(x, v)| {
+            let (m, s) = crate::results::mean_std(v.iter().copied());
+            (x, m, s)
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
