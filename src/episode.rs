@@ -10,7 +10,8 @@ use std::collections::BTreeMap;
 use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
 use crate::planner::allocation::RolloutAllocation;
-use crate::planner::commit::{plan_commitment, PlanCommitment};
+use crate::planner::baselines::{self, Greedy, PlannerKind};
+use crate::planner::commit::{plan_commitment, Commitment, PlanCommitment};
 use crate::planner::{ObservedRange, Search, SearchSettings};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::{BackendError, BeliefId, RolloutBackend, SimRequest};
@@ -59,6 +60,10 @@ pub struct EpisodeSummary {
     /// How many planning calls committed to each number of steps.
     pub commitment_counts: BTreeMap<u32, u32>,
     pub accumulated_reward: f64,
+    /// RMSE and MAE of the final GP posterior mean against the ground truth over every
+    /// cell of the environment's grid ([`crate::metrics`]); null if the GP cannot be built.
+    pub map_rmse: Option<f64>,
+    pub map_mae: Option<f64>,
     pub wall_seconds: f64,
     pub backend: String,
     /// The full configuration, as TOML.
@@ -101,8 +106,17 @@ pub fn run_episode_with(
 
 /// The planning call in progress.
 struct Call {
-    search: Search,
+    planning: Planning,
     started: Instant,
+}
+
+/// What a planning call runs: a POMCP search, a greedy one-step scan (both ask the
+/// backend for simulations), or a baseline's action chosen without simulations.
+enum Planning {
+    // Boxed: a search is large next to the baselines' state (one allocation per call).
+    Pomcp(Box<Search>),
+    Greedy(Greedy),
+    Chosen(usize),
 }
 
 /// One episode as a state machine: [`Episode::next_request`] hands out the next simulation
@@ -117,6 +131,9 @@ pub struct Episode {
     settings: SearchSettings,
     allocation: RolloutAllocation,
     commitment: PlanCommitment,
+    planner: PlannerKind,
+    /// The lawnmower's whole plan (empty for other planners).
+    sweep: Vec<usize>,
     belief: BeliefId,
     cell: CellId,
     accumulated: f64,
@@ -146,6 +163,13 @@ impl Episode {
         let cell = env.start();
         let value = env.truth(cell);
         backend.observe(belief, cell, value)?;
+        let planner = cfg.planner.kind;
+        let sweep = match planner {
+            PlannerKind::Lawnmower => {
+                baselines::lawnmower_actions(&grid, cell, cfg.episode.steps as usize - 1)
+            }
+            _ => Vec::new(),
+        };
         let c = grid.coords(cell);
         let records = vec![StepRecord {
             step: 0,
@@ -167,6 +191,8 @@ impl Episode {
             settings,
             allocation: cfg.rollout_allocation(),
             commitment: cfg.plan_commitment(),
+            planner,
+            sweep,
             cfg: cfg.clone(),
             env,
             grid,
@@ -196,7 +222,18 @@ impl Episode {
     ) -> Result<bool, EpisodeError> {
         loop {
             if let Some(call) = &mut self.call {
-                if call.search.next_wave(&self.grid, out) > 0 {
+                let more = match &mut call.planning {
+                    Planning::Pomcp(search) => search.next_wave(&self.grid, out) > 0,
+                    Planning::Greedy(greedy) => match greedy.next_request() {
+                        Some(req) => {
+                            out.push(req);
+                            true
+                        }
+                        None => false,
+                    },
+                    Planning::Chosen(_) => false,
+                };
+                if more {
                     return Ok(true);
                 }
                 let call = self.call.take().expect("checked above");
@@ -211,15 +248,36 @@ impl Episode {
 
     /// Backs up the rewards of the requests [`Self::next_wave`] appended last, in order.
     pub fn backup_wave(&mut self, rewards: &[Vec<f64>]) {
-        self.call
-            .as_mut()
-            .expect("a wave is in flight")
-            .search
-            .backup_wave(rewards);
+        match &mut self.call.as_mut().expect("a wave is in flight").planning {
+            Planning::Pomcp(search) => search.backup_wave(rewards),
+            // The greedy planner hands out one request at a time.
+            Planning::Greedy(greedy) => greedy.backup(&rewards[0]),
+            Planning::Chosen(_) => unreachable!("a chosen action makes no requests"),
+        }
     }
 
     fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
         let started = Instant::now();
+        let planning = match self.planner {
+            PlannerKind::Pomcp => None,
+            PlannerKind::Greedy => {
+                // One step deep: the backend scores each neighbour under the belief.
+                backend.begin_call(self.belief, self.cell, 1);
+                Some(Planning::Greedy(Greedy::new(
+                    &self.grid,
+                    self.belief.0,
+                    self.cell,
+                )))
+            }
+            PlannerKind::RandomWalk => Some(Planning::Chosen(baselines::random_walk_action(
+                &self.grid, self.cell, self.seed, self.calls,
+            ))),
+            PlannerKind::Lawnmower => Some(Planning::Chosen(self.sweep[self.step as usize])),
+        };
+        if let Some(planning) = planning {
+            self.call = Some(Call { planning, started });
+            return;
+        }
         // Simulations end with the episode: no reward is collected past the budget.
         let remaining_actions = self.budget - 1;
         let max_depth = remaining_actions.min(self.settings.horizon);
@@ -243,7 +301,10 @@ impl Episode {
             remaining_actions,
             self.observed,
         );
-        self.call = Some(Call { search, started });
+        self.call = Some(Call {
+            planning: Planning::Pomcp(Box::new(search)),
+            started,
+        });
     }
 
     fn finish_call(
@@ -252,18 +313,37 @@ impl Episode {
         backend: &mut dyn RolloutBackend,
         on_step: &mut dyn FnMut(&StepRecord),
     ) -> Result<(), EpisodeError> {
-        let search = call.search;
-        self.observed = search.observed();
         let remaining_actions = self.budget - 1;
-        let committed = plan_commitment(
-            &search.tree,
-            self.commitment,
-            search.best_action(),
-            remaining_actions.min(self.settings.horizon),
-            search.exploration_constant(),
-        );
+        let (committed, simulations) = match call.planning {
+            Planning::Pomcp(search) => {
+                self.observed = search.observed();
+                let committed = plan_commitment(
+                    &search.tree,
+                    self.commitment,
+                    search.best_action(),
+                    remaining_actions.min(self.settings.horizon),
+                    search.exploration_constant(),
+                );
+                (committed, search.simulations())
+            }
+            // Baselines decide one step at a time.
+            Planning::Greedy(greedy) => (
+                Commitment {
+                    actions: vec![greedy.best_action()],
+                    tests: Vec::new(),
+                },
+                greedy.simulations(),
+            ),
+            Planning::Chosen(action) => (
+                Commitment {
+                    actions: vec![action],
+                    tests: Vec::new(),
+                },
+                0,
+            ),
+        };
         let planning_seconds = call.started.elapsed().as_secs_f64();
-        self.total += search.simulations() as u64;
+        self.total += simulations as u64;
         *self
             .commitment_counts
             .entry(committed.actions.len() as u32)
@@ -292,7 +372,7 @@ impl Episode {
                 value,
                 accumulated_reward: self.accumulated,
                 planning_call: Some(self.calls),
-                simulations: if first { search.simulations() } else { 0 },
+                simulations: if first { simulations } else { 0 },
                 total_simulations: self.total,
                 committed_steps: first.then_some(committed.actions.len() as u32),
                 commit_tests: if first { tests.clone() } else { String::new() },
@@ -308,6 +388,14 @@ impl Episode {
     /// Closes the belief and returns the records and summary.
     pub fn finish(self, backend: &mut dyn RolloutBackend) -> EpisodeResult {
         backend.close_belief(self.belief);
+        // Measured before the map metrics, which are an evaluation, not the planner's time.
+        let wall_seconds = self.started.elapsed().as_secs_f64();
+        let samples: Vec<(CellId, f64)> = self
+            .records
+            .iter()
+            .map(|r| (self.grid.cell([r.ix, r.iy, r.iz]), r.value))
+            .collect();
+        let map = crate::metrics::map_errors(&*self.env, self.cfg.hyperparams(), &samples).ok();
         let summary = EpisodeSummary {
             environment: self.env.name().to_string(),
             seed: self.seed,
@@ -317,7 +405,9 @@ impl Episode {
             leaf_rollouts: self.total * self.settings.rollouts_per_leaf.max(1) as u64,
             commitment_counts: self.commitment_counts,
             accumulated_reward: self.accumulated,
-            wall_seconds: self.started.elapsed().as_secs_f64(),
+            map_rmse: map.map(|m| m.rmse),
+            map_mae: map.map(|m| m.mae),
+            wall_seconds,
             backend: backend.label(),
             config: self.cfg.to_toml(),
         };

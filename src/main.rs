@@ -14,7 +14,7 @@ use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::episode::{run_episode_with, EpisodeError, EpisodeResult};
 use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
-use gpomcp::experiment::run::run_grid_search;
+use gpomcp::experiment::run::run_sweep;
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
 use gpomcp::rollout::cpu::CpuBackend;
@@ -65,6 +65,28 @@ enum Command {
         #[arg(long, value_enum)]
         gpu_precision: Option<GpuPrecisionArg>,
     },
+    /// Sweep over any config keys (a sweep TOML: `base`, `seeds`, a `[grid]` of dotted keys
+    /// and their values); crash-safe, resumable, shardable like grid-search; prints the
+    /// top combinations.
+    Sweep {
+        /// Sweep TOML.
+        #[arg(long)]
+        config: PathBuf,
+        /// Output directory (default: runs/<config name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue an interrupted sweep in --out, skipping finished episodes.
+        #[arg(long)]
+        resume: bool,
+        /// Run only part I of N of the jobs (0-based), e.g. 0/4.
+        #[arg(long)]
+        shard: Option<String>,
+        #[arg(long, value_enum)]
+        backend: Option<BackendKind>,
+        /// CPU threads (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Grid search over beta rollout-allocation curves (crash-safe results, resumable,
     /// shardable); prints the top curves.
     GridSearch {
@@ -87,14 +109,15 @@ enum Command {
         threads: usize,
     },
     /// Run one of the paper's comparison suites over seeds and write a markdown table:
-    /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix).
+    /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix),
+    /// baselines (random walk, greedy and lawnmower beside the baseline and combined method).
     Experiment {
-        /// allocation | commitment | combined | wallclock
+        /// allocation | commitment | combined | wallclock | baselines
         suite: String,
         /// Environment prefix of the config files.
         #[arg(long, default_value = "dynamic")]
         env: String,
-        /// Directory of the config files (configs/reference-gp for the published GP).
+        /// Directory of the config files (configs/fitted-gp for our own fitted GP).
         #[arg(long, default_value = "configs")]
         configs: PathBuf,
         /// Seeds A..B (end excluded).
@@ -189,9 +212,10 @@ enum Command {
         /// Survey data to fit (instead of an oracle grid).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Format of --data.
-        #[arg(long, value_enum, default_value = "csv")]
-        format: gpomcp::config::DataFormat,
+        /// Format of --data (default: detected — an EcoMapper log by its `;`-separated
+        /// header with Latitude/Longitude, a .npy file by its extension, else csv).
+        #[arg(long, value_enum)]
+        format: Option<gpomcp::config::DataFormat>,
         /// Value column of a CSV file (x, y, z are the coordinate columns).
         #[arg(long, default_value = "value")]
         value_column: String,
@@ -384,8 +408,14 @@ fn grid_search(
     shard: Option<String>,
     backend: Option<BackendKind>,
     threads: usize,
+    sweep_file: bool,
 ) -> Result<()> {
-    let search = GridSearch::from_path(config)?;
+    // A grid search is a sweep over the allocation's alpha and beta.
+    let search = if sweep_file {
+        gpomcp::experiment::sweep::Sweep::from_path(config)?
+    } else {
+        GridSearch::from_path(config)?.sweep()
+    };
     let shard = match shard {
         Some(s) => Shard::parse(&s).map_err(anyhow::Error::msg)?,
         None => Shard::ALL,
@@ -413,7 +443,7 @@ fn grid_search(
         ProgressBar::hidden()
     };
     let kind = backend.unwrap_or(search.base.backend);
-    let outcome = run_grid_search(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
+    let outcome = run_sweep(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
     pb.finish_and_clear();
     eprintln!("{}", outcome.backend);
     let table = top_table(&outcome.episodes, 5);
@@ -538,12 +568,17 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             .map(|(_, b)| b.to_string())
             .context("the results header holds no base configuration")?;
         let base = Config::from_toml(&base_text, &results)?;
+        if loaded.episodes.iter().any(|e| e.params.is_some()) {
+            made.extend(plot_sweep(dir, &loaded.episodes)?);
+            return finish_plots(made, png);
+        }
         let steps = base.episode.steps;
         let total = base.episode.total_rollouts;
         let mut curves: Vec<(f64, f64)> = Vec::new();
         for e in &loaded.episodes {
-            if !curves.contains(&(e.alpha, e.beta)) {
-                curves.push((e.alpha, e.beta));
+            let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
+            if !curves.contains(&curve) {
+                curves.push(curve);
             }
         }
         let p = dir.join("fig2a-curves.svg");
@@ -650,6 +685,56 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             dir.display()
         );
     }
+    finish_plots(made, png)
+}
+
+/// A per-episode figure of a results line.
+type Metric = fn(&gpomcp::experiment::results::EpisodeLine) -> Option<f64>;
+
+/// A sweep's figures: the final accumulated reward and the map RMSE against each swept
+/// key with a numeric value (mean ± std over seeds and the other keys' values).
+fn plot_sweep(
+    dir: &Path,
+    episodes: &[gpomcp::experiment::results::EpisodeLine],
+) -> Result<Vec<PathBuf>> {
+    use gpomcp::experiment::sweep::marginal;
+    let keys: Vec<String> = episodes
+        .iter()
+        .find_map(|e| e.params.as_ref())
+        .map(|p| p.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut made = Vec::new();
+    for key in &keys {
+        let slug: String = key
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+            .collect();
+        let metrics: [(&str, &str, Metric); 2] = [
+            ("reward", "accumulated reward", |e| {
+                Some(e.accumulated_reward)
+            }),
+            ("map-rmse", "map RMSE", |e| e.map_rmse),
+        ];
+        for (name, desc, metric) in metrics {
+            let points = marginal(episodes, key, metric);
+            if points.len() < 2 {
+                continue; // non-numeric values, or nothing to draw a line through
+            }
+            let p = dir.join(format!("sweep-{slug}-{name}.svg"));
+            gpomcp::plot::metric_vs_key(&p, key, desc, &points)?;
+            made.push(p);
+        }
+    }
+    if made.is_empty() {
+        bail!(
+            "{}: a sweep with no numeric key to plot against",
+            dir.display()
+        );
+    }
+    Ok(made)
+}
+
+fn finish_plots(made: Vec<PathBuf>, png: bool) -> Result<()> {
     for p in &made {
         println!("{}", p.display());
         if png {
@@ -782,7 +867,7 @@ fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
 
 fn fit_data(
     data: &Path,
-    format: gpomcp::config::DataFormat,
+    format: Option<gpomcp::config::DataFormat>,
     value_column: &str,
     mission_steps: Option<Vec<f64>>,
     raster_cell_size: f64,
@@ -799,6 +884,18 @@ fn fit_data(
         None => None,
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
+    };
+    let format = match format {
+        Some(f) => f,
+        None => {
+            let (f, why) = gpomcp::config::DataFormat::detect(data)?;
+            eprintln!(
+                "{}: detected format {} ({why})",
+                data.display(),
+                format!("{f:?}").to_lowercase()
+            );
+            f
+        }
     };
     let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
     let opts = FitOptions {
@@ -896,7 +993,15 @@ fn main() -> ExitCode {
             shard,
             backend,
             threads,
-        } => grid_search(&config, out, resume, shard, backend, threads),
+        } => grid_search(&config, out, resume, shard, backend, threads, false),
+        Command::Sweep {
+            config,
+            out,
+            resume,
+            shard,
+            backend,
+            threads,
+        } => grid_search(&config, out, resume, shard, backend, threads, true),
         Command::Merge { out, inputs } => merge(&out, &inputs),
         Command::Experiment {
             suite,
