@@ -9,7 +9,13 @@
 
 use crate::config::Config;
 use crate::episode::{Episode, EpisodeError, EpisodeResult, StepRecord};
+use rayon::prelude::*;
+
 use crate::rollout::{RolloutBackend, SimRequest};
+
+/// From this many episodes on, a lockstep batch walks its trees on all cores (below it,
+/// the thread handoffs cost more than the descents).
+pub const PARALLEL_EPISODES: usize = 4;
 
 /// Runs every (config, seed) episode in lockstep on `backend`; results come back in input
 /// order. `on_step(i, record)` reports episode i's executed steps as they happen.
@@ -35,34 +41,61 @@ pub fn run_lockstep_with(
     }
     let mut results: Vec<Option<EpisodeResult>> = (0..jobs.len()).map(|_| None).collect();
     let mut requests: Vec<SimRequest> = Vec::with_capacity(jobs.len());
-    // Episode i's requests are requests[spans[k].1 .. spans[k].2] with spans[k].0 = i.
-    let mut spans: Vec<(usize, usize, usize)> = Vec::with_capacity(jobs.len());
+    // Each episode's requests of the wave, then their range in `requests`.
+    let mut own: Vec<Vec<SimRequest>> = (0..jobs.len()).map(|_| Vec::new()).collect();
+    let mut spans: Vec<Option<(usize, usize)>> = vec![None; jobs.len()];
     let mut out: Vec<Vec<f64>> = Vec::new();
+    // The trees are independent, so their descents and backups run on all cores when the
+    // batch is big enough to pay for it; calls that end or start (which touch the
+    // backend) run one after another, in episode order. Either way every episode's
+    // requests land in `requests` in episode order, so the numbers do not depend on it.
+    let parallel = jobs.len() >= PARALLEL_EPISODES;
     loop {
         requests.clear();
-        spans.clear();
+        if parallel {
+            episodes
+                .par_iter_mut()
+                .zip(own.par_iter_mut())
+                .for_each(|(slot, buf)| {
+                    buf.clear();
+                    if let Some(ep) = slot.as_mut() {
+                        if !ep.continue_wave(buf) {
+                            buf.clear();
+                        }
+                    }
+                });
+        } else {
+            own.iter_mut().for_each(Vec::clear);
+        }
         for (i, slot) in episodes.iter_mut().enumerate() {
+            spans[i] = None;
             let Some(ep) = slot.as_mut() else { continue };
-            let start = requests.len();
-            if ep.next_wave(backend, &mut |r| on_step(i, r), &mut requests)? {
-                spans.push((i, start, requests.len()));
-            } else {
+            if own[i].is_empty() && !ep.next_wave(backend, &mut |r| on_step(i, r), &mut own[i])? {
                 let ep = slot.take().expect("checked above");
                 let r = ep.finish(backend);
                 on_finish(i, &r);
                 results[i] = Some(r);
+                continue;
             }
+            let start = requests.len();
+            requests.append(&mut own[i]);
+            spans[i] = Some((start, requests.len()));
         }
         if requests.is_empty() {
             break;
         }
         out.resize_with(requests.len(), Vec::new);
         backend.simulate(&requests, &mut out[..requests.len()])?;
-        for &(i, start, end) in &spans {
-            episodes[i]
-                .as_mut()
-                .expect("an episode with a wave in flight is active")
-                .backup_wave(&out[start..end]);
+        let out = &out;
+        let back = |(slot, span): (&mut Option<Episode>, &Option<(usize, usize)>)| {
+            if let (Some(ep), Some((start, end))) = (slot.as_mut(), span) {
+                ep.backup_wave(&out[*start..*end]);
+            }
+        };
+        if parallel {
+            episodes.par_iter_mut().zip(spans.par_iter()).for_each(back);
+        } else {
+            episodes.iter_mut().zip(spans.iter()).for_each(back);
         }
     }
     Ok(results

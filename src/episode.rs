@@ -221,19 +221,8 @@ impl Episode {
         out: &mut Vec<SimRequest>,
     ) -> Result<bool, EpisodeError> {
         loop {
-            if let Some(call) = &mut self.call {
-                let more = match &mut call.planning {
-                    Planning::Pomcp(search) => search.next_wave(&self.grid, out) > 0,
-                    Planning::Greedy(greedy) => match greedy.next_request() {
-                        Some(req) => {
-                            out.push(req);
-                            true
-                        }
-                        None => false,
-                    },
-                    Planning::Chosen(_) => false,
-                };
-                if more {
+            if self.call.is_some() {
+                if self.continue_wave(out) {
                     return Ok(true);
                 }
                 let call = self.call.take().expect("checked above");
@@ -243,6 +232,27 @@ impl Episode {
                 return Ok(false);
             }
             self.start_call(backend);
+        }
+    }
+
+    /// The next wave of the planning call in progress, if it has one, without touching the
+    /// backend: what [`Self::next_wave`] appends when no call ends or starts on the way.
+    /// Returns `false` where the episode needs [`Self::next_wave`] (a call ends, starts, or
+    /// the episode is over). Episodes can run this in parallel: it only walks their trees.
+    pub fn continue_wave(&mut self, out: &mut Vec<SimRequest>) -> bool {
+        let Some(call) = &mut self.call else {
+            return false;
+        };
+        match &mut call.planning {
+            Planning::Pomcp(search) => search.next_wave(&self.grid, out) > 0,
+            Planning::Greedy(greedy) => match greedy.next_request() {
+                Some(req) => {
+                    out.push(req);
+                    true
+                }
+                None => false,
+            },
+            Planning::Chosen(_) => false,
         }
     }
 

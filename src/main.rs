@@ -771,6 +771,7 @@ fn bench(
     let work = gpomcp::rollout::select::Workload {
         episodes: 1,
         simulations_per_episode: 1,
+        planning_calls: 1,
         simulations_per_wave: 1,
         rollouts_per_leaf: 1,
         noise_ratio: 0.1,

@@ -31,6 +31,8 @@ pub struct Workload {
     pub episodes: usize,
     /// Simulations per episode (the episode's rollout budget).
     pub simulations_per_episode: u64,
+    /// Planning calls per episode (at most steps − 1); each rounds its waves up.
+    pub planning_calls: u64,
     /// W and K of the planner.
     pub simulations_per_wave: u32,
     pub rollouts_per_leaf: u32,
@@ -44,6 +46,7 @@ impl Workload {
         Self {
             episodes,
             simulations_per_episode: cfg.episode.total_rollouts as u64,
+            planning_calls: (cfg.episode.steps.max(2) - 1) as u64,
             simulations_per_wave: cfg.planner.simulations_per_wave.max(1),
             rollouts_per_leaf: cfg.planner.rollouts_per_leaf.max(1),
             noise_ratio: cfg.gp.noise / cfg.gp.outputscale,
@@ -56,10 +59,16 @@ impl Workload {
         sims * self.rollouts_per_leaf as f64 * CPU_SECONDS_PER_SIMULATION / cores.max(1) as f64
     }
 
+    /// Waves per episode: each planning call hands out its simulations W at a time.
+    pub fn waves(&self) -> u64 {
+        let calls = self.planning_calls.max(1);
+        let per_call = self.simulations_per_episode.div_ceil(calls);
+        calls * per_call.div_ceil(self.simulations_per_wave.max(1) as u64)
+    }
+
     /// Estimated seconds on a GPU bound by the wave round trip.
     pub fn gpu_seconds(&self) -> f64 {
-        self.simulations_per_episode as f64 / self.simulations_per_wave as f64
-            * GPU_SECONDS_PER_WAVE
+        self.waves() as f64 * GPU_SECONDS_PER_WAVE
     }
 }
 
@@ -76,7 +85,7 @@ pub fn prefer_cpu(w: &Workload, gpu_has_f64: bool, cores: usize) -> Option<Strin
         format!(
             "estimated {cpu:.1} s on {cores} CPU core(s) vs {gpu:.1} s on the GPU ({} episode(s), {} waves each of {}×{} rollouts)",
             w.episodes,
-            w.simulations_per_episode.div_ceil(w.simulations_per_wave as u64),
+            w.waves(),
             w.simulations_per_wave,
             w.rollouts_per_leaf
         )
@@ -101,6 +110,7 @@ mod tests {
         Workload {
             episodes,
             simulations_per_episode: 29_850,
+            planning_calls: 199,
             simulations_per_wave: w,
             rollouts_per_leaf: k,
             noise_ratio: ratio,
@@ -113,9 +123,10 @@ mod tests {
         assert!(prefer_cpu(&work(1, 1, 1, 24.0), true, 1).is_some());
         // 245 episodes on 16 cores: 245 × 0.5 / 16 = 7.7 s vs 6 s → GPU.
         assert!(prefer_cpu(&work(245, 1, 1, 24.0), true, 16).is_none());
-        // W = 16 divides the GPU's waves: 16 episodes on 16 cores (0.5 s) vs 0.37 s.
+        // W = 16: each call's 150 simulations take ⌈150 / 16⌉ = 10 waves, 1,990 in all
+        // (0.4 s): 16 episodes on 16 cores (0.5 s) go to the GPU.
+        assert_eq!(work(1, 16, 1, 1.0).waves(), 1990);
         assert!(prefer_cpu(&work(16, 16, 1, 24.0), true, 16).is_none());
-        assert!((work(1, 16, 1, 1.0).gpu_seconds() - 1866.0 * 2e-4).abs() < 1e-9);
     }
 
     #[test]
