@@ -103,6 +103,31 @@ struct Call {
     started: Instant,
 }
 
+/// One root arm after a planning call: how often it was pulled and its mean discounted
+/// return.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct RootArm {
+    pub action: u32,
+    pub visits: u32,
+    pub mean: f64,
+}
+
+/// A finished planning call: the actions it committed to, not yet executed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CallPlan {
+    /// Index of the call in the episode (0-based).
+    pub call: u32,
+    /// Committed actions, the first always included.
+    pub actions: Vec<usize>,
+    /// The commitment statistic at each level tested (t-test p-values or UGapEc bounds).
+    pub tests: Vec<f64>,
+    /// Simulations the call ran.
+    pub simulations: u32,
+    pub planning_seconds: f64,
+    /// Root arms in action order.
+    pub root: Vec<RootArm>,
+}
+
 /// One episode as a state machine: [`Episode::next_request`] hands out the next simulation
 /// (finishing planning calls, executing their committed actions and starting the next
 /// calls on the way), [`Episode::backup`] takes its rewards. Many episodes can thus share
@@ -136,13 +161,36 @@ impl Episode {
         seed: u64,
         backend: &mut dyn RolloutBackend,
     ) -> Result<Self, EpisodeError> {
-        let started = Instant::now();
         let env = cfg.environment();
+        let cell = env.start();
+        let value = env.truth(cell);
+        Self::start_with(cfg, seed, backend, env, cell, value)
+    }
+
+    /// Opens the episode's belief with a first sample given by the caller (a live robot's
+    /// first measurement at `cell`) instead of the environment's start and ground truth.
+    pub fn start_at(
+        cfg: &Config,
+        seed: u64,
+        backend: &mut dyn RolloutBackend,
+        cell: CellId,
+        value: f64,
+    ) -> Result<Self, EpisodeError> {
+        Self::start_with(cfg, seed, backend, cfg.environment(), cell, value)
+    }
+
+    fn start_with(
+        cfg: &Config,
+        seed: u64,
+        backend: &mut dyn RolloutBackend,
+        env: std::sync::Arc<dyn Environment>,
+        cell: CellId,
+        value: f64,
+    ) -> Result<Self, EpisodeError> {
+        let started = Instant::now();
         let grid = env.grid().clone();
         let settings = cfg.search_settings();
         let belief = backend.open_belief(&grid, cfg.hyperparams(), cfg.reward_spec())?;
-        let cell = env.start();
-        let value = env.truth(cell);
         backend.observe(belief, cell, value)?;
         let c = grid.coords(cell);
         let records = vec![StepRecord {
@@ -248,6 +296,18 @@ impl Episode {
         backend: &mut dyn RolloutBackend,
         on_step: &mut dyn FnMut(&StepRecord),
     ) -> Result<(), EpisodeError> {
+        let plan = self.conclude_call(call);
+        for i in 0..plan.actions.len() {
+            let cell = self.grid.transition(self.cell, plan.actions[i]);
+            let value = self.env.truth(cell);
+            let rec = self.take_sample(Some((&plan, i)), cell, value, backend)?;
+            on_step(&rec);
+        }
+        Ok(())
+    }
+
+    /// Ends a planning call: its committed actions, counted but not executed yet.
+    fn conclude_call(&mut self, call: Call) -> CallPlan {
         let search = call.search;
         self.observed = search.observed();
         let remaining_actions = self.budget - 1;
@@ -264,41 +324,120 @@ impl Episode {
             .commitment_counts
             .entry(committed.actions.len() as u32)
             .or_insert(0) += 1;
-        let tests = committed
-            .tests
-            .iter()
-            .map(|t| format!("{t:.6e}"))
-            .collect::<Vec<_>>()
-            .join(";");
-        for (i, &action) in committed.actions.iter().enumerate() {
-            self.cell = self.grid.transition(self.cell, action);
-            let value = self.env.truth(self.cell);
-            backend.observe(self.belief, self.cell, value)?;
-            self.accumulated += value;
-            self.budget -= 1;
-            self.step += 1;
-            let c = self.grid.coords(self.cell);
-            let first = i == 0;
-            let rec = StepRecord {
-                step: self.step,
-                action: Some(action as u32),
-                ix: c[0],
-                iy: c[1],
-                iz: c[2],
-                value,
-                accumulated_reward: self.accumulated,
-                planning_call: Some(self.calls),
-                simulations: if first { search.simulations() } else { 0 },
-                total_simulations: self.total,
-                committed_steps: first.then_some(committed.actions.len() as u32),
-                commit_tests: if first { tests.clone() } else { String::new() },
-                planning_seconds: if first { planning_seconds } else { 0.0 },
-            };
-            on_step(&rec);
-            self.records.push(rec);
-        }
+        let tree = &search.tree;
+        let root = tree
+            .children(0)
+            .map(|i| RootArm {
+                action: tree.action[i as usize] as u32,
+                visits: tree.stats[i as usize].visits,
+                mean: tree.stats[i as usize].mean,
+            })
+            .collect();
+        let plan = CallPlan {
+            call: self.calls,
+            actions: committed.actions,
+            tests: committed.tests,
+            simulations: search.simulations(),
+            planning_seconds,
+            root,
+        };
         self.calls += 1;
-        Ok(())
+        plan
+    }
+
+    /// Runs one whole planning call from the current cell (alone on `backend`, as a batch
+    /// of one) and returns its committed actions without executing them: the live-use
+    /// hook ([`crate::online`]), where the samples come from outside. `None` once the
+    /// budget is spent.
+    pub fn plan_call(
+        &mut self,
+        backend: &mut dyn RolloutBackend,
+    ) -> Result<Option<CallPlan>, EpisodeError> {
+        if self.budget <= 1 {
+            return Ok(None);
+        }
+        self.start_call(backend);
+        let mut out = vec![Vec::new()];
+        let call = self.call.as_mut().expect("just started");
+        while let Some(req) = call.search.next_request(&self.grid) {
+            backend.simulate(std::slice::from_ref(&req), &mut out);
+            call.search.backup(&out[0]);
+        }
+        let call = self.call.take().expect("just started");
+        Ok(Some(self.conclude_call(call)))
+    }
+
+    /// Takes a real sample: the robot is at `cell` and measured `value` there. `planned`
+    /// names the action of a [`CallPlan`] that brought it there (its index in the plan),
+    /// or `None` for a sample no plan asked for (recorded without an action). Every sample
+    /// after the first spends one step of the budget (never below the last one).
+    pub fn take_sample(
+        &mut self,
+        planned: Option<(&CallPlan, usize)>,
+        cell: CellId,
+        value: f64,
+        backend: &mut dyn RolloutBackend,
+    ) -> Result<StepRecord, EpisodeError> {
+        self.cell = cell;
+        backend.observe(self.belief, self.cell, value)?;
+        self.accumulated += value;
+        self.budget = self.budget.saturating_sub(1).max(1);
+        self.step += 1;
+        let c = self.grid.coords(self.cell);
+        let first = planned.is_some_and(|(_, i)| i == 0);
+        let rec = StepRecord {
+            step: self.step,
+            action: planned.map(|(p, i)| p.actions[i] as u32),
+            ix: c[0],
+            iy: c[1],
+            iz: c[2],
+            value,
+            accumulated_reward: self.accumulated,
+            planning_call: planned.map(|(p, _)| p.call),
+            simulations: match planned {
+                Some((p, 0)) => p.simulations,
+                _ => 0,
+            },
+            total_simulations: self.total,
+            committed_steps: planned
+                .filter(|_| first)
+                .map(|(p, _)| p.actions.len() as u32),
+            commit_tests: match planned {
+                Some((p, 0)) => p
+                    .tests
+                    .iter()
+                    .map(|t| format!("{t:.6e}"))
+                    .collect::<Vec<_>>()
+                    .join(";"),
+                _ => String::new(),
+            },
+            planning_seconds: match planned {
+                Some((p, 0)) => p.planning_seconds,
+                _ => 0.0,
+            },
+        };
+        self.records.push(rec.clone());
+        Ok(rec)
+    }
+
+    /// The grid the episode moves on.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// The cell of the last sample (where the next planning call starts).
+    pub fn cell(&self) -> CellId {
+        self.cell
+    }
+
+    /// Steps of budget left (samples still to take, plus one).
+    pub fn budget(&self) -> u32 {
+        self.budget
+    }
+
+    /// Records of every sample so far, the first included.
+    pub fn records(&self) -> &[StepRecord] {
+        &self.records
     }
 
     /// Closes the belief and returns the records and summary.

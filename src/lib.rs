@@ -7,6 +7,8 @@
 //!   suites; [`plot`] draws their figures.
 //! - [`batch`]: many episodes in lockstep on one backend.
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
+//! - [`online`]: the same loop for live use (samples from the caller); [`serve`] puts it
+//!   on JSON lines.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
 //! - [`rollout`]: the batched simulation boundary, its CPU backend and its WGSL backend.
 //! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting.
@@ -27,7 +29,9 @@ pub mod env;
 pub mod episode;
 pub mod experiment;
 pub mod gp;
+pub mod online;
 pub mod planner;
 pub mod plot;
 pub mod results;
 pub mod rollout;
+pub mod serve;

@@ -156,6 +156,19 @@ enum Command {
         #[arg(long, default_value_t = 245)]
         wave: usize,
     },
+    /// Plan live over JSON lines on stdin/stdout (one request per line: observe, plan,
+    /// belief, info, reset; see the README), for robot stacks in any language.
+    Serve {
+        /// Read requests from stdin and write replies to stdout (the only transport).
+        #[arg(long, required = true)]
+        stdio: bool,
+        /// TOML config (default: the built-in dynamic-function baseline).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Rollout seed (overrides the config's `seed`).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
     /// Write a synthetic EcoMapper survey log (lawnmower-undulate, ~186 × 210 × 15 m)
     /// through a chlorophyll-like field: variant 1 (two plumes, ~6-23 ug/L) or 2 (four,
     /// ~20-90 ug/L).
@@ -353,6 +366,20 @@ fn run(
     }
     println!("results in {}", out.display());
     Ok(())
+}
+
+fn serve(config: Option<PathBuf>, seed: Option<u64>) -> Result<()> {
+    let cfg = match &config {
+        Some(p) => Config::from_path(p)?,
+        None => Config::from_toml(
+            DEFAULT_CONFIG,
+            Path::new("<built-in dynamic-baseline.toml>"),
+        )?,
+    };
+    let mut planner = gpomcp::online::Planner::new(&cfg, seed.unwrap_or(cfg.seed))?;
+    let stdin = std::io::stdin();
+    gpomcp::serve::serve(&mut planner, stdin.lock(), std::io::stdout().lock())
+        .context("serve: stdin/stdout")
 }
 
 fn grid_search(
@@ -848,6 +875,7 @@ fn main() -> ExitCode {
             min_seconds,
             wave,
         } => bench(&backends, &batches, &n, min_seconds, wave),
+        Command::Serve { config, seed, .. } => serve(config, seed),
         Command::SynthLake { out, seed, variant } => write_atomic(
             &out,
             gpomcp::env::synth::survey_log(variant, seed).as_bytes(),

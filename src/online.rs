@@ -1,0 +1,426 @@
+//! Live planning: a [`Planner`] holds an episode's belief and commitment between calls, so
+//! a robot (or a notebook) can ask "here is what I measured, where next?".
+//!
+//! It is the [`Episode`] state machine with the samples coming from the caller instead of
+//! the environment's ground truth: [`Planner::plan`] runs a planning call (or hands out
+//! the next action of a committed plan without replanning, as episodes do), and
+//! [`Planner::observe`] conditions the belief on a measurement. Fed the environment's own
+//! ground truth at the cells it plans, a `plan`/`observe` loop is `gpomcp run`'s episode
+//! step for step (`tests/online.rs` checks it bit for bit).
+//!
+//! Rules of the live loop:
+//! - The first observation is the start sample (step 0); planning before it is an error.
+//! - A sample at the cell the last plan targeted executes that action. Any other sample
+//!   (the robot went elsewhere, or measured again) is recorded without an action and
+//!   cancels the rest of a committed plan: the next `plan` replans from where it was taken.
+//! - Every sample after the first spends one step of the budget (`episode.steps`); once
+//!   one step is left, `plan` is an error until [`Planner::reset`].
+//! - `plan` called again before the targeted sample arrives returns the same plan.
+//! - Positions snap to the nearest cell centre; a position more than half a cell outside
+//!   the grid, a non-finite coordinate or value, or a wrong number of coordinates is an
+//!   error (the planner's state is unchanged).
+
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use crate::config::Config;
+use crate::env::{CellId, Environment, Grid};
+use crate::episode::{CallPlan, Episode, EpisodeError, RootArm, StepRecord};
+use crate::gp::{Gp, GpError};
+use crate::rollout::cpu::CpuBackend;
+use crate::rollout::RolloutBackend;
+
+/// Errors of the live planner. None of them changes its state.
+#[derive(Debug, thiserror::Error)]
+pub enum OnlineError {
+    #[error("position {position:?}: {message}")]
+    Position {
+        position: Vec<f64>,
+        message: String,
+    },
+    #[error("cell {cell:?} is outside the grid of {dims:?} cells")]
+    Cell { cell: [u32; 3], dims: [u32; 3] },
+    #[error("observed value {0} is not finite")]
+    NonFiniteValue(f64),
+    #[error("no observation yet: observe the robot's first sample before planning")]
+    NoObservation,
+    #[error("the budget of {0} steps (episode.steps) is spent; reset to start a new episode")]
+    BudgetSpent(u32),
+    #[error(transparent)]
+    Episode(#[from] EpisodeError),
+    #[error("belief: {0}")]
+    Gp(#[from] GpError),
+}
+
+/// The planner's answer: the action to take now and where it leads.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Plan {
+    /// Index into the environment's action list.
+    pub action: u32,
+    /// The action's cell offset (x, y, third axis).
+    pub offset: [i32; 3],
+    /// Grid coordinates of the target cell.
+    pub cell: [u32; 3],
+    /// Workspace coordinates of the target cell's centre.
+    pub position: [f64; 3],
+    /// Steps of this plan still to execute, this one included (1 = replan next time).
+    pub committed_steps: u32,
+    /// Whether this call ran a search (false: the next action of a committed plan).
+    pub replanned: bool,
+    /// The planning call that chose the action (0-based).
+    pub planning_call: u32,
+    /// Simulations of that call.
+    pub simulations: u32,
+    /// Wall time of that call, seconds.
+    pub planning_seconds: f64,
+    /// The call's root arms in action order (visits, mean discounted return).
+    pub root: Vec<RootArm>,
+    /// The commitment statistic at each level the call tested.
+    pub commit_tests: Vec<f64>,
+    /// The step the target sample will be (the start sample is step 0).
+    pub step: u32,
+}
+
+/// What [`Planner::observe`] did with a sample.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Observed {
+    /// The cell the sample was snapped to.
+    pub cell: [u32; 3],
+    /// That cell's centre.
+    pub position: [f64; 3],
+    /// The sample's step (0 = the start sample).
+    pub step: u32,
+    /// Whether it executed the last plan's action (false: an unplanned sample).
+    pub planned: bool,
+    /// Sum of all sample values so far.
+    pub accumulated_reward: f64,
+    /// Steps of budget left (1 = spent).
+    pub budget: u32,
+}
+
+/// A committed plan being handed out action by action.
+struct Committed {
+    plan: CallPlan,
+    /// Index of the next action to hand out.
+    next: usize,
+}
+
+/// A live POMCP planner over a GP belief (see the module docs for its rules).
+pub struct Planner {
+    cfg: Config,
+    seed: u64,
+    env: Arc<dyn Environment>,
+    grid: Grid,
+    backend: Box<dyn RolloutBackend + Send>,
+    /// The real samples' GP, mirrored here to answer belief queries on any backend.
+    gp: Gp,
+    episode: Option<Episode>,
+    committed: Option<Committed>,
+    /// The plan handed out last and the index of its action, until its sample arrives.
+    awaiting: Option<(Plan, usize)>,
+}
+
+impl Planner {
+    /// A planner for `cfg` with rollout seed `seed` on a single-thread CPU backend (a
+    /// planning call is one sequential search, so more threads or a GPU would not help it).
+    pub fn new(cfg: &Config, seed: u64) -> Result<Self, OnlineError> {
+        Self::with_backend(cfg, seed, Box::new(CpuBackend::new(1)))
+    }
+
+    /// A planner on a given backend.
+    pub fn with_backend(
+        cfg: &Config,
+        seed: u64,
+        backend: Box<dyn RolloutBackend + Send>,
+    ) -> Result<Self, OnlineError> {
+        let env = cfg.environment();
+        Ok(Self {
+            grid: env.grid().clone(),
+            gp: Gp::new(cfg.hyperparams())?,
+            cfg: cfg.clone(),
+            seed,
+            env,
+            backend,
+            episode: None,
+            committed: None,
+            awaiting: None,
+        })
+    }
+
+    /// Starts over with an empty belief (and a new rollout seed).
+    pub fn reset(&mut self, seed: u64) -> Result<(), OnlineError> {
+        if let Some(ep) = self.episode.take() {
+            ep.finish(self.backend.as_mut());
+        }
+        self.gp = Gp::new(self.cfg.hyperparams())?;
+        self.seed = seed;
+        self.committed = None;
+        self.awaiting = None;
+        Ok(())
+    }
+
+    /// The rollout seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The grid the planner moves on.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// The environment's start cell (where a simulated robot begins).
+    pub fn start_cell(&self) -> CellId {
+        self.env.start()
+    }
+
+    /// The environment's ground truth at `cell` (for simulated robots and tests).
+    pub fn truth(&self, cell: CellId) -> f64 {
+        self.env.truth(cell)
+    }
+
+    /// Steps of budget left: samples still to take, plus one (`episode.steps` before the
+    /// first sample).
+    pub fn budget(&self) -> u32 {
+        self.episode
+            .as_ref()
+            .map_or(self.cfg.episode.steps, |e| e.budget())
+    }
+
+    /// Records of every sample so far (the same rows as `steps.csv`).
+    pub fn records(&self) -> &[StepRecord] {
+        self.episode.as_ref().map_or(&[], |e| e.records())
+    }
+
+    /// The cell whose centre is nearest to `position` (2 coordinates on a 2-D grid, or
+    /// 3), or an error when it is more than half a cell outside the grid.
+    pub fn cell_at(&self, position: &[f64]) -> Result<CellId, OnlineError> {
+        cell_at(&self.grid, position)
+    }
+
+    /// The cell at integer grid coordinates, checked.
+    pub fn cell_of(&self, c: [u32; 3]) -> Result<CellId, OnlineError> {
+        if (0..3).all(|d| c[d] < self.grid.dims[d]) {
+            Ok(self.grid.cell(c))
+        } else {
+            Err(OnlineError::Cell {
+                cell: c,
+                dims: self.grid.dims,
+            })
+        }
+    }
+
+    /// The action to take now: the next action of a committed plan, or a new planning
+    /// call from the last sample's cell.
+    pub fn plan(&mut self) -> Result<Plan, OnlineError> {
+        let Some(ep) = self.episode.as_mut() else {
+            return Err(OnlineError::NoObservation);
+        };
+        if let Some((p, _)) = &self.awaiting {
+            return Ok(p.clone());
+        }
+        let pending = self
+            .committed
+            .as_ref()
+            .is_some_and(|c| c.next < c.plan.actions.len());
+        if !pending {
+            match ep.plan_call(self.backend.as_mut())? {
+                Some(plan) => self.committed = Some(Committed { plan, next: 0 }),
+                None => return Err(OnlineError::BudgetSpent(self.cfg.episode.steps)),
+            }
+        }
+        let c = self.committed.as_mut().expect("set above");
+        let i = c.next;
+        c.next += 1;
+        let action = c.plan.actions[i];
+        let target = self.grid.transition(ep.cell(), action);
+        let p = &c.plan;
+        let plan = Plan {
+            action: action as u32,
+            offset: self.grid.actions[action],
+            cell: self.grid.coords(target),
+            position: self.grid.point(target),
+            committed_steps: (p.actions.len() - i) as u32,
+            replanned: i == 0,
+            planning_call: p.call,
+            simulations: p.simulations,
+            planning_seconds: p.planning_seconds,
+            root: p.root.clone(),
+            commit_tests: p.tests.clone(),
+            step: ep.records().len() as u32,
+        };
+        self.awaiting = Some((plan.clone(), i));
+        Ok(plan)
+    }
+
+    /// Conditions the belief on `value` measured at `position` (snapped to its cell).
+    pub fn observe(&mut self, position: &[f64], value: f64) -> Result<Observed, OnlineError> {
+        let cell = self.cell_at(position)?;
+        self.observe_cell(cell, value)
+    }
+
+    /// Conditions the belief on `value` measured at `cell`.
+    pub fn observe_cell(&mut self, cell: CellId, value: f64) -> Result<Observed, OnlineError> {
+        if !value.is_finite() {
+            return Err(OnlineError::NonFiniteValue(value));
+        }
+        if cell as usize >= self.grid.num_cells() {
+            return Err(OnlineError::Cell {
+                cell: self.grid.coords(cell),
+                dims: self.grid.dims,
+            });
+        }
+        // The mirror first: if the sample cannot be taken, nothing has changed.
+        self.gp.push(self.grid.point(cell), value)?;
+        let planned = match self.episode.as_mut() {
+            None => {
+                self.episode = Some(Episode::start_at(
+                    &self.cfg,
+                    self.seed,
+                    self.backend.as_mut(),
+                    cell,
+                    value,
+                )?);
+                false
+            }
+            Some(ep) => {
+                let index = match self.awaiting.take() {
+                    Some((p, i)) if self.grid.cell(p.cell) == cell => Some(i),
+                    _ => None,
+                };
+                if index.is_none() {
+                    self.committed = None;
+                }
+                let planned = index.and_then(|i| self.committed.as_ref().map(|c| (&c.plan, i)));
+                ep.take_sample(planned, cell, value, self.backend.as_mut())?;
+                index.is_some()
+            }
+        };
+        let ep = self.episode.as_ref().expect("started above");
+        let last = ep.records().last().expect("the start sample at least");
+        Ok(Observed {
+            cell: self.grid.coords(cell),
+            position: self.grid.point(cell),
+            step: last.step,
+            planned,
+            accumulated_reward: last.accumulated_reward,
+            budget: ep.budget(),
+        })
+    }
+
+    /// The belief (posterior mean and predictive standard deviation, the σ of the reward)
+    /// at each cell.
+    pub fn belief_cells(&self, cells: &[CellId]) -> (Vec<f64>, Vec<f64>) {
+        cells
+            .iter()
+            .map(|&c| {
+                let x = self.grid.point(c);
+                (self.gp.mean(&x), self.gp.predictive_var(&x).sqrt())
+            })
+            .unzip()
+    }
+
+    /// The belief at each position's cell.
+    pub fn belief(&self, positions: &[Vec<f64>]) -> Result<(Vec<f64>, Vec<f64>), OnlineError> {
+        let cells = positions
+            .iter()
+            .map(|p| self.cell_at(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(self.belief_cells(&cells))
+    }
+}
+
+/// The cell whose centre is nearest to `position`; see [`Planner::cell_at`].
+pub fn cell_at(grid: &Grid, position: &[f64]) -> Result<CellId, OnlineError> {
+    let bad = |message: String| OnlineError::Position {
+        position: position.to_vec(),
+        message,
+    };
+    let flat = grid.dims[2] == 1;
+    let pos: [f64; 3] = match position {
+        [x, y] if flat => [*x, *y, grid.origin[2]],
+        [x, y, z] => [*x, *y, *z],
+        _ => {
+            return Err(bad(format!(
+                "expected {} coordinates, got {}",
+                if flat { "2 or 3" } else { "3" },
+                position.len()
+            )))
+        }
+    };
+    let mut c = [0u32; 3];
+    for d in 0..3 {
+        if !pos[d].is_finite() {
+            return Err(bad(format!("coordinate {d} is not finite")));
+        }
+        let u = (pos[d] - grid.origin[d]) / grid.step[d];
+        let n = grid.dims[d] as f64;
+        if !(-0.5..=n - 0.5).contains(&u) {
+            let lo = grid.origin[d] - 0.5 * grid.step[d];
+            let hi = grid.origin[d] + (n - 0.5) * grid.step[d];
+            return Err(bad(format!(
+                "coordinate {d} = {} is outside the workspace [{lo}, {hi}]",
+                pos[d]
+            )));
+        }
+        c[d] = (u.round().max(0.0) as u32).min(grid.dims[d] - 1);
+    }
+    Ok(grid.cell(c))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid() -> Grid {
+        Grid {
+            dims: [4, 3, 1],
+            origin: [10.0, -2.0, 0.0],
+            step: [2.0, 0.5, 1.0],
+            actions: vec![[0, 0, 0], [1, 0, 0]],
+        }
+    }
+
+    #[test]
+    fn positions_snap_to_the_nearest_cell_centre() {
+        let g = grid();
+        // x: (12.9 − 10) / 2 = 1.45 → 1; y: (−1.2 + 2) / 0.5 = 1.6 → 2.
+        assert_eq!(cell_at(&g, &[12.9, -1.2]).unwrap(), g.cell([1, 2, 0]));
+        assert_eq!(cell_at(&g, &[13.1, -1.2, 0.3]).unwrap(), g.cell([2, 2, 0]));
+        // Half a cell beyond the last centre is still the last cell.
+        assert_eq!(cell_at(&g, &[17.0, -2.25]).unwrap(), g.cell([3, 0, 0]));
+    }
+
+    #[test]
+    fn off_workspace_and_non_finite_positions_are_errors() {
+        let g = grid();
+        for p in [
+            vec![17.01, -1.5],
+            vec![8.99, -1.5],
+            vec![10.0, -2.26],
+            vec![10.0, -0.74],
+            vec![f64::NAN, -1.5],
+            vec![10.0, f64::INFINITY],
+            vec![10.0, -1.5, 0.6],
+            vec![10.0],
+            vec![10.0, -1.5, 0.0, 0.0],
+        ] {
+            let e = cell_at(&g, &p).unwrap_err();
+            assert!(matches!(e, OnlineError::Position { .. }), "{p:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_three_d_grid_needs_three_coordinates() {
+        let mut g = grid();
+        g.dims[2] = 5;
+        let e = cell_at(&g, &[10.0, 0.0]).unwrap_err().to_string();
+        assert!(e.contains("expected 3 coordinates, got 2"), "{e}");
+    }
+}
