@@ -35,10 +35,7 @@ use crate::rollout::RolloutBackend;
 #[derive(Debug, thiserror::Error)]
 pub enum OnlineError {
     #[error("position {position:?}: {message}")]
-    Position {
-        position: Vec<f64>,
-        message: String,
-    },
+    Position { position: Vec<f64>, message: String },
     #[error("cell {cell:?} is outside the grid of {dims:?} cells")]
     Cell { cell: [u32; 3], dims: [u32; 3] },
     #[error("observed value {0} is not finite")]
