@@ -1,0 +1,28 @@
+"""gpomcp: POMCP planning over a Gaussian-process belief, for online adaptive sampling.
+
+The engine is Rust (``gpomcp._gpomcp``); this package re-exports it:
+
+- ``run(config, seeds=range(5), backend="auto")``: whole episodes, as ``gpomcp run``
+  (one summary dict per seed, the numbers of the CLI's summary.json);
+- ``Planner(config)``: live planning, ``.plan()`` / ``.observe(position, value)`` /
+  ``.belief(positions)``;
+- ``Field.from_array`` / ``Field.from_samples``: ground-truth fields from NumPy data;
+- ``fit(X, y)``: GP hyperparameters by maximum marginal likelihood.
+
+Bad input raises ``ValueError`` with the engine's message.
+"""
+
+from ._gpomcp import Field, Planner, fit
+from ._gpomcp import run as _run
+
+__all__ = ["Field", "Planner", "fit", "run"]
+
+
+def run(config, seeds=range(5), backend="auto", threads=0, field=None, records=False):
+    """Runs one episode per seed and returns each episode's summary as a dict.
+
+    ``config`` is a path, TOML text or a dict with the TOML structure; ``field`` (a
+    ``Field``) replaces the config's environment; ``records=True`` adds each episode's
+    per-step rows (steps.csv) under ``"records"``.
+    """
+    return _run(config, [int(s) for s in seeds], backend, threads, field, records)
