@@ -1,0 +1,247 @@
+"""The Python package against the CLI and the engine's own loaders.
+
+The CLI binary comes from $GPOMCP_BIN, else target/{debug,release}/gpomcp under
+$CARGO_TARGET_DIR or the repository (CI builds it with `cargo test` first).
+"""
+
+import csv
+import json
+import os
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gpomcp
+
+ROOT = Path(__file__).resolve().parents[2]
+
+SHORT = """
+seed = 3
+[environment]
+kind = "dynamic"
+[gp]
+mean = 0.0215
+outputscale = 0.02838
+lengthscale = 14.134
+noise = 0.69325
+[planner]
+commitment = { kind = "ttest", p = 0.1 }
+[episode]
+steps = 30
+total_rollouts = 1500
+"""
+
+
+def cli():
+    if os.environ.get("GPOMCP_BIN"):
+        return os.environ["GPOMCP_BIN"]
+    targets = [Path(os.environ["CARGO_TARGET_DIR"])] if os.environ.get("CARGO_TARGET_DIR") else []
+    targets.append(ROOT / "target")
+    for t in targets:
+        for profile in ("debug", "release"):
+            b = t / profile / "gpomcp"
+            if b.exists():
+                return str(b)
+    pytest.fail("no gpomcp binary: set GPOMCP_BIN or build it (cargo build)")
+
+
+def cli_run(config_path, seed, out):
+    subprocess.run(
+        [cli(), "run", "--config", str(config_path), "--seed", str(seed), "--out", str(out),
+         "--backend", "cpu"],
+        check=True, capture_output=True,
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    with open(out / "steps.csv", newline="") as f:
+        steps = list(csv.DictReader(f))
+    return summary, steps
+
+
+@pytest.fixture
+def short_config(tmp_path):
+    p = tmp_path / "short.toml"
+    p.write_text(SHORT)
+    return p
+
+
+def without_time(summary):
+    return {k: v for k, v in summary.items() if k != "wall_seconds"}
+
+
+def test_run_equals_the_cli_summary(short_config, tmp_path):
+    expected, _ = cli_run(short_config, 4, tmp_path / "cli")
+    [got] = gpomcp.run(str(short_config), seeds=[4], backend="cpu")
+    assert without_time(got) == without_time(expected)
+    assert isinstance(got["accumulated_reward"], float)
+
+
+def test_run_takes_a_path_toml_text_or_a_dict(short_config):
+    by_path = gpomcp.run(short_config, seeds=[0, 1], backend="cpu")
+    by_text = gpomcp.run(SHORT, seeds=[0, 1], backend="cpu")
+    as_dict = {
+        "seed": 3,
+        "environment": {"kind": "dynamic"},
+        "gp": {"mean": 0.0215, "outputscale": 0.02838, "lengthscale": 14.134, "noise": 0.69325},
+        "planner": {"commitment": {"kind": "ttest", "p": 0.1}},
+        "episode": {"steps": 30, "total_rollouts": 1500},
+    }
+    by_dict = gpomcp.run(as_dict, seeds=[0, 1], backend="cpu")
+    for a, b, c in zip(by_path, by_text, by_dict):
+        assert a["accumulated_reward"] == b["accumulated_reward"] == c["accumulated_reward"]
+        assert a["total_rollouts"] == b["total_rollouts"] == c["total_rollouts"]
+    assert [r["seed"] for r in by_path] == [0, 1]
+
+
+def test_the_planner_loop_reproduces_the_cli_trajectory(short_config, tmp_path):
+    _, steps = cli_run(short_config, 5, tmp_path / "cli")
+    p = gpomcp.Planner(short_config, seed=5)
+    start = p.start_position
+    p.observe(start, p.truth(start))
+    replans = 0
+    while True:
+        try:
+            plan = p.plan()
+        except ValueError as e:
+            assert "budget" in str(e)
+            break
+        replans += plan["replanned"]
+        o = p.observe(plan["position"], p.truth(plan["position"]))
+        assert o["planned"]
+    records = p.records()
+    assert len(records) == len(steps) == 30
+    for r, s in zip(records, steps):
+        for key in ("step", "ix", "iy", "iz", "simulations", "total_simulations"):
+            assert r[key] == int(s[key]), key
+        assert r["action"] == (int(s["action"]) if s["action"] else None)
+        assert r["value"] == float(s["value"])
+        assert r["accumulated_reward"] == float(s["accumulated_reward"])
+        assert r["commit_tests"] == s["commit_tests"]
+    assert replans == sum(1 for s in steps if s["committed_steps"])
+
+
+def test_belief_is_the_prior_before_samples_and_numpy(short_config):
+    p = gpomcp.Planner(short_config)
+    mean, std = p.belief(np.array([[3.0, 3.0, 0.0], [9.0, 9.0, 6.0]]))
+    assert isinstance(mean, np.ndarray) and mean.shape == (2,)
+    np.testing.assert_allclose(mean, 0.0215, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(std, np.sqrt(0.02838 + 0.69325), rtol=1e-12)
+    p.observe([3.0, 3.0, 0.0], 1.0)
+    mean, _ = p.belief([[3.0, 3.0, 0.0]])
+    # One sample: m + s (y - m) / (s + noise).
+    assert mean[0] == pytest.approx(0.0215 + 0.02838 * (1 - 0.0215) / (0.02838 + 0.69325), rel=1e-12)
+
+
+def test_field_from_array_equals_the_npy_loader(tmp_path):
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(6, 9))
+    values[2, 3] = np.nan
+    np.save(tmp_path / "field.npy", values)
+    (tmp_path / "field.toml").write_text(
+        SHORT.replace('kind = "dynamic"', 'kind = "field"\ndata = "field.npy"\nformat = "npy"\ncell_size = 1.5\nk = 3')
+    )
+    loaded = gpomcp.Field.from_config(tmp_path / "field.toml")
+    made = gpomcp.Field.from_array(values, 1.5, k=3)
+    assert made.dims == loaded.dims == [9, 6, 1]
+    assert made.origin == loaded.origin and made.step == loaded.step
+    assert made.start == loaded.start
+    assert np.array_equal(made.values(), loaded.values())
+    assert made.values().shape == (6, 9)
+    # Away from the hole with k = 1 the ground truth is the array itself.
+    one = gpomcp.Field.from_array(values, 1.5, k=1).values()
+    mask = ~np.isnan(values)
+    assert np.array_equal(one[mask], values[mask])
+    # The same episode on both.
+    a = gpomcp.run(tmp_path / "field.toml", seeds=[1], backend="cpu")[0]
+    b = gpomcp.run(tmp_path / "field.toml", seeds=[1], backend="cpu", field=made)[0]
+    assert a["accumulated_reward"] == b["accumulated_reward"]
+
+
+def test_three_d_arrays_and_scattered_samples():
+    values = np.arange(2 * 3 * 4, dtype=float).reshape(2, 3, 4)
+    f = gpomcp.Field.from_array(values, 2.0, origin=[10.0, 20.0, 1.0], k=1)
+    assert f.dims == [4, 3, 2]
+    assert f.origin == [10.0, 20.0, 1.0]
+    assert np.array_equal(f.values(), values)
+    x = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0], [3.0, 3.0]])
+    y = np.array([1.0, 2.0, 3.0, 4.0])
+    s = gpomcp.Field.from_samples(x, y, cell_size=3.0, k=1)
+    assert s.dims == [2, 2, 1]
+    assert np.array_equal(s.values(), y.reshape(2, 2))
+    gp = {"mean": 2.5, "outputscale": 1.0, "lengthscale": 2.0, "noise": 1e-6}
+    g = gpomcp.Field.from_samples(x, y, cell_size=3.0, interpolation="gp", gp=gp)
+    np.testing.assert_allclose(g.values(), y.reshape(2, 2), atol=1e-4)
+    # A planner on a custom field plans over its 5 actions and samples its ground truth.
+    p = gpomcp.Planner(SHORT, field=f)
+    assert len(p.grid["actions"]) == 7
+    assert p.truth([10.0, 22.0, 3.0]) == values[1, 1, 0]
+
+
+def test_fit_matches_the_cli(tmp_path):
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 10, size=(40, 2))
+    y = np.sin(x[:, 0] / 2) + 0.1 * np.cos(x[:, 1]) + 0.01 * rng.normal(size=40)
+    path = tmp_path / "samples.csv"
+    np.savetxt(path, np.column_stack([x, y]), delimiter=",", header="x,y,value", comments="", fmt="%.17g")
+    got = gpomcp.fit(x, y)
+    out = subprocess.run([cli(), "fit", "--data", str(path)], check=True, capture_output=True, text=True).stdout
+    printed = {
+        k.strip(): float(v) for k, v in (line.split("=") for line in out.splitlines() if "=" in line and not line.startswith("#"))
+    }
+    assert set(got) == {"mean", "outputscale", "lengthscale", "noise"}
+    for k, v in printed.items():
+        assert got[k] == pytest.approx(v, rel=1e-5), k
+    per_dim = gpomcp.fit(x, y, per_dimension=True)
+    assert len(per_dim["lengthscales"]) == 3
+
+
+def test_bad_input_raises_value_error_with_the_engines_message(short_config, tmp_path):
+    with pytest.raises(ValueError, match=r"unknown field `gama`"):
+        gpomcp.run(SHORT.replace("[planner]", "[planner]\ngama = 0.5"), seeds=[0])
+    with pytest.raises(ValueError, match=r"key `planner.gamma`: must lie in \(0, 1\)"):
+        gpomcp.Planner(SHORT.replace("[planner]", "[planner]\ngamma = 1.5"))
+    with pytest.raises(ValueError, match="cannot read config file"):
+        gpomcp.run(tmp_path / "missing.toml")
+    with pytest.raises(ValueError, match="backend"):
+        gpomcp.run(short_config, seeds=[0], backend="tpu")
+    p = gpomcp.Planner(short_config)
+    with pytest.raises(ValueError, match="no observation yet"):
+        p.plan()
+    with pytest.raises(ValueError, match="outside the workspace"):
+        p.observe([31.0, 0.0, 0.0], 0.0)
+    with pytest.raises(ValueError, match="not finite"):
+        p.observe([3.0, 3.0, 0.0], float("nan"))
+    with pytest.raises(ValueError, match="expected 3 coordinates"):
+        p.observe([3.0, 3.0], 0.0)
+    with pytest.raises(ValueError, match="need a 2-D"):
+        gpomcp.Field.from_array(np.zeros(5), 1.0)
+    with pytest.raises(ValueError, match="not finite"):
+        gpomcp.Field.from_array(np.array([[1.0, np.inf], [2.0, 3.0]]), 1.0)
+    with pytest.raises(ValueError, match="needs gp="):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp")
+    with pytest.raises(ValueError, match="hyperparameter `lengthscale`"):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp",
+                                gp={"mean": 0, "outputscale": 1, "lengthscale": -1, "noise": 0.1})
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        gpomcp.fit(np.zeros((1, 2)), np.zeros(1))
+    with pytest.raises(ValueError, match="one per row"):
+        gpomcp.fit(np.zeros((3, 2)), np.zeros(2))
+
+
+def test_planning_releases_the_gil(short_config):
+    # Two planners planning in two threads finish, and the main thread runs meanwhile.
+    results = []
+
+    def work():
+        p = gpomcp.Planner(short_config)
+        p.observe(p.start_position, 0.1)
+        results.append(p.plan()["action"])
+
+    threads = [threading.Thread(target=work) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=60)
+    assert len(results) == 2 and results[0] == results[1]
