@@ -245,3 +245,22 @@ def test_planning_releases_the_gil(short_config):
     for t in threads:
         t.join(timeout=60)
     assert len(results) == 2 and results[0] == results[1]
+
+
+def test_gpu_run_equals_the_cli_gpu_run(tmp_path):
+    # The GPU backend runs the seeds in lockstep, in the binding as in the CLI.
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(SHORT.replace("steps = 30", "steps = 8").replace("total_rollouts = 1500", "total_rollouts = 160"))
+    out = tmp_path / "cli"
+    r = subprocess.run(
+        [cli(), "run", "--config", str(cfg), "--seeds", "0..2", "--out", str(out), "--backend", "gpu"],
+        capture_output=True, text=True,
+    )
+    if r.returncode != 0:
+        if os.environ.get("GPOMCP_REQUIRE_GPU") == "1":
+            pytest.fail(f"GPOMCP_REQUIRE_GPU=1 but the CLI's GPU run failed: {r.stderr}")
+        pytest.skip(f"no GPU adapter: {r.stderr.strip()}")
+    got = gpomcp.run(cfg, seeds=[0, 1], backend="gpu")
+    for seed, g in zip([0, 1], got):
+        expected = json.loads((out / f"seed-{seed}" / "summary.json").read_text())
+        assert without_time(g) == without_time(expected)
