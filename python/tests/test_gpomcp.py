@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -231,7 +232,22 @@ def test_bad_input_raises_value_error_with_the_engines_message(short_config, tmp
 
 
 def test_planning_releases_the_gil(short_config):
-    # Two planners planning in two threads finish, and the main thread runs meanwhile.
+    # While another thread runs an episode, this one keeps running Python: the longest
+    # pause between two of its loop turns is far shorter than the episode (with the GIL
+    # held it would be the whole episode).
+    cfg = SHORT.replace("steps = 30", "steps = 200").replace("total_rollouts = 1500", "total_rollouts = 30000")
+    t0 = time.perf_counter()
+    gpomcp.run(cfg, seeds=[0], backend="cpu", threads=1)
+    alone = time.perf_counter() - t0
+    worker = threading.Thread(target=lambda: gpomcp.run(cfg, seeds=[0], backend="cpu", threads=1))
+    last, gap = time.perf_counter(), 0.0
+    worker.start()
+    while worker.is_alive():
+        now = time.perf_counter()
+        gap, last = max(gap, now - last), now
+    worker.join()
+    assert gap < alone / 2, (gap, alone)
+    # Planners in two threads at once plan the same from the same sample.
     results = []
 
     def work():
