@@ -12,13 +12,27 @@ The engine is Rust (``gpomcp._gpomcp``); this package re-exports it:
 Bad input raises ``ValueError`` with the engine's message.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Iterable
+
 from ._gpomcp import Field, Planner, fit
 from ._gpomcp import run as _run
+
+if TYPE_CHECKING:
+    from ._gpomcp import Config
 
 __all__ = ["Field", "Planner", "fit", "run"]
 
 
-def run(config, seeds=range(5), backend="auto", threads=0, field=None, records=False):
+def run(
+    config: Config,
+    seeds: Iterable[int] = range(5),
+    backend: str = "auto",
+    threads: int = 0,
+    field: Field | None = None,
+    records: bool = False,
+) -> list[dict[str, Any]]:
     """Runs one episode per seed and returns each episode's summary as a dict.
 
     ``config`` is a path, TOML text or a dict with the TOML structure; ``field`` (a
