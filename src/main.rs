@@ -539,6 +539,12 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
     let results = dir.join("results.jsonl");
     if results.exists() {
         let loaded = gpomcp::experiment::results::load(&results)?;
+        // A sweep's figures need no base config (whose field data, for a lake, lies
+        // relative to the sweep file, not to the results).
+        if loaded.episodes.iter().any(|e| e.params.is_some()) {
+            made.extend(plot_sweep(dir, &loaded.episodes)?);
+            return finish_plots(made, png);
+        }
         let base_text = loaded
             .header
             .config
@@ -546,10 +552,6 @@ fn plot_dir(dir: &Path, png: bool) -> Result<()> {
             .map(|(_, b)| b.to_string())
             .context("the results header holds no base configuration")?;
         let base = Config::from_toml(&base_text, &results)?;
-        if loaded.episodes.iter().any(|e| e.params.is_some()) {
-            made.extend(plot_sweep(dir, &loaded.episodes)?);
-            return finish_plots(made, png);
-        }
         let steps = base.episode.steps;
         let total = base.episode.total_rollouts;
         let mut curves: Vec<(f64, f64)> = Vec::new();
