@@ -32,37 +32,43 @@ total_rollouts = 500
 fn greedy_executes_the_one_step_argmax_of_the_posterior_reward() {
     for c in [0.0, 1.0, 10.0] {
         let cfg = config("greedy", c);
-        let env = cfg.environment();
-        let grid = env.grid();
         let r = run_episode(&cfg, 0).unwrap();
-        assert_eq!(r.records.len(), 25);
-        let mut gp = Gp::new(cfg.hyperparams()).unwrap();
-        let cell_of = |rec: &gpomcp::episode::StepRecord| grid.cell([rec.ix, rec.iy, rec.iz]);
-        for w in r.records.windows(2) {
-            let (prev, next) = (&w[0], &w[1]);
-            let here = cell_of(prev);
-            gp.push(grid.point(here), prev.value).unwrap();
-            // The reward of each in-workspace neighbour, mu + c * sigma (predictive).
-            let scored: Vec<(usize, f64)> = in_workspace_actions(grid, here)
-                .into_iter()
-                .map(|a| {
-                    let p = grid.point(grid.transition(here, a));
-                    (a, gp.mean(&p) + c * gp.predictive_var(&p).sqrt())
-                })
-                .collect();
-            let best = scored.iter().map(|x| x.1).fold(f64::MIN, f64::max);
-            let chosen = next.action.unwrap() as usize;
-            let got = scored.iter().find(|x| x.0 == chosen).unwrap().1;
-            // The backend's f64 arithmetic differs from this dense GP only in rounding.
-            assert!(
-                got >= best - 1e-9 * best.abs().max(1.0),
-                "c = {c}, step {}: chose {chosen} ({got}) but best is {best} ({scored:?})",
-                next.step
-            );
-            assert_eq!(next.simulations as usize, scored.len());
-        }
-        assert_eq!(r.summary.planning_calls, 24);
+        // The CPU backend's f64 arithmetic differs from this dense GP only in rounding.
+        assert_greedy(&cfg, &r, c, 1e-9);
     }
+}
+
+/// Every action of `r` is within `rel` (relative) of the one-step argmax of μ + c·σ
+/// under a GP rebuilt here from the episode's own samples.
+fn assert_greedy(cfg: &Config, r: &gpomcp::episode::EpisodeResult, c: f64, rel: f64) {
+    let env = cfg.environment();
+    let grid = env.grid();
+    assert_eq!(r.records.len(), 25);
+    let mut gp = Gp::new(cfg.hyperparams()).unwrap();
+    let cell_of = |rec: &gpomcp::episode::StepRecord| grid.cell([rec.ix, rec.iy, rec.iz]);
+    for w in r.records.windows(2) {
+        let (prev, next) = (&w[0], &w[1]);
+        let here = cell_of(prev);
+        gp.push(grid.point(here), prev.value).unwrap();
+        // The reward of each in-workspace neighbour, mu + c * sigma (predictive).
+        let scored: Vec<(usize, f64)> = in_workspace_actions(grid, here)
+            .into_iter()
+            .map(|a| {
+                let p = grid.point(grid.transition(here, a));
+                (a, gp.mean(&p) + c * gp.predictive_var(&p).sqrt())
+            })
+            .collect();
+        let best = scored.iter().map(|x| x.1).fold(f64::MIN, f64::max);
+        let chosen = next.action.unwrap() as usize;
+        let got = scored.iter().find(|x| x.0 == chosen).unwrap().1;
+        assert!(
+            got >= best - rel * best.abs().max(1.0),
+            "c = {c}, step {}: chose {chosen} ({got}) but best is {best} ({scored:?})",
+            next.step
+        );
+        assert_eq!(next.simulations as usize, scored.len());
+    }
+    assert_eq!(r.summary.planning_calls, 24);
 }
 
 #[test]
@@ -96,4 +102,31 @@ fn random_walk_and_lawnmower_follow_their_rules() {
     );
     // From the centre (25, 25): along +x towards the nearer edge (x = 49) first.
     assert_eq!((r.records[1].ix, r.records[1].iy), (26, 25));
+}
+
+#[test]
+fn greedy_runs_on_the_gpu_backend() {
+    // Greedy reads the belief only through one-step simulation requests, so any backend
+    // runs it.
+    use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend};
+    let mut gpu = match GpuBackend::new(AdapterChoice::Any, 64, 1) {
+        Ok(g) => g,
+        Err(e) => {
+            if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
+            }
+            eprintln!(
+                "SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure"
+            );
+            return;
+        }
+    };
+    // The paths need not equal the CPU's: mirror-image neighbours tie up to rounding (±x
+    // around x = 15 differ by ~1e-15 in f64), and f32 breaks such ties differently. What
+    // must hold is that each of the GPU's choices is the argmax up to f32 precision.
+    for c in [1.0, 10.0] {
+        let cfg = config("greedy", c);
+        let on_gpu = gpomcp::episode::run_episode_with(&cfg, 0, &mut gpu, |_| {}).unwrap();
+        assert_greedy(&cfg, &on_gpu, c, 1e-4);
+    }
 }
