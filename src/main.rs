@@ -356,8 +356,13 @@ fn run(
     for r in &done {
         let s = &r.summary;
         println!(
-            "seed {:>3}: accumulated reward {:.4}, {} steps, {} rollouts, {:.2} s",
-            s.seed, s.accumulated_reward, s.steps, s.total_rollouts, s.wall_seconds
+            "seed {:>3}: accumulated reward {:.4}, {} steps, {} rollouts, {:.2} s, map RMSE {}",
+            s.seed,
+            s.accumulated_reward,
+            s.steps,
+            s.total_rollouts,
+            s.wall_seconds,
+            s.map_rmse.map_or("—".into(), |m| format!("{m:.4}"))
         );
     }
     if multi {
