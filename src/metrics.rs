@@ -5,12 +5,15 @@
 //! Exact and batched: with α = K⁻¹(y − m) the mean at x is m + Σ_j α_j k(x, x_j), O(n)
 //! per cell. The RBF kernel factorises over the axes of a regular grid,
 //! k(x, x_j) = s · e_x(ix, j) · e_y(iy, j) · e_z(iz, j), so the exponentials are tabulated
-//! once per axis ((nx + ny + nz) · n of them) and each cell costs one n-long dot product.
+//! once per axis ((nx + ny + nz) · n of them) and each cell costs one n-long dot product,
+//! done slice by slice as a matrix product.
 
 use rayon::prelude::*;
 
 use crate::env::{CellId, Environment};
-use crate::gp::{dot, Gp, GpError, Hyperparams};
+use nalgebra::DMatrix;
+
+use crate::gp::{Gp, GpError, Hyperparams};
 
 /// Errors of the posterior mean over every cell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,23 +63,26 @@ pub fn map_errors(
         }
         t
     };
-    let (tx, ty, tz) = (table(0, nx), table(1, ny), table(2, nz));
+    let (ty, tz) = (table(1, ny), table(2, nz));
+    // The x factors as an nx × n matrix: each slice's means are one matrix product
+    // (nx × n)·(n × ny), which nalgebra hands to a blocked GEMM.
+    let tx = table(0, nx);
+    let txm = DMatrix::from_fn(nx, n, |ix, j| tx[ix * n + j]);
     let weighted: Vec<f64> = alpha.iter().map(|a| a * hyp.outputscale).collect();
+    let truth = env.truth_all();
     // One (squared, absolute) error sum per time/depth slice, summed in slice order so the
     // result does not depend on how rayon splits the work.
     let per_slice: Vec<(f64, f64)> = (0..nz)
         .into_par_iter()
         .map(|iz| {
-            let mut w = vec![0.0; n];
+            // w[j, iy] = s · α_j · e_y(iy, j) · e_z(iz, j)
+            let w = DMatrix::from_fn(n, ny, |j, iy| weighted[j] * ty[iy * n + j] * tz[iz * n + j]);
+            let k = &txm * w;
             let (mut sq, mut abs) = (0.0, 0.0);
             for iy in 0..ny {
-                for j in 0..n {
-                    w[j] = weighted[j] * ty[iy * n + j] * tz[iz * n + j];
-                }
                 for ix in 0..nx {
-                    let mean = hyp.mean + dot(&w, &tx[ix * n..(ix + 1) * n]);
-                    let cell = grid.cell([ix as u32, iy as u32, iz as u32]);
-                    let e = mean - env.truth(cell);
+                    let mean = hyp.mean + k[(ix, iy)];
+                    let e = mean - truth[(iz * ny + iy) * nx + ix];
                     sq += e * e;
                     abs += e.abs();
                 }

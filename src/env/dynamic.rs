@@ -59,4 +59,47 @@ impl Environment for DynamicFunction {
         let p = self.grid.point(cell);
         Self::value(p[0], p[1], p[2])
     }
+
+    /// Eq. 2 is a product of an (x, t) and a (y, t) factor: 2 × 50 exponentials per time
+    /// slice instead of 2 × 2,500, with [`Self::value`]'s arithmetic, so the values are
+    /// bit for bit [`Environment::truth`]'s.
+    fn truth_all(&self) -> Vec<f64> {
+        let g = &self.grid;
+        let [nx, ny, nt] = g.dims.map(|d| d as usize);
+        let coord = |axis: usize, i: usize| g.origin[axis] + g.step[axis] * i as f64;
+        let mut out = Vec::with_capacity(nx * ny * nt);
+        let (mut ex, mut ey) = (vec![0.0; nx], vec![0.0; ny]);
+        for it in 0..nt {
+            let tn = coord(2, it) / WORKSPACE;
+            let phase = 2.0 * std::f64::consts::PI * 12.0 * tn;
+            let (s, c) = (phase.sin(), phase.cos());
+            for (ix, e) in ex.iter_mut().enumerate() {
+                let gx = (5.0 * (coord(0, ix) / WORKSPACE) - 2.0 - 1.5 * s) / 0.7;
+                *e = (-gx * gx).exp();
+            }
+            for (iy, e) in ey.iter_mut().enumerate() {
+                let gy = (5.0 * (coord(1, iy) / WORKSPACE) - 2.0 - 1.5 * c) / 0.7;
+                *e = (-gy * gy).exp();
+            }
+            for &y in &ey {
+                out.extend(ex.iter().map(|&x| x * y));
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn truth_all_equals_truth_bit_for_bit() {
+        let env = DynamicFunction::new();
+        let all = env.truth_all();
+        assert_eq!(all.len(), 500_000);
+        for (c, v) in all.iter().enumerate() {
+            assert_eq!(v.to_bits(), env.truth(c as CellId).to_bits(), "cell {c}");
+        }
+    }
 }

@@ -93,4 +93,13 @@ pub trait Environment: Send + Sync {
     fn start(&self) -> CellId;
     /// The ground-truth field value at `cell` (what a real sample measures).
     fn truth(&self, cell: CellId) -> f64;
+
+    /// The ground truth of every cell, in cell-id order (what the map metrics compare
+    /// against). Environments with a cheaper bulk form override it; the values must equal
+    /// [`Environment::truth`]'s.
+    fn truth_all(&self) -> Vec<f64> {
+        (0..self.grid().num_cells() as CellId)
+            .map(|c| self.truth(c))
+            .collect()
+    }
 }
