@@ -131,7 +131,7 @@ pub struct Episode {
     commitment: PlanCommitment,
     planner: PlannerKind,
     /// The lawnmower's whole plan (empty for other planners).
-    sweep: Vec<usize>,
+    lawnmower_plan: Vec<usize>,
     belief: BeliefId,
     cell: CellId,
     accumulated: f64,
@@ -162,7 +162,7 @@ impl Episode {
         let value = env.truth(cell);
         backend.observe(belief, cell, value)?;
         let planner = cfg.planner.kind;
-        let sweep = match planner {
+        let lawnmower_plan = match planner {
             PlannerKind::Lawnmower => {
                 baselines::lawnmower_actions(&grid, cell, cfg.episode.steps as usize - 1)
             }
@@ -190,7 +190,7 @@ impl Episode {
             allocation: cfg.rollout_allocation(),
             commitment: cfg.plan_commitment(),
             planner,
-            sweep,
+            lawnmower_plan,
             cfg: cfg.clone(),
             env,
             grid,
@@ -261,7 +261,9 @@ impl Episode {
             PlannerKind::RandomWalk => Some(Planning::Chosen(baselines::random_walk_action(
                 &self.grid, self.cell, self.seed, self.calls,
             ))),
-            PlannerKind::Lawnmower => Some(Planning::Chosen(self.sweep[self.step as usize])),
+            PlannerKind::Lawnmower => {
+                Some(Planning::Chosen(self.lawnmower_plan[self.step as usize]))
+            }
         };
         if let Some(planning) = planning {
             self.call = Some(Call { planning, started });
