@@ -6,14 +6,15 @@
 //! per cell. The RBF kernel factorises over the axes of a regular grid,
 //! k(x, x_j) = s · e_x(ix, j) · e_y(iy, j) · e_z(iz, j), so the exponentials are tabulated
 //! once per axis ((nx + ny + nz) · n of them) and each cell costs one n-long dot product,
-//! done slice by slice as a matrix product.
+//! [`crate::gp::dot`] (fixed summation order, no runtime CPU dispatch), so the figures are
+//! the same bits on every machine — a BLAS-style GEMM picks its kernel (and so its
+//! rounding) by CPU features.
 
 use rayon::prelude::*;
 
 use crate::env::{CellId, Environment};
-use nalgebra::DMatrix;
 
-use crate::gp::{Gp, GpError, Hyperparams};
+use crate::gp::{dot, Gp, GpError, Hyperparams};
 
 /// Errors of the posterior mean over every cell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,10 +65,9 @@ pub fn map_errors(
         t
     };
     let (ty, tz) = (table(1, ny), table(2, nz));
-    // The x factors as an nx × n matrix: each slice's means are one matrix product
-    // (nx × n)·(n × ny), which nalgebra hands to a blocked GEMM.
+    // The x factors, row ix = e_x(ix, ·): each cell's mean is the dot product of its row
+    // with the slice's column w(iy, ·).
     let tx = table(0, nx);
-    let txm = DMatrix::from_fn(nx, n, |ix, j| tx[ix * n + j]);
     let weighted: Vec<f64> = alpha.iter().map(|a| a * hyp.outputscale).collect();
     let truth = env.truth_all();
     // One (squared, absolute) error sum per time/depth slice, summed in slice order so the
@@ -75,13 +75,15 @@ pub fn map_errors(
     let per_slice: Vec<(f64, f64)> = (0..nz)
         .into_par_iter()
         .map(|iz| {
-            // w[j, iy] = s · α_j · e_y(iy, j) · e_z(iz, j)
-            let w = DMatrix::from_fn(n, ny, |j, iy| weighted[j] * ty[iy * n + j] * tz[iz * n + j]);
-            let k = &txm * w;
             let (mut sq, mut abs) = (0.0, 0.0);
+            let mut w = vec![0.0; n];
             for iy in 0..ny {
+                // w_j = s · α_j · e_y(iy, j) · e_z(iz, j)
+                for (j, wj) in w.iter_mut().enumerate() {
+                    *wj = weighted[j] * ty[iy * n + j] * tz[iz * n + j];
+                }
                 for ix in 0..nx {
-                    let mean = hyp.mean + k[(ix, iy)];
+                    let mean = hyp.mean + dot(&tx[ix * n..(ix + 1) * n], &w);
                     let e = mean - truth[(iz * ny + iy) * nx + ix];
                     sq += e * e;
                     abs += e.abs();
