@@ -54,8 +54,8 @@ add "VK_DRIVER_FILES" "${VK_DRIVER_FILES:-(loader default: $(echo "$icds" | xarg
 bin=target/release/gpomcp
 if command -v cargo >/dev/null 2>&1; then
   log "building (release)"
-  cargo build --release 2>&1 | tail -1 >&2
-  cargo test --release --no-run --test gpu --test lockstep 2>&1 | tail -1 >&2
+  cargo build --release >"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the release build failed" >&2; exit 1; }
+  cargo test --release --no-run --test gpu --test lockstep >>"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the test build failed" >&2; exit 1; }
 fi
 [ -x "$bin" ] || { echo "error: $bin not found (no cargo to build it)" >&2; exit 1; }
 testbin() { ls -t target/release/deps/"$1"-* 2>/dev/null | grep -v '\.d$' | head -1; }
