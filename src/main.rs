@@ -72,20 +72,8 @@ enum Command {
         /// Sweep TOML.
         #[arg(long)]
         config: PathBuf,
-        /// Output directory (default: runs/<config name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue an interrupted sweep in --out, skipping finished episodes.
-        #[arg(long)]
-        resume: bool,
-        /// Run only part I of N of the jobs (0-based), e.g. 0/4.
-        #[arg(long)]
-        shard: Option<String>,
-        #[arg(long, value_enum)]
-        backend: Option<BackendKind>,
-        /// CPU threads (0 = all cores).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
+        #[command(flatten)]
+        run: SweepArgs,
     },
     /// Grid search over beta rollout-allocation curves (crash-safe results, resumable,
     /// shardable); prints the top curves.
@@ -93,20 +81,8 @@ enum Command {
         /// Grid-search TOML (a `[grid_search]` table naming a base config).
         #[arg(long, default_value = "configs/grid-search-dynamic.toml")]
         config: PathBuf,
-        /// Output directory (default: runs/<config name>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Continue an interrupted search in --out, skipping finished episodes.
-        #[arg(long)]
-        resume: bool,
-        /// Run only part I of N of the jobs (0-based), e.g. 0/4.
-        #[arg(long)]
-        shard: Option<String>,
-        #[arg(long, value_enum)]
-        backend: Option<BackendKind>,
-        /// CPU threads (0 = all cores).
-        #[arg(long, default_value_t = 0)]
-        threads: usize,
+        #[command(flatten)]
+        run: SweepArgs,
     },
     /// Run one of the paper's comparison suites over seeds and write a markdown table:
     /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix),
@@ -433,15 +409,14 @@ fn serve(config: Option<PathBuf>, seed: Option<u64>) -> Result<()> {
         .context("serve: stdin/stdout")
 }
 
-fn grid_search(
-    config: &Path,
-    out: Option<PathBuf>,
-    resume: bool,
-    shard: Option<String>,
-    backend: Option<BackendKind>,
-    threads: usize,
-    sweep_file: bool,
-) -> Result<()> {
+fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
+    let SweepArgs {
+        out,
+        resume,
+        shard,
+        backend,
+        threads,
+    } = run;
     // A grid search is a sweep over the allocation's alpha and beta.
     let search = if sweep_file {
         gpomcp::experiment::sweep::Sweep::from_path(config)?
@@ -990,6 +965,25 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     Ok(())
 }
 
+/// How `sweep` and `grid-search` run their jobs (flags shared by both).
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Output directory (default: runs/<config name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue an interrupted run in --out, skipping finished episodes.
+    #[arg(long)]
+    resume: bool,
+    /// Run only part I of N of the jobs (0-based), e.g. 0/4.
+    #[arg(long)]
+    shard: Option<String>,
+    #[arg(long, value_enum)]
+    backend: Option<BackendKind>,
+    /// CPU threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
 /// `--gpu-precision` (the CLI's mirror of the config's `gpu_precision`, so the library
 /// carries no clap types).
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -1021,22 +1015,8 @@ fn main() -> ExitCode {
             backend,
             gpu_precision,
         } => run(config, seed, seeds, out, threads, backend, gpu_precision),
-        Command::GridSearch {
-            config,
-            out,
-            resume,
-            shard,
-            backend,
-            threads,
-        } => grid_search(&config, out, resume, shard, backend, threads, false),
-        Command::Sweep {
-            config,
-            out,
-            resume,
-            shard,
-            backend,
-            threads,
-        } => grid_search(&config, out, resume, shard, backend, threads, true),
+        Command::GridSearch { config, run } => grid_search(&config, run, false),
+        Command::Sweep { config, run } => grid_search(&config, run, true),
         Command::Merge { out, inputs } => merge(&out, &inputs),
         Command::Experiment {
             suite,
