@@ -45,6 +45,31 @@ impl RewardSpec {
     }
 }
 
+/// A wave handed to a backend by [`RolloutBackend::submit_wave`].
+pub struct WaveTicket(Ticket);
+
+enum Ticket {
+    /// Evaluated at submission.
+    Done(Vec<Vec<f64>>),
+    /// The backend's own record of work in flight.
+    InFlight(Box<dyn std::any::Any>),
+}
+
+impl WaveTicket {
+    /// A ticket for work a backend has in flight.
+    pub fn in_flight(work: Box<dyn std::any::Any>) -> Self {
+        Self(Ticket::InFlight(work))
+    }
+
+    /// The in-flight record, if this ticket holds one.
+    pub fn into_in_flight(self) -> Option<Box<dyn std::any::Any>> {
+        match self.0 {
+            Ticket::InFlight(w) => Some(w),
+            Ticket::Done(_) => None,
+        }
+    }
+}
+
 /// A handle to one belief inside a backend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct BeliefId(pub u32);
@@ -87,6 +112,30 @@ pub enum BackendError {
 pub trait RolloutBackend {
     /// A human-readable name ("cpu (1 thread)", an adapter's name, ...).
     fn name(&self) -> String;
+
+    /// Whether [`Self::submit_wave`] returns before the wave is done (a device backend),
+    /// so the caller can do other work meanwhile.
+    fn overlaps_waves(&self) -> bool {
+        false
+    }
+
+    /// Starts evaluating `requests`; [`Self::finish_wave`] returns their per-step rewards
+    /// (as [`Self::simulate`] would). The default evaluates at once.
+    fn submit_wave(&mut self, requests: &[SimRequest]) -> Result<WaveTicket, BackendError> {
+        let mut out = vec![Vec::new(); requests.len()];
+        self.simulate(requests, &mut out)?;
+        Ok(WaveTicket(Ticket::Done(out)))
+    }
+
+    /// Waits for a wave [`Self::submit_wave`] started (and only for it).
+    fn finish_wave(&mut self, ticket: WaveTicket) -> Result<Vec<Vec<f64>>, BackendError> {
+        match ticket.0 {
+            Ticket::Done(out) => Ok(out),
+            Ticket::InFlight(_) => Err(BackendError::Device(
+                "a wave ticket of another backend".into(),
+            )),
+        }
+    }
 
     /// Where the waves' time went so far, for backends that measure it (the GPU's upload,
     /// device and readback time; `None` on the CPU).

@@ -29,7 +29,9 @@ pub use device::{AdapterChoice, GpuError, PrecisionChoice};
 pub use layout::{Precision, MAX_ACTIONS, MAX_STEPS};
 pub use table::reachable_cells;
 
-use super::{BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest};
+use super::{
+    BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest, WaveTicket,
+};
 use crate::env::{CellId, Grid};
 use crate::gp::{Gp, Hyperparams};
 use layout::{BeliefMeta, Bytes, WORKGROUP};
@@ -78,6 +80,19 @@ pub struct GpuBackend {
 
 /// A staging buffer and the bytes of it to read back.
 type Staged = (wgpu::Buffer, u64);
+
+/// A submitted wave: what [`GpuBackend::collect`] needs to wait for and decode it.
+struct InFlight {
+    index: wgpu::SubmissionIndex,
+    readbacks: Vec<Staged>,
+    /// Buffers the submission reads, alive until it is done.
+    keep: Vec<wgpu::Buffer>,
+    /// (page, staging buffers of that page), in submission order.
+    staged: Vec<(usize, usize)>,
+    by_page: Vec<Vec<usize>>,
+    /// Steps of each request.
+    steps: Vec<usize>,
+}
 
 fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
@@ -216,14 +231,21 @@ impl GpuBackend {
     }
 
     /// Waits for the device and reads `buffers` (each fully mapped) back.
-    fn read_back(&mut self, buffers: &[Staged]) -> Result<Vec<Vec<u8>>, BackendError> {
+    fn read_back(
+        &mut self,
+        buffers: &[Staged],
+        index: Option<wgpu::SubmissionIndex>,
+    ) -> Result<Vec<Vec<u8>>, BackendError> {
         let t = Instant::now();
         for (staging, size) in buffers {
             staging.map_async(wgpu::MapMode::Read, 0..*size, |_| {});
         }
         self.dev
             .device
-            .poll(wgpu::PollType::wait_indefinitely())
+            .poll(wgpu::PollType::Wait {
+                submission_index: index,
+                timeout: None,
+            })
             .map_err(|e| device_error("waiting for the device", e))?;
         self.timings.dispatch += t.elapsed();
         let t = Instant::now();
@@ -370,6 +392,12 @@ impl GpuBackend {
         &mut self,
         requests: &[SimRequest],
     ) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
+        let pending = self.submit(requests)?;
+        self.collect(pending)
+    }
+
+    /// Encodes every page's work for `requests` into one submission and submits it.
+    fn submit(&mut self, requests: &[SimRequest]) -> Result<InFlight, BackendError> {
         self.timings.waves += 1;
         let mut by_page: Vec<Vec<usize>> = vec![Vec::new(); self.pages.len()];
         for (i, r) in requests.iter().enumerate() {
@@ -382,7 +410,6 @@ impl GpuBackend {
             }
             by_page[self.belief(r.belief)?.page].push(i);
         }
-        // Every page's work in one submission, then one wait and one readback.
         let t = Instant::now();
         let mut encoder = self.dev.device.create_command_encoder(&Default::default());
         let mut staged = Vec::new();
@@ -397,21 +424,33 @@ impl GpuBackend {
             keep.extend(k);
             readbacks.extend(r);
         }
-        self.dev.queue.submit([encoder.finish()]);
+        let index = self.dev.queue.submit([encoder.finish()]);
         self.timings.upload += t.elapsed();
-        let bytes = self.read_back(&readbacks)?;
-        drop(keep);
+        Ok(InFlight {
+            index,
+            readbacks,
+            keep,
+            staged,
+            by_page,
+            steps: requests.iter().map(SimRequest::num_steps).collect(),
+        })
+    }
+
+    /// Waits for one submission (not for later ones) and decodes its outputs.
+    fn collect(&mut self, f: InFlight) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
+        let bytes = self.read_back(&f.readbacks, Some(f.index))?;
+        drop(f.keep);
         let t = Instant::now();
         let prec = self.dev.precision;
-        let mut out = vec![Vec::new(); requests.len()];
+        let mut out = vec![Vec::new(); f.steps.len()];
         let mut chunks = bytes.iter();
-        for (page, parts) in staged {
-            let mut steps = Vec::with_capacity(by_page[page].len() * MAX_STEPS as usize);
+        for (page, parts) in f.staged {
+            let mut steps = Vec::with_capacity(f.by_page[page].len() * MAX_STEPS as usize);
             for b in chunks.by_ref().take(parts) {
                 steps.extend(layout::decode_step_outs(prec, b));
             }
-            for (k, &i) in by_page[page].iter().enumerate() {
-                let n = requests[i].num_steps();
+            for (k, &i) in f.by_page[page].iter().enumerate() {
+                let n = f.steps[i];
                 let row = &steps[k * MAX_STEPS as usize..k * MAX_STEPS as usize + n];
                 if let Some(s) = row.iter().find(|s| !s.0.is_finite()) {
                     return Err(BackendError::Device(format!(
@@ -458,7 +497,7 @@ impl GpuBackend {
         drop(pass);
         encoder.copy_buffer_to_buffer(&data, 0, &staging, 0, size);
         self.dev.queue.submit([encoder.finish()]);
-        let bytes = self.read_back(&[(staging, size)])?;
+        let bytes = self.read_back(&[(staging, size)], None)?;
         Ok(layout::decode_reals(prec, &bytes[0]))
     }
 
@@ -485,6 +524,26 @@ impl RolloutBackend for GpuBackend {
 
     fn wave_timings(&self) -> Option<WaveTimings> {
         Some(self.timings)
+    }
+
+    fn overlaps_waves(&self) -> bool {
+        true
+    }
+
+    fn submit_wave(&mut self, requests: &[SimRequest]) -> Result<WaveTicket, BackendError> {
+        Ok(WaveTicket::in_flight(Box::new(self.submit(requests)?)))
+    }
+
+    fn finish_wave(&mut self, ticket: WaveTicket) -> Result<Vec<Vec<f64>>, BackendError> {
+        let f = ticket
+            .into_in_flight()
+            .and_then(|b| b.downcast::<InFlight>().ok())
+            .ok_or_else(|| BackendError::Device("a wave ticket of another backend".into()))?;
+        Ok(self
+            .collect(*f)?
+            .into_iter()
+            .map(|steps| steps.into_iter().map(|s| s.0).collect())
+            .collect())
     }
 
     fn open_belief(
