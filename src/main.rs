@@ -195,6 +195,10 @@ enum Command {
         /// One lengthscale per dimension.
         #[arg(long)]
         per_dimension: bool,
+        /// Fit on at most this many points (an evenly strided subsample above it; the
+        /// cost is O(n³) per step).
+        #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(2..=50_000))]
+        max_points: u64,
     },
 }
 
@@ -719,6 +723,7 @@ fn fit_data(
     mission_steps: Option<Vec<f64>>,
     raster_cell_size: f64,
     per_dimension: bool,
+    max_points: usize,
 ) -> Result<()> {
     if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
         bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
@@ -735,6 +740,7 @@ fn fit_data(
     let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
     let opts = FitOptions {
         per_dimension,
+        max_points,
         ..FitOptions::default()
     };
     let r = fit(&s.points, &s.values, opts)?;
@@ -755,7 +761,7 @@ fn fit_data(
     Ok(())
 }
 
-fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
+fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) -> Result<()> {
     if env != "dynamic" {
         bail!("--env {env:?}: unknown environment (known: dynamic)");
     }
@@ -777,6 +783,7 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     }
     let opts = FitOptions {
         per_dimension,
+        max_points,
         ..FitOptions::default()
     };
     let r = fit(&x, &y, opts)?;
@@ -866,6 +873,7 @@ fn main() -> ExitCode {
             mission_steps,
             raster_cell_size,
             per_dimension,
+            max_points,
             ..
         } => fit_data(
             &data,
@@ -874,13 +882,15 @@ fn main() -> ExitCode {
             mission_steps,
             raster_cell_size,
             per_dimension,
+            max_points as usize,
         ),
         Command::Fit {
             env,
             points,
             per_dimension,
+            max_points,
             ..
-        } => fit_oracle(&env, points, per_dimension),
+        } => fit_oracle(&env, points, per_dimension, max_points as usize),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,7 +13,11 @@
 use argmin::core::{CostFunction, Executor, Gradient};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
 use argmin::solver::quasinewton::LBFGS;
-use nalgebra::{DMatrix, DVector};
+use std::sync::Mutex;
+
+use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::{Mat, Side};
+use rayon::prelude::*;
 
 use super::{Hyperparams, MIN_NOISE_RATIO};
 
@@ -63,12 +67,34 @@ pub enum FitError {
 }
 
 /// The marginal-likelihood problem over a fixed data set.
-#[derive(Debug, Clone)]
+///
+/// argmin asks for the cost and the gradient of one θ in separate calls; both come from
+/// one factorisation, so the last θ's result is cached and the second call is free.
+#[derive(Debug)]
 pub struct MarginalLikelihood {
     x: Vec<[f64; 3]>,
     y: Vec<f64>,
     per_dimension: bool,
     noise_floor: f64,
+    last: Mutex<Option<CachedEval>>,
+}
+
+/// θ and what [`MarginalLikelihood::nll_and_grad`] returned for it.
+type CachedEval = (Vec<f64>, Option<(f64, Vec<f64>)>);
+
+/// An end point of the optimiser: (NLL, θ).
+type Optimum = (f64, Vec<f64>);
+
+impl Clone for MarginalLikelihood {
+    fn clone(&self) -> Self {
+        Self {
+            x: self.x.clone(),
+            y: self.y.clone(),
+            per_dimension: self.per_dimension,
+            noise_floor: self.noise_floor,
+            last: Mutex::new(None),
+        }
+    }
 }
 
 impl MarginalLikelihood {
@@ -81,6 +107,7 @@ impl MarginalLikelihood {
             y,
             per_dimension,
             noise_floor: (1e-6 * var).max(f64::MIN_POSITIVE),
+            last: Mutex::new(None),
         }
     }
 
@@ -110,58 +137,97 @@ impl MarginalLikelihood {
         }
     }
 
+    /// [`Self::nll_and_grad`] through the one-entry cache.
+    fn cached(&self, theta: &[f64]) -> Option<(f64, Vec<f64>)> {
+        let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((t, r)) = last.as_ref() {
+            if t.as_slice() == theta {
+                return r.clone();
+            }
+        }
+        let r = self.nll_and_grad(theta);
+        *last = Some((theta.to_vec(), r.clone()));
+        r
+    }
+
     /// NLL and its gradient at θ; `None` where K is not numerically positive definite.
+    ///
+    /// One blocked Cholesky of K (faer), α = K⁻¹ r by two triangular solves, and K⁻¹ from
+    /// the factor; the gradient's traces tr(W ∂K/∂θ_i), W = K⁻¹ − α αᵀ, are then one pass
+    /// over the lower triangle (W and ∂K are symmetric).
     pub fn nll_and_grad(&self, theta: &[f64]) -> Option<(f64, Vec<f64>)> {
         let h = self.decode(theta);
         let n = self.y.len();
         let kern = super::Kernel::new(&h);
-        let kf = DMatrix::from_fn(n, n, |i, j| kern.eval(&self.x[i], &self.x[j]));
-        let mut k = kf.clone();
-        for i in 0..n {
-            k[(i, i)] += h.noise;
+        // The noise-free kernel matrix, lower triangle only (faer's Cholesky reads no more).
+        let mut k = Mat::<f64>::zeros(n, n);
+        for j in 0..n {
+            let col = k
+                .col_mut(j)
+                .try_as_col_major_mut()
+                .expect("Mat columns are contiguous");
+            let col = col.as_slice_mut();
+            for (i, c) in col.iter_mut().enumerate().skip(j) {
+                *c = kern.eval(&self.x[i], &self.x[j]);
+            }
         }
-        let chol = k.cholesky()?;
-        let r = DVector::from_iterator(n, self.y.iter().map(|v| v - h.mean));
-        let alpha = chol.solve(&r);
-        let logdet: f64 = chol
-            .l_dirty()
-            .diagonal()
-            .iter()
-            .map(|d| d.ln())
-            .sum::<f64>()
-            * 2.0;
-        let nll =
-            0.5 * r.dot(&alpha) + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        let kf_diag = kern.diag();
+        for i in 0..n {
+            k[(i, i)] = kf_diag + h.noise;
+        }
+        let llt = k.llt(Side::Lower).ok()?;
+        let mut alpha = Mat::<f64>::from_fn(n, 1, |i, _| self.y[i] - h.mean);
+        let r: Vec<f64> = alpha.col(0).iter().copied().collect();
+        llt.solve_in_place(alpha.as_mut());
+        let alpha: Vec<f64> = alpha.col(0).iter().copied().collect();
+        let l = llt.L();
+        let logdet: f64 = (0..n).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
+        let quad: f64 = r.iter().zip(&alpha).map(|(a, b)| a * b).sum();
+        let nll = 0.5 * quad + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
         if !nll.is_finite() {
             return None;
         }
-        // W = K⁻¹ − α αᵀ; each gradient entry is ½ Σ_jk W_jk ∂K_jk.
-        let mut w = chol.inverse();
-        w -= &alpha * alpha.transpose();
-        let mut grad = vec![0.0; self.num_params()];
-        grad[0] = -alpha.sum();
-        grad[1] = 0.5 * w.component_mul(&kf).sum();
-        let dims: Vec<Vec<usize>> = if self.per_dimension {
-            vec![vec![0], vec![1], vec![2]]
-        } else {
-            vec![vec![0, 1, 2]]
-        };
-        for (g, ds) in dims.iter().enumerate() {
-            let mut acc = 0.0;
-            for j in 0..n {
-                for i in 0..n {
-                    let mut s = 0.0;
-                    for &d in ds {
-                        let diff = self.x[i][d] - self.x[j][d];
-                        s += diff * diff / (h.lengthscales[d] * h.lengthscales[d]);
-                    }
-                    acc += w[(i, j)] * kf[(i, j)] * s;
+        let kinv = llt.inverse();
+        let np = self.num_params();
+        let mut grad = vec![0.0; np];
+        grad[0] = -alpha.iter().sum::<f64>();
+        // inv_l2[d] = 1 / l_d²; the lengthscale entries are Σ W_ij kf_ij d_ij² / l².
+        let inv_l2 = h.lengthscales.map(|l| 1.0 / (l * l));
+        // Sums over the strict lower triangle (counted twice below) and the diagonal.
+        let mut s_out = 0.0;
+        let mut s_len = [0.0f64; 3];
+        let mut trace_w = 0.0;
+        for j in 0..n {
+            let kc = kinv
+                .col(j)
+                .try_as_col_major()
+                .expect("contiguous")
+                .as_slice();
+            let fc = k.col(j).try_as_col_major().expect("contiguous").as_slice();
+            let xj = self.x[j];
+            let aj = alpha[j];
+            let wjj = kc[j] - aj * aj;
+            trace_w += wjj;
+            s_out += 0.5 * wjj * kf_diag;
+            for i in j + 1..n {
+                let wk = (kc[i] - alpha[i] * aj) * fc[i];
+                s_out += wk;
+                let xi = self.x[i];
+                for d in 0..3 {
+                    let diff = xi[d] - xj[d];
+                    s_len[d] += wk * diff * diff;
                 }
             }
-            grad[2 + g] = 0.5 * acc;
         }
-        let np = self.num_params();
-        grad[np - 1] = 0.5 * w.trace() * theta[np - 1].exp();
+        grad[1] = s_out;
+        if self.per_dimension {
+            for d in 0..3 {
+                grad[2 + d] = s_len[d] * inv_l2[d];
+            }
+        } else {
+            grad[2] = (0..3).map(|d| s_len[d] * inv_l2[d]).sum();
+        }
+        grad[np - 1] = 0.5 * trace_w * theta[np - 1].exp();
         Some((nll, grad))
     }
 }
@@ -170,7 +236,7 @@ impl CostFunction for MarginalLikelihood {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, p: &Vec<f64>) -> Result<f64, argmin::core::Error> {
-        self.nll_and_grad(p)
+        self.cached(p)
             .map(|(v, _)| v)
             .ok_or_else(|| argmin::core::Error::msg("kernel matrix not positive definite"))
     }
@@ -180,7 +246,7 @@ impl Gradient for MarginalLikelihood {
     type Param = Vec<f64>;
     type Gradient = Vec<f64>;
     fn gradient(&self, p: &Vec<f64>) -> Result<Vec<f64>, argmin::core::Error> {
-        self.nll_and_grad(p)
+        self.cached(p)
             .map(|(_, g)| g)
             .ok_or_else(|| argmin::core::Error::msg("kernel matrix not positive definite"))
     }
@@ -224,29 +290,47 @@ pub fn fit(x: &[[f64; 3]], y: &[f64], opts: FitOptions) -> Result<FitResult, Fit
         .max(1e-3);
     let problem = MarginalLikelihood::new(xs, ys, opts.per_dimension);
     let np = problem.num_params();
+    // The starts are independent: run them on all cores (each one sequential inside, so
+    // the result does not depend on the number of threads), then take the best in start
+    // order, as a sequential loop would.
+    let starts = [(0.1, 0.1), (0.3, 0.01), (1.0, 0.1), (0.05, 0.3)];
+    // Each start: its best (cost, θ), none if not finite, or the optimiser's error.
+    let runs: Vec<Result<Option<Optimum>, String>> = starts
+        .par_iter()
+        .map(|&(ls_frac, noise_frac)| {
+            let mut init = vec![mean, var.ln()];
+            init.extend(std::iter::repeat_n((ls_frac * extent).ln(), np - 3));
+            init.push((noise_frac * var).ln());
+            let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
+                .with_tolerance_cost(1e-10)
+                .expect("a positive tolerance is valid");
+            let run = Executor::new(problem.clone(), solver)
+                .configure(|s| s.param(init).max_iters(opts.max_iters))
+                .run();
+            match run {
+                Ok(res) => {
+                    let state = res.state();
+                    Ok(state
+                        .best_param
+                        .clone()
+                        .map(|p| (state.best_cost, p))
+                        .filter(|(c, _)| c.is_finite()))
+                }
+                Err(e) => Err(e.to_string()),
+            }
+        })
+        .collect();
     let mut best: Option<(f64, Vec<f64>)> = None;
     let mut last_err = String::from("no start converged");
-    for (ls_frac, noise_frac) in [(0.1, 0.1), (0.3, 0.01), (1.0, 0.1), (0.05, 0.3)] {
-        let mut init = vec![mean, var.ln()];
-        init.extend(std::iter::repeat_n((ls_frac * extent).ln(), np - 3));
-        init.push((noise_frac * var).ln());
-        let solver = LBFGS::new(MoreThuenteLineSearch::new(), 7)
-            .with_tolerance_cost(1e-10)
-            .expect("a positive tolerance is valid");
-        let run = Executor::new(problem.clone(), solver)
-            .configure(|s| s.param(init).max_iters(opts.max_iters))
-            .run();
+    for run in runs {
         match run {
-            Ok(res) => {
-                let state = res.state();
-                if let Some(p) = state.best_param.clone() {
-                    let c = state.best_cost;
-                    if c.is_finite() && best.as_ref().is_none_or(|(b, _)| c < *b) {
-                        best = Some((c, p));
-                    }
+            Ok(Some((c, p))) => {
+                if best.as_ref().is_none_or(|(b, _)| c < *b) {
+                    best = Some((c, p));
                 }
             }
-            Err(e) => last_err = e.to_string(),
+            Ok(None) => {}
+            Err(e) => last_err = e,
         }
     }
     let (nll, theta) = best.ok_or(FitError::Optimiser(last_err))?;
@@ -255,4 +339,97 @@ pub fn fit(x: &[[f64; 3]], y: &[f64], opts: FitOptions) -> Result<FitResult, Fit
         log_marginal_likelihood: -nll,
         points_used: problem.y.len(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    fn data(n: usize) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let mut rng = StdRng::seed_from_u64(5);
+        let x: Vec<[f64; 3]> = (0..n)
+            .map(|_| {
+                [
+                    rng.gen_range(0.0..20.0),
+                    rng.gen_range(0.0..20.0),
+                    rng.gen_range(0.0..4.0),
+                ]
+            })
+            .collect();
+        let y = x
+            .iter()
+            .map(|p| (0.3 * p[0]).sin() + 0.2 * p[1] - 0.5 * p[2] + rng.gen_range(-0.1..0.1))
+            .collect();
+        (x, y)
+    }
+
+    /// The NLL from its definition with nalgebra's dense inverse and determinant.
+    fn dense_nll(ml: &MarginalLikelihood, theta: &[f64]) -> f64 {
+        let h = ml.decode(theta);
+        let n = ml.y.len();
+        let k = super::super::Kernel::new(&h);
+        let kk = DMatrix::from_fn(n, n, |i, j| {
+            k.eval(&ml.x[i], &ml.x[j]) + if i == j { h.noise } else { 0.0 }
+        });
+        let r = DVector::from_fn(n, |i, _| ml.y[i] - h.mean);
+        let quad = (r.transpose() * kk.clone().try_inverse().unwrap() * &r)[0];
+        0.5 * quad
+            + 0.5 * kk.determinant().ln()
+            + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
+    }
+
+    #[test]
+    fn nll_matches_the_dense_definition() {
+        let (x, y) = data(60);
+        let ml = MarginalLikelihood::new(x, y, true);
+        let theta = [0.1, 0.2, 1.1, 0.8, 0.3, -2.5];
+        let (v, _) = ml.nll_and_grad(&theta).unwrap();
+        let d = dense_nll(&ml, &theta);
+        assert!((v - d).abs() < 1e-9 * d.abs().max(1.0), "{v} vs {d}");
+    }
+
+    /// The analytic gradient against central finite differences of the NLL, at n = 500
+    /// (the blocked factorisation and the one-pass traces at a realistic size).
+    #[test]
+    fn gradient_matches_finite_differences_at_n_500() {
+        let (x, y) = data(500);
+        for per_dim in [false, true] {
+            let ml = MarginalLikelihood::new(x.clone(), y.clone(), per_dim);
+            let theta: Vec<f64> = if per_dim {
+                vec![0.2, -0.3, 1.4, 1.0, 0.4, -4.0]
+            } else {
+                vec![0.2, -0.3, 1.2, -4.0]
+            };
+            let (_, g) = ml.nll_and_grad(&theta).unwrap();
+            for i in 0..theta.len() {
+                let eps = 1e-5;
+                let f = |d: f64| {
+                    let mut t = theta.clone();
+                    t[i] += d;
+                    ml.nll_and_grad(&t).unwrap().0
+                };
+                let fd = (f(eps) - f(-eps)) / (2.0 * eps);
+                assert!(
+                    (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "per_dim {per_dim}, θ[{i}]: analytic {} vs fd {fd}",
+                    g[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_cache_returns_the_same_result_and_follows_theta() {
+        let (x, y) = data(40);
+        let ml = MarginalLikelihood::new(x, y, false);
+        let a = vec![0.0, 0.0, 1.0, -3.0];
+        let b = vec![0.0, 0.0, 1.5, -3.0];
+        let ra = ml.cached(&a).unwrap();
+        assert_eq!(ml.cached(&a).unwrap(), ra);
+        let rb = ml.cached(&b).unwrap();
+        assert_ne!(ra.0, rb.0);
+        assert_eq!(rb, ml.nll_and_grad(&b).unwrap());
+    }
 }
