@@ -87,9 +87,15 @@ pub enum EnvironmentConfig {
         /// Column names of the CSV file.
         #[serde(default)]
         columns: CsvColumns,
-        /// "csv" (scattered samples) or "ecomapper" (an AUV log, lat/lon → UTM).
+        /// The file's format (default: detected from its content and extension).
         #[serde(default)]
         format: DataFormat,
+        /// Rasters: a no-data value besides NaN (e.g. -9999); overrides the file's own.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        nodata: Option<f64>,
+        /// `.npz` only: the array to read (needed when the archive holds several).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        npz_array: Option<String>,
         /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
         #[serde(default, skip_serializing_if = "Option::is_none")]
         mission_steps: Option<[f64; 2]>,
@@ -105,19 +111,83 @@ pub enum EnvironmentConfig {
     },
 }
 
-/// `format = "csv" | "ecomapper" | "raster_csv" | "npy"`.
+/// `format = "auto" | "csv" | "ecomapper" | "raster_csv" | "npy" | "npz" | "geotiff" | "asc"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum DataFormat {
-    /// Scattered samples with a header row.
+    /// Detected from the file's content and extension ([`crate::env::loaders::detect_format`]).
     #[default]
+    Auto,
+    /// Scattered samples with a header row.
     Csv,
     /// An EcoMapper / IVER AUV log.
     Ecomapper,
     /// A CSV matrix (rows = y, columns = x, `nan` = no data).
     RasterCsv,
-    /// A 2-D NumPy float32/float64 array.
+    /// A 2-D NumPy array of any integer or float dtype.
     Npy,
+    /// A NumPy `.npz` archive (one of its arrays, `npz_array`).
+    Npz,
+    /// A GeoTIFF (band 1; cell size and origin from its tags).
+    Geotiff,
+    /// An ESRI ASCII grid.
+    Asc,
+}
+
+impl DataFormat {
+    /// The format a loader reads; `None` for `Auto`.
+    pub fn file_format(self) -> Option<crate::env::loaders::FileFormat> {
+        use crate::env::loaders::FileFormat as F;
+        Some(match self {
+            Self::Auto => return None,
+            Self::Csv => F::Csv,
+            Self::Ecomapper => F::Ecomapper,
+            Self::RasterCsv => F::RasterCsv,
+            Self::Npy => F::Npy,
+            Self::Npz => F::Npz,
+            Self::Geotiff => F::Geotiff,
+            Self::Asc => F::Asc,
+        })
+    }
+}
+
+/// Options of [`load_samples_with`] beyond the format.
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    pub columns: CsvColumns,
+    pub mission_steps: Option<[f64; 2]>,
+    pub raster: crate::env::loaders::RasterOptions,
+}
+
+/// Loads survey samples in `format` (`Auto`: detected), returning the format used.
+pub fn load_samples_with(
+    file: &Path,
+    format: DataFormat,
+    opts: &LoadOptions,
+) -> Result<
+    (
+        crate::env::loaders::Samples,
+        crate::env::loaders::FileFormat,
+    ),
+    crate::env::loaders::LoadError,
+> {
+    use crate::env::loaders::{self as l, FileFormat as F};
+    let f = match format.file_format() {
+        Some(f) => f,
+        None => l::detect_format(file)?,
+    };
+    let s = match f {
+        F::Csv => load_scattered_csv(file, &opts.columns)?,
+        F::Ecomapper => l::load_ecomapper(file, opts.mission_steps.map(|[a, b]| (a, b)))?,
+        F::Netcdf => {
+            return Err(l::LoadError::Data {
+                path: file.to_path_buf(),
+                message: "NetCDF/HDF5 files are not supported yet".into(),
+            })
+        }
+        raster => l::load_raster(file, raster, &opts.raster)?,
+    };
+    Ok((s, f))
 }
 
 /// Loads survey samples in `format`.
@@ -129,13 +199,15 @@ pub fn load_samples(
     mission_steps: Option<[f64; 2]>,
     raster_cell: f64,
 ) -> Result<crate::env::loaders::Samples, crate::env::loaders::LoadError> {
-    use crate::env::loaders::{load_ecomapper, load_npy, load_raster_csv};
-    match format {
-        DataFormat::Csv => load_scattered_csv(file, columns),
-        DataFormat::Ecomapper => load_ecomapper(file, mission_steps.map(|[a, b]| (a, b))),
-        DataFormat::RasterCsv => load_raster_csv(file, raster_cell),
-        DataFormat::Npy => load_npy(file, raster_cell),
-    }
+    let opts = LoadOptions {
+        columns: columns.clone(),
+        mission_steps,
+        raster: crate::env::loaders::RasterOptions {
+            cell: raster_cell,
+            ..Default::default()
+        },
+    };
+    load_samples_with(file, format, &opts).map(|(s, _)| s)
 }
 
 /// `interpolation = "knn" | "gp"`.
@@ -542,6 +614,8 @@ impl Config {
             k,
             columns,
             format,
+            nodata,
+            npz_array,
             mission_steps,
             raster_cell_size,
             cells,
@@ -563,8 +637,28 @@ impl Config {
                 format!("must be finite and > 0, got {raster_cell}"),
             ));
         }
-        let samples = load_samples(&file, *format, columns, *mission_steps, raster_cell)
+        if let Some(v) = nodata {
+            if !v.is_finite() {
+                return Err(err(
+                    "environment.nodata",
+                    format!("must be finite (NaN is always no data), got {v}"),
+                ));
+            }
+        }
+        let opts = LoadOptions {
+            columns: columns.clone(),
+            mission_steps: *mission_steps,
+            raster: crate::env::loaders::RasterOptions {
+                cell: raster_cell,
+                nodata: *nodata,
+                npz_array: npz_array.clone(),
+            },
+        };
+        let (samples, detected) = load_samples_with(&file, *format, &opts)
             .map_err(|e| err("environment.data", e.to_string()))?;
+        if *format == DataFormat::Auto {
+            eprintln!("{}: detected format {detected}", file.display());
+        }
         let how = match interpolation {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },
             InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),

@@ -173,9 +173,15 @@ enum Command {
         /// Survey data to fit (instead of an oracle grid).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Format of --data.
-        #[arg(long, value_enum, default_value = "csv")]
+        /// Format of --data (auto: detected from its content and extension).
+        #[arg(long, value_enum, default_value = "auto")]
         format: gpomcp::config::DataFormat,
+        /// Rasters: a no-data value besides NaN (overrides the file's own).
+        #[arg(long, allow_hyphen_values = true)]
+        nodata: Option<f64>,
+        /// .npz: the array to fit.
+        #[arg(long)]
+        npz_array: Option<String>,
         /// Value column of a CSV file (x, y, z are the coordinate columns).
         #[arg(long, default_value = "value")]
         value_column: String,
@@ -724,6 +730,8 @@ fn fit_data(
     raster_cell_size: f64,
     per_dimension: bool,
     max_points: usize,
+    nodata: Option<f64>,
+    npz_array: Option<String>,
 ) -> Result<()> {
     if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
         bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
@@ -737,7 +745,22 @@ fn fit_data(
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
     };
-    let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
+    if let Some(v) = nodata.filter(|v| !v.is_finite()) {
+        bail!("--nodata must be finite (NaN is always no data), got {v}");
+    }
+    let load = gpomcp::config::LoadOptions {
+        columns,
+        mission_steps: steps,
+        raster: gpomcp::env::loaders::RasterOptions {
+            cell: raster_cell_size,
+            nodata,
+            npz_array,
+        },
+    };
+    let (s, detected) = gpomcp::config::load_samples_with(data, format, &load)?;
+    if format == gpomcp::config::DataFormat::Auto {
+        eprintln!("{}: detected format {detected}", data.display());
+    }
     let opts = FitOptions {
         per_dimension,
         max_points,
@@ -874,6 +897,8 @@ fn main() -> ExitCode {
             raster_cell_size,
             per_dimension,
             max_points,
+            nodata,
+            npz_array,
             ..
         } => fit_data(
             &data,
@@ -883,6 +908,8 @@ fn main() -> ExitCode {
             raster_cell_size,
             per_dimension,
             max_points as usize,
+            nodata,
+            npz_array,
         ),
         Command::Fit {
             env,

@@ -92,7 +92,7 @@ fn npy_float32_float64_and_fortran_order() {
     assert_eq!(load_npy(&p, 2.0).unwrap(), c);
     for (bytes, needle) in [
         (b"not numpy".to_vec(), "bad magic"),
-        (npy("<i8", false, "2, 3", &[0; 48]), "not supported"),
+        (npy("<c16", false, "2, 3", &[0; 96]), "not supported"),
         (npy("<f8", false, "6,", &f64s(&[1.0; 6])), "2-D"),
         (npy("<f8", false, "2, 3", &f64s(&[1.0; 5])), "need 48 bytes"),
         (

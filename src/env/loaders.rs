@@ -3,6 +3,13 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod asc;
+pub mod detect;
+pub mod geotiff;
+pub mod npy;
+
+pub use detect::{detect_format, FileFormat};
+
 /// Scattered samples in workspace units (metres).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Samples {
@@ -322,23 +329,48 @@ pub fn load_ecomapper(path: &Path, steps: Option<(f64, f64)>) -> Result<Samples,
     checked(path, s, " (in the mission-step window)")
 }
 
-/// A raster's cells as samples: cell (row i, column j) is the point (j·cell, i·cell)
-/// (rows are y, columns x). NaN cells are "no data": they are left out, so the ground
-/// truth there is interpolated from the cells that have data. Needs at least two cells
-/// with data.
-fn raster_samples(
-    path: &Path,
-    rows: usize,
-    cols: usize,
-    values: &[f64],
-    cell: f64,
-) -> Result<Samples, LoadError> {
+/// Where a raster's cells are: cell (row i, column j) is at (x0 + j·dx, y0 + i·dy).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Georef {
+    pub x0: f64,
+    pub y0: f64,
+    pub dx: f64,
+    pub dy: f64,
+}
+
+impl Georef {
+    /// No georeferencing: cell (i, j) at (j·cell, i·cell) (rows are y, columns x).
+    pub fn plain(cell: f64) -> Self {
+        Self {
+            x0: 0.0,
+            y0: 0.0,
+            dx: cell,
+            dy: cell,
+        }
+    }
+}
+
+/// A 2-D raster as read from a file, row-major in the file's row order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Raster {
+    pub rows: usize,
+    pub cols: usize,
+    pub values: Vec<f64>,
+    pub georef: Georef,
+    /// The file's own no-data value, if it declares one.
+    pub nodata: Option<f64>,
+}
+
+/// A raster's cells as samples at their [`Georef`] positions. NaN cells and cells equal
+/// to `nodata` are "no data": they are left out, so the ground truth there is
+/// interpolated from the cells that have data. Needs at least two cells with data.
+fn raster_to_samples(path: &Path, r: &Raster, nodata: Option<f64>) -> Result<Samples, LoadError> {
     let mut points = Vec::new();
     let mut vals = Vec::new();
-    for i in 0..rows {
-        for j in 0..cols {
-            let v = values[i * cols + j];
-            if v.is_nan() {
+    for i in 0..r.rows {
+        for j in 0..r.cols {
+            let v = r.values[i * r.cols + j];
+            if v.is_nan() || Some(v) == nodata {
                 continue;
             }
             if !v.is_finite() {
@@ -347,7 +379,8 @@ fn raster_samples(
                     message: format!("row {}, column {}: {v} is not finite", i + 1, j + 1),
                 });
             }
-            points.push([j as f64 * cell, i as f64 * cell, 0.0]);
+            let g = &r.georef;
+            points.push([g.x0 + j as f64 * g.dx, g.y0 + i as f64 * g.dy, 0.0]);
             vals.push(v);
         }
     }
@@ -355,9 +388,10 @@ fn raster_samples(
         return Err(LoadError::Data {
             path: path.to_path_buf(),
             message: format!(
-                "need at least 2 cells with data (NaN is no data), found {} of {}",
+                "need at least 2 cells with data (NaN{} is no data), found {} of {}",
+                nodata.map_or(String::new(), |v| format!(" and {v}")),
                 vals.len(),
-                rows * cols
+                r.rows * r.cols
             ),
         });
     }
@@ -376,9 +410,101 @@ fn raster_samples(
     Ok(s)
 }
 
+/// The old entry point of the plain rasters: cell (i, j) at (j·cell, i·cell), NaN only.
+fn raster_samples(
+    path: &Path,
+    rows: usize,
+    cols: usize,
+    values: &[f64],
+    cell: f64,
+) -> Result<Samples, LoadError> {
+    let r = Raster {
+        rows,
+        cols,
+        values: values.to_vec(),
+        georef: Georef::plain(cell),
+        nodata: None,
+    };
+    raster_to_samples(path, &r, None)
+}
+
+/// Options of the raster formats ([`load_raster`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RasterOptions {
+    /// Metres between cells of a raster without georeferencing (CSV matrix, .npy, .npz,
+    /// a TIFF without GeoTIFF tags).
+    pub cell: f64,
+    /// A no-data value besides NaN; overrides the file's own (GeoTIFF's GDAL_NODATA,
+    /// `.asc`'s NODATA_value).
+    pub nodata: Option<f64>,
+    /// The array of a `.npz` archive (needed when it holds more than one).
+    pub npz_array: Option<String>,
+}
+
+/// A 2-D array (rows = y) as a [`Raster`] without georeferencing.
+fn array_raster(path: &Path, a: npy::NdArray, cell: f64) -> Result<Raster, LoadError> {
+    let [rows, cols] = a.shape[..] else {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: format!(
+                "need a 2-D array (rows = y, columns = x), the shape is {:?}",
+                a.shape
+            ),
+        });
+    };
+    Ok(Raster {
+        rows,
+        cols,
+        values: a.data,
+        georef: Georef::plain(cell),
+        nodata: None,
+    })
+}
+
+/// Loads a raster of format `format` (one of the raster formats) as samples.
+pub fn load_raster(
+    path: &Path,
+    format: FileFormat,
+    opts: &RasterOptions,
+) -> Result<Samples, LoadError> {
+    let raster = match format {
+        FileFormat::RasterCsv => {
+            let s = load_raster_csv_raw(path)?;
+            Raster {
+                rows: s.0,
+                cols: s.1,
+                values: s.2,
+                georef: Georef::plain(opts.cell),
+                nodata: None,
+            }
+        }
+        FileFormat::Npy => array_raster(path, npy::read_npy(path)?, opts.cell)?,
+        FileFormat::Npz => array_raster(
+            path,
+            npy::read_npz(path, opts.npz_array.as_deref())?,
+            opts.cell,
+        )?,
+        FileFormat::Geotiff => geotiff::read_geotiff(path, opts.cell)?,
+        FileFormat::Asc => asc::read_asc(path)?,
+        other => {
+            return Err(LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!("{other} is not a raster format"),
+            })
+        }
+    };
+    raster_to_samples(path, &raster, opts.nodata.or(raster.nodata))
+}
+
 /// Loads a raster from a CSV matrix (rows = y, columns = x, no header; `nan` marks no
 /// data; `#` comment lines and blank lines are skipped) with `cell` metres between cells.
 pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
+    let (rows, cols, values) = load_raster_csv_raw(path)?;
+    raster_samples(path, rows, cols, &values, cell)
+}
+
+/// A CSV matrix's (rows, columns, values).
+fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadError> {
     let text = std::fs::read_to_string(path).map_err(|e| LoadError::Read {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -414,97 +540,12 @@ pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
         }
         rows += 1;
     }
-    raster_samples(path, rows, cols.unwrap_or(0), &values, cell)
+    Ok((rows, cols.unwrap_or(0), values))
 }
 
-/// Loads a raster from a NumPy `.npy` file: a 2-D little-endian float32 or float64 array
-/// (C or Fortran order), rows = y, with `cell` metres between cells.
+/// Loads a raster from a NumPy `.npy` file: a 2-D array of any integer or float dtype
+/// (either byte order, C or Fortran order), rows = y, with `cell` metres between cells.
 pub fn load_npy(path: &Path, cell: f64) -> Result<Samples, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    let bad = |message: String| LoadError::Data {
-        path: path.to_path_buf(),
-        message,
-    };
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(bad("not a NumPy .npy file (bad magic)".into()));
-    }
-    let (header_len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
-        v => return Err(bad(format!("unsupported .npy version {v}"))),
-    };
-    let header = bytes
-        .get(start..start + header_len)
-        .and_then(|h| std::str::from_utf8(h).ok())
-        .ok_or_else(|| bad("the header is cut short or not text".into()))?;
-    let field = |key: &str| -> Option<&str> {
-        let at = header.find(&format!("'{key}'"))? + key.len() + 2;
-        let rest = header[at..].trim_start().strip_prefix(':')?.trim_start();
-        Some(rest)
-    };
-    let descr = field("descr").ok_or_else(|| bad("no 'descr' in the header".into()))?;
-    let width = if descr.starts_with("'<f4'") {
-        4
-    } else if descr.starts_with("'<f8'") {
-        8
-    } else {
-        return Err(bad(format!(
-            "dtype {} is not supported (little-endian float32 '<f4' or float64 '<f8')",
-            descr.split(',').next().unwrap_or(descr)
-        )));
-    };
-    let fortran = field("fortran_order")
-        .ok_or_else(|| bad("no 'fortran_order' in the header".into()))?
-        .starts_with("True");
-    let shape = field("shape").ok_or_else(|| bad("no 'shape' in the header".into()))?;
-    let inner = shape
-        .strip_prefix('(')
-        .and_then(|s| s.split(')').next())
-        .ok_or_else(|| bad(format!("cannot read the shape {shape:?}")))?;
-    let dims: Vec<usize> = inner
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| bad(format!("cannot read the shape ({inner})")))?;
-    let [rows, cols] = dims[..] else {
-        return Err(bad(format!("need a 2-D array, the shape is ({inner})")));
-    };
-    let data = &bytes[start + header_len..];
-    let count = rows
-        .checked_mul(cols)
-        .ok_or_else(|| bad("the shape overflows".into()))?;
-    if data.len() != count * width {
-        return Err(bad(format!(
-            "{rows} x {cols} values of {width} bytes need {} bytes of data, the file has {}",
-            count * width,
-            data.len()
-        )));
-    }
-    let raw: Vec<f64> = if width == 4 {
-        data.chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64)
-            .collect()
-    } else {
-        data.chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("chunks of 8")))
-            .collect()
-    };
-    // Fortran order stores columns first: transpose to rows first.
-    let values: Vec<f64> = if fortran {
-        (0..rows)
-            .flat_map(|i| (0..cols).map(move |j| (i, j)))
-            .map(|(i, j)| raw[j * rows + i])
-            .collect()
-    } else {
-        raw
-    };
-    raster_samples(path, rows, cols, &values, cell)
+    let r = array_raster(path, npy::read_npy(path)?, cell)?;
+    raster_to_samples(path, &r, None)
 }

@@ -1,0 +1,260 @@
+//! NumPy `.npy` arrays (every integer and float dtype NumPy writes, either byte order, C or
+//! Fortran order) and `.npz` archives of them.
+
+use std::io::Read;
+use std::path::Path;
+
+use super::LoadError;
+
+/// An n-dimensional array in C (row-major) order, converted to f64.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NdArray {
+    pub shape: Vec<usize>,
+    pub data: Vec<f64>,
+}
+
+/// The element types [`parse_npy`] reads: kind ('i', 'u', 'f'), width in bytes, big-endian.
+#[derive(Debug, Clone, Copy)]
+struct Dtype {
+    kind: u8,
+    width: usize,
+    big_endian: bool,
+}
+
+impl Dtype {
+    /// `'<f8'`, `'>i2'`, `'|u1'`, `'=f4'`, ... (the `descr` of a simple array).
+    fn parse(descr: &str) -> Option<Self> {
+        let d = descr.as_bytes();
+        if d.len() < 3 {
+            return None;
+        }
+        let big_endian = match d[0] {
+            b'<' | b'|' => false,
+            b'>' => true,
+            // Native order: every platform this runs on is little-endian.
+            b'=' => cfg!(target_endian = "big"),
+            _ => return None,
+        };
+        let width: usize = descr[2..].parse().ok()?;
+        let ok = match d[1] {
+            b'i' | b'u' => matches!(width, 1 | 2 | 4 | 8),
+            b'f' => matches!(width, 2 | 4 | 8),
+            _ => false,
+        };
+        ok.then_some(Self {
+            kind: d[1],
+            width,
+            big_endian,
+        })
+    }
+
+    fn value(&self, b: &[u8]) -> f64 {
+        let mut buf = [0u8; 8];
+        buf[..self.width].copy_from_slice(b);
+        if self.big_endian {
+            buf[..self.width].reverse();
+        }
+        macro_rules! le {
+            ($t:ty, $n:expr) => {
+                <$t>::from_le_bytes(buf[..$n].try_into().expect("width checked"))
+            };
+        }
+        match (self.kind, self.width) {
+            (b'i', 1) => le!(i8, 1) as f64,
+            (b'i', 2) => le!(i16, 2) as f64,
+            (b'i', 4) => le!(i32, 4) as f64,
+            (b'i', _) => le!(i64, 8) as f64,
+            (b'u', 1) => buf[0] as f64,
+            (b'u', 2) => le!(u16, 2) as f64,
+            (b'u', 4) => le!(u32, 4) as f64,
+            (b'u', _) => le!(u64, 8) as f64,
+            (_, 2) => half::f16::from_le_bytes([buf[0], buf[1]]).to_f64(),
+            (_, 4) => le!(f32, 4) as f64,
+            _ => le!(f64, 8),
+        }
+    }
+}
+
+/// The value after `'key':` in a header dict.
+fn header_field<'a>(header: &'a str, key: &str) -> Option<&'a str> {
+    let at = header.find(&format!("'{key}'"))? + key.len() + 2;
+    Some(header[at..].trim_start().strip_prefix(':')?.trim_start())
+}
+
+/// Parses the bytes of a `.npy` file; errors are messages (the caller adds the file).
+pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err("not a NumPy .npy file (bad magic)".into());
+    }
+    let (header_len, start): (usize, usize) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        v => return Err(format!("unsupported .npy version {v}")),
+    };
+    let header = start
+        .checked_add(header_len)
+        .and_then(|end| bytes.get(start..end))
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or("the header is cut short or not text")?;
+    let descr = header_field(header, "descr").ok_or("no 'descr' in the header")?;
+    let descr_text = descr
+        .strip_prefix('\'')
+        .and_then(|d| d.split('\'').next())
+        .ok_or_else(|| {
+            format!(
+                "dtype {} is not a simple array type",
+                descr.split(',').next().unwrap_or(descr)
+            )
+        })?;
+    let dtype = Dtype::parse(descr_text).ok_or_else(|| {
+        format!(
+            "dtype '{descr_text}' is not supported (integers i1-i8, u1-u8 or floats f2, f4, f8, \
+             either byte order)"
+        )
+    })?;
+    let fortran = header_field(header, "fortran_order")
+        .ok_or("no 'fortran_order' in the header")?
+        .starts_with("True");
+    let shape = header_field(header, "shape").ok_or("no 'shape' in the header")?;
+    let inner = shape
+        .strip_prefix('(')
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| format!("cannot read the shape {shape:?}"))?;
+    let dims: Vec<usize> = inner
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("cannot read the shape ({inner})"))?;
+    let count = dims
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .ok_or("the shape overflows")?;
+    let data = &bytes[start + header_len..];
+    let need = count
+        .checked_mul(dtype.width)
+        .ok_or("the shape overflows")?;
+    if data.len() != need {
+        return Err(format!(
+            "shape ({inner}) of {}-byte values needs {need} bytes of data, the file has {}",
+            dtype.width,
+            data.len()
+        ));
+    }
+    let raw: Vec<f64> = data
+        .chunks_exact(dtype.width)
+        .map(|c| dtype.value(c))
+        .collect();
+    let data = if fortran && dims.len() > 1 {
+        // Fortran order: the first index varies fastest. Walk the C-order indices.
+        let mut out = Vec::with_capacity(count);
+        let mut idx = vec![0usize; dims.len()];
+        for _ in 0..count {
+            let mut off = 0;
+            let mut stride = 1;
+            for (d, &i) in idx.iter().enumerate() {
+                off += i * stride;
+                stride *= dims[d];
+            }
+            out.push(raw[off]);
+            for d in (0..dims.len()).rev() {
+                idx[d] += 1;
+                if idx[d] < dims[d] {
+                    break;
+                }
+                idx[d] = 0;
+            }
+        }
+        out
+    } else {
+        raw
+    };
+    Ok(NdArray { shape: dims, data })
+}
+
+/// Reads a `.npy` file.
+pub fn read_npy(path: &Path) -> Result<NdArray, LoadError> {
+    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    parse_npy(&bytes).map_err(|message| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// Reads array `name` of a `.npz` archive (`np.savez` or `np.savez_compressed`); without a
+/// name, the archive must hold exactly one array.
+pub fn read_npz(path: &Path, name: Option<&str>) -> Result<NdArray, LoadError> {
+    let bad = |message: String| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(|e| LoadError::Read {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let mut zip = zip::ZipArchive::new(file)
+        .map_err(|e| bad(format!("not a readable .npz (zip) archive: {e}")))?;
+    let names: Vec<String> = zip
+        .file_names()
+        .filter_map(|n| {
+            n.ok()
+                .and_then(|n| n.strip_suffix(".npy").map(str::to_string))
+        })
+        .collect();
+    let chosen = match name {
+        Some(n) if names.iter().any(|m| m == n) => n.to_string(),
+        Some(n) => {
+            return Err(bad(format!(
+                "no array {n:?} in the archive (it has: {})",
+                names.join(", ")
+            )))
+        }
+        None if names.len() == 1 => names[0].clone(),
+        None => {
+            return Err(bad(format!(
+                "the archive has {} arrays ({}): choose one with npz_array",
+                names.len(),
+                names.join(", ")
+            )))
+        }
+    };
+    let mut entry = zip
+        .by_name(&format!("{chosen}.npy"))
+        .map_err(|e| bad(format!("array {chosen:?}: {e}")))?;
+    // The entry's declared size is not trusted: a damaged or hostile archive may inflate
+    // without end, so reading stops at 4 GiB.
+    let mut bytes = Vec::new();
+    (&mut entry)
+        .take(4 << 30)
+        .read_to_end(&mut bytes)
+        .map_err(|e| bad(format!("array {chosen:?}: cannot decompress: {e}")))?;
+    parse_npy(&bytes).map_err(|m| bad(format!("array {chosen:?}: {m}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dtypes_decode_either_byte_order() {
+        let d = Dtype::parse(">i2").unwrap();
+        assert_eq!(d.value(&[0xff, 0xfe]), -2.0);
+        let d = Dtype::parse("<i2").unwrap();
+        assert_eq!(d.value(&[0xfe, 0xff]), -2.0);
+        let d = Dtype::parse("|u1").unwrap();
+        assert_eq!(d.value(&[200]), 200.0);
+        // 0x3c00 is 1.0 in IEEE half precision, 0xc000 is -2.0.
+        assert_eq!(Dtype::parse("<f2").unwrap().value(&[0x00, 0x3c]), 1.0);
+        assert_eq!(Dtype::parse(">f2").unwrap().value(&[0xc0, 0x00]), -2.0);
+        for bad in ["<c16", "<f16", "<i3", "O", "<U4", "xf8", "<b1"] {
+            assert!(Dtype::parse(bad).is_none(), "{bad}");
+        }
+    }
+}
