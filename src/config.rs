@@ -96,6 +96,13 @@ pub enum EnvironmentConfig {
         /// `.npz` only: the array to read (needed when the archive holds several).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         npz_array: Option<String>,
+        /// A time-varying field: the data is a 3-D array (t, y, x) and every robot step
+        /// advances time by this much (the data's time units).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        time_step: Option<f64>,
+        /// Time-varying fields: time between the array's frames (default 1).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        frame_interval: Option<f64>,
         /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
         #[serde(default, skip_serializing_if = "Option::is_none")]
         mission_steps: Option<[f64; 2]>,
@@ -616,6 +623,8 @@ impl Config {
             format,
             nodata,
             npz_array,
+            time_step,
+            frame_interval,
             mission_steps,
             raster_cell_size,
             cells,
@@ -654,6 +663,46 @@ impl Config {
                 npz_array: npz_array.clone(),
             },
         };
+        let name = file
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("field")
+            .to_string();
+        if let Some(ts) = time_step {
+            let interval = frame_interval.unwrap_or(1.0);
+            if !(interval.is_finite() && interval > 0.0) {
+                return Err(err(
+                    "environment.frame_interval",
+                    format!("must be finite and > 0, got {interval}"),
+                ));
+            }
+            if cells.is_some() {
+                return Err(err(
+                    "environment.cells",
+                    "a time-varying field's grid is its data's cells".into(),
+                ));
+            }
+            let fmt = match format.file_format() {
+                Some(f) => f,
+                None => crate::env::loaders::detect_format(&file)
+                    .map_err(|e| err("environment.data", e.to_string()))?,
+            };
+            let frames = crate::env::loaders::load_frames(&file, fmt, &opts.raster, interval)
+                .map_err(|e| err("environment.data", e.to_string()))?;
+            let field = StaticField::time_varying(&name, &frames, *ts, *start)
+                .map_err(|e| err("environment.time_step", e.to_string()))?;
+            if *format == DataFormat::Auto {
+                eprintln!("{}: detected format {fmt}", file.display());
+            }
+            self.field = Some(LoadedField(Arc::new(field)));
+            return Ok(());
+        }
+        if frame_interval.is_some() {
+            return Err(err(
+                "environment.frame_interval",
+                "only with time_step (a time-varying field)".into(),
+            ));
+        }
         let (samples, detected) = load_samples_with(&file, *format, &opts)
             .map_err(|e| err("environment.data", e.to_string()))?;
         if *format == DataFormat::Auto {
@@ -663,11 +712,6 @@ impl Config {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },
             InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
         };
-        let name = file
-            .file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("field")
-            .to_string();
         let field = StaticField::new(
             &name,
             &samples,

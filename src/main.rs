@@ -182,6 +182,10 @@ enum Command {
         /// .npz: the array to fit.
         #[arg(long)]
         npz_array: Option<String>,
+        /// Fit a time-varying field: --data is a 3-D array (t, y, x) of frames this far
+        /// apart in time; the samples are (x, y, t) (use --per-dimension).
+        #[arg(long)]
+        frame_interval: Option<f64>,
         /// Value column of a CSV file (x, y, z are the coordinate columns).
         #[arg(long, default_value = "value")]
         value_column: String,
@@ -722,6 +726,8 @@ fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
     println!("noise = {:.6e}", h.noise);
 }
 
+// One argument per `gpomcp fit` flag: a struct would only repeat the clap definition.
+#[allow(clippy::too_many_arguments)]
 fn fit_data(
     data: &Path,
     format: gpomcp::config::DataFormat,
@@ -732,6 +738,7 @@ fn fit_data(
     max_points: usize,
     nodata: Option<f64>,
     npz_array: Option<String>,
+    frame_interval: Option<f64>,
 ) -> Result<()> {
     if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
         bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
@@ -757,7 +764,20 @@ fn fit_data(
             npz_array,
         },
     };
-    let (s, detected) = gpomcp::config::load_samples_with(data, format, &load)?;
+    let (s, detected) = match frame_interval {
+        None => gpomcp::config::load_samples_with(data, format, &load)?,
+        Some(dt) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                bail!("--frame-interval must be finite and > 0, got {dt}");
+            }
+            let f = match format.file_format() {
+                Some(f) => f,
+                None => gpomcp::env::loaders::detect_format(data)?,
+            };
+            let frames = gpomcp::env::loaders::load_frames(data, f, &load.raster, dt)?;
+            (frames.samples(), f)
+        }
+    };
     if format == gpomcp::config::DataFormat::Auto {
         eprintln!("{}: detected format {detected}", data.display());
     }
@@ -899,6 +919,7 @@ fn main() -> ExitCode {
             max_points,
             nodata,
             npz_array,
+            frame_interval,
             ..
         } => fit_data(
             &data,
@@ -910,6 +931,7 @@ fn main() -> ExitCode {
             max_points as usize,
             nodata,
             npz_array,
+            frame_interval,
         ),
         Command::Fit {
             env,

@@ -48,6 +48,8 @@ pub enum FieldError {
     Start { start: [u32; 3], dims: [u32; 3] },
     #[error("the grid would have {0} cells (more than 2^24); use a larger cell size")]
     TooLarge(u64),
+    #[error("time_step must be finite, > 0 and at most the frames' time span, got {0}")]
+    TimeStep(f64),
     #[error("GP ground truth: {0}")]
     Gp(#[from] GpError),
 }
@@ -146,6 +148,69 @@ impl StaticField {
             truth,
         })
     }
+}
+
+impl StaticField {
+    /// A time-varying field from frames (like the paper's eq. 2): the grid is the frames'
+    /// cells over (x, y, t), t advancing by `time_step` (the data's time units) with every
+    /// action; between frames the value is interpolated linearly in time. The robot starts
+    /// at `start` = [ix, iy] (default: the x-y centre) at t = 0. The ground truth is
+    /// precomputed per cell, so the field is a [`StaticField`] over a space-time grid.
+    pub fn time_varying(
+        name: &str,
+        frames: &super::loaders::Frames,
+        time_step: f64,
+        start: Option<[u32; 3]>,
+    ) -> Result<Self, FieldError> {
+        if !(time_step.is_finite() && time_step > 0.0) {
+            return Err(FieldError::TimeStep(time_step));
+        }
+        let span = (frames.nt - 1) as f64 * frames.interval;
+        // The last slice is the last frame's time (a rounding hair over it still counts).
+        let slices = (span / time_step * (1.0 + 1e-12)).floor() + 1.0;
+        let cells = frames.nx as f64 * frames.ny as f64 * slices;
+        if cells > (1u64 << 24) as f64 {
+            return Err(FieldError::TooLarge(cells as u64));
+        }
+        if slices < 2.0 {
+            return Err(FieldError::TimeStep(time_step));
+        }
+        let dims = [frames.nx as u32, frames.ny as u32, slices as u32];
+        let grid = Grid {
+            dims,
+            origin: [0.0; 3],
+            step: [frames.cell, frames.cell, time_step],
+            actions: vec![[0, 0, 1], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1]],
+        };
+        let start = match start {
+            None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),
+            Some(c) if c[0] < dims[0] && c[1] < dims[1] && c[2] == 0 => grid.cell(c),
+            Some(c) => return Err(FieldError::Start { start: c, dims }),
+        };
+        let truth = (0..grid.num_cells() as u32)
+            .map(|c| {
+                let [ix, iy, it] = grid.coords(c);
+                frame_value(frames, iy as usize, ix as usize, it as f64 * time_step)
+            })
+            .collect();
+        Ok(Self {
+            name: name.to_string(),
+            grid,
+            start,
+            truth,
+        })
+    }
+}
+
+/// The value of cell (i, j) at time `t`: linear in time between the frames around it.
+pub fn frame_value(frames: &super::loaders::Frames, i: usize, j: usize, t: f64) -> f64 {
+    let u = (t / frames.interval).max(0.0);
+    let f0 = (u.floor() as usize).min(frames.nt - 1);
+    if f0 + 1 >= frames.nt {
+        return frames.at(frames.nt - 1, i, j);
+    }
+    let w = u - f0 as f64;
+    (1.0 - w) * frames.at(f0, i, j) + w * frames.at(f0 + 1, i, j)
 }
 
 /// Mean value of the `k` samples nearest to `p` (all of them if fewer).

@@ -461,6 +461,99 @@ fn array_raster(path: &Path, a: npy::NdArray, cell: f64) -> Result<Raster, LoadE
     })
 }
 
+/// A time-varying raster: `nt` frames of `ny` x `nx` cells, frame f at time f·`interval`
+/// (the data's time units), cell (i, j) at (j·cell, i·cell).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frames {
+    pub nt: usize,
+    pub ny: usize,
+    pub nx: usize,
+    /// Values in (t, y, x) C order.
+    pub data: Vec<f64>,
+    pub cell: f64,
+    pub interval: f64,
+}
+
+impl Frames {
+    /// Value of cell (i, j) in frame f.
+    pub fn at(&self, f: usize, i: usize, j: usize) -> f64 {
+        self.data[(f * self.ny + i) * self.nx + j]
+    }
+
+    /// Every cell of every frame as a space-time sample (x, y, t), for fitting.
+    pub fn samples(&self) -> Samples {
+        let mut points = Vec::with_capacity(self.data.len());
+        for f in 0..self.nt {
+            for i in 0..self.ny {
+                for j in 0..self.nx {
+                    points.push([
+                        j as f64 * self.cell,
+                        i as f64 * self.cell,
+                        f as f64 * self.interval,
+                    ]);
+                }
+            }
+        }
+        Samples {
+            points,
+            values: self.data.clone(),
+            three_d: true,
+        }
+    }
+}
+
+/// Loads a 3-D array (t, y, x) of a `.npy` or `.npz` file as [`Frames`] `interval` apart.
+/// Every value must be finite (no-data cells are not supported in time-varying fields).
+pub fn load_frames(
+    path: &Path,
+    format: FileFormat,
+    opts: &RasterOptions,
+    interval: f64,
+) -> Result<Frames, LoadError> {
+    let bad = |message: String| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    };
+    let a = match format {
+        FileFormat::Npy => npy::read_npy(path)?,
+        FileFormat::Npz => npy::read_npz(path, opts.npz_array.as_deref())?,
+        other => {
+            return Err(bad(format!(
+                "time-varying fields are read from .npy or .npz arrays (t, y, x), not {other}"
+            )))
+        }
+    };
+    let [nt, ny, nx] = a.shape[..] else {
+        return Err(bad(format!(
+            "a time-varying field needs a 3-D array (t, y, x), the shape is {:?}",
+            a.shape
+        )));
+    };
+    if nt < 2 || ny * nx < 2 {
+        return Err(bad(format!(
+            "need at least 2 frames of at least 2 cells, the shape is {:?}",
+            a.shape
+        )));
+    }
+    if let Some(k) = a.data.iter().position(|v| !v.is_finite()) {
+        let (f, r) = (k / (ny * nx), k % (ny * nx));
+        return Err(bad(format!(
+            "frame {f}, row {}, column {}: {} is not finite (time-varying fields need data in every cell)",
+            r / nx + 1,
+            r % nx + 1,
+            a.data[k]
+        )));
+    }
+    Ok(Frames {
+        nt,
+        ny,
+        nx,
+        data: a.data,
+        cell: opts.cell,
+        interval,
+    })
+}
+
 /// Loads a raster of format `format` (one of the raster formats) as samples.
 pub fn load_raster(
     path: &Path,

@@ -140,7 +140,7 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
         .ok_or("the shape overflows")?;
     if data.len() != need {
         return Err(format!(
-            "shape ({inner}) of {}-byte values needs {need} bytes of data, the file has {}",
+            "shape ({inner}) of {}-byte values: need {need} bytes of data, the file has {}",
             dtype.width,
             data.len()
         ));
