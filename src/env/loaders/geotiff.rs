@@ -46,7 +46,7 @@ pub fn read_geotiff(path: &Path, cell: f64) -> Result<Raster, LoadError> {
         .checked_mul(cols)
         .filter(|&c| c > 0)
         .ok_or_else(|| bad(format!("image size {cols} x {rows} is unusable")))?;
-    if all.len() % cells != 0 {
+    if !all.len().is_multiple_of(cells) {
         return Err(bad(format!(
             "band data has {} values, not a multiple of {cols} x {rows}",
             all.len()
