@@ -100,9 +100,13 @@ pub enum EnvironmentConfig {
         /// advances time by this much (the data's time units).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         time_step: Option<f64>,
-        /// Time-varying fields: time between the array's frames (default 1).
+        /// Time-varying fields: time between the array's frames (default 1; NetCDF: from
+        /// its time coordinate).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         frame_interval: Option<f64>,
+        /// NetCDF: the variable to read (default: the only data variable).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        variable: Option<String>,
         /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
         #[serde(default, skip_serializing_if = "Option::is_none")]
         mission_steps: Option<[f64; 2]>,
@@ -139,6 +143,8 @@ pub enum DataFormat {
     Geotiff,
     /// An ESRI ASCII grid.
     Asc,
+    /// A NetCDF variable (`variable = "chl"`; needs the `netcdf` cargo feature).
+    Netcdf,
 }
 
 impl DataFormat {
@@ -154,6 +160,7 @@ impl DataFormat {
             Self::Npz => F::Npz,
             Self::Geotiff => F::Geotiff,
             Self::Asc => F::Asc,
+            Self::Netcdf => F::Netcdf,
         })
     }
 }
@@ -164,6 +171,8 @@ pub struct LoadOptions {
     pub columns: CsvColumns,
     pub mission_steps: Option<[f64; 2]>,
     pub raster: crate::env::loaders::RasterOptions,
+    /// NetCDF: the variable to read.
+    pub variable: Option<String>,
 }
 
 /// Loads survey samples in `format` (`Auto`: detected), returning the format used.
@@ -186,10 +195,15 @@ pub fn load_samples_with(
     let s = match f {
         F::Csv => load_scattered_csv(file, &opts.columns)?,
         F::Ecomapper => l::load_ecomapper(file, opts.mission_steps.map(|[a, b]| (a, b)))?,
+        #[cfg(feature = "netcdf")]
+        F::Netcdf => l::netcdf::load_netcdf(file, opts.variable.as_deref(), opts.raster.nodata)?,
+        #[cfg(not(feature = "netcdf"))]
         F::Netcdf => {
             return Err(l::LoadError::Data {
                 path: file.to_path_buf(),
-                message: "NetCDF/HDF5 files are not supported yet".into(),
+                message: "a NetCDF/HDF5 file: this gpomcp was built without the `netcdf` \
+                          feature (cargo build --features netcdf, with libnetcdf-dev)"
+                    .into(),
             })
         }
         raster => l::load_raster(file, raster, &opts.raster)?,
@@ -213,6 +227,7 @@ pub fn load_samples(
             cell: raster_cell,
             ..Default::default()
         },
+        variable: None,
     };
     load_samples_with(file, format, &opts).map(|(s, _)| s)
 }
@@ -625,6 +640,7 @@ impl Config {
             npz_array,
             time_step,
             frame_interval,
+            variable,
             mission_steps,
             raster_cell_size,
             cells,
@@ -662,6 +678,7 @@ impl Config {
                 nodata: *nodata,
                 npz_array: npz_array.clone(),
             },
+            variable: variable.clone(),
         };
         let name = file
             .file_stem()
@@ -687,8 +704,20 @@ impl Config {
                 None => crate::env::loaders::detect_format(&file)
                     .map_err(|e| err("environment.data", e.to_string()))?,
             };
-            let frames = crate::env::loaders::load_frames(&file, fmt, &opts.raster, interval)
-                .map_err(|e| err("environment.data", e.to_string()))?;
+            let frames = match fmt {
+                #[cfg(feature = "netcdf")]
+                crate::env::loaders::FileFormat::Netcdf => {
+                    if frame_interval.is_some() {
+                        return Err(err(
+                            "environment.frame_interval",
+                            "a NetCDF file's time coordinate gives the frame interval".into(),
+                        ));
+                    }
+                    crate::env::loaders::netcdf::load_netcdf_frames(&file, variable.as_deref())
+                }
+                _ => crate::env::loaders::load_frames(&file, fmt, &opts.raster, interval),
+            }
+            .map_err(|e| err("environment.data", e.to_string()))?;
             let field = StaticField::time_varying(&name, &frames, *ts, *start)
                 .map_err(|e| err("environment.time_step", e.to_string()))?;
             if *format == DataFormat::Auto {

@@ -763,6 +763,7 @@ fn fit_data(
             nodata,
             npz_array,
         },
+        variable: None,
     };
     let (s, detected) = match frame_interval {
         None => gpomcp::config::load_samples_with(data, format, &load)?,

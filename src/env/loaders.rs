@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 pub mod asc;
 pub mod detect;
 pub mod geotiff;
+#[cfg(feature = "netcdf")]
+pub mod netcdf;
 pub mod npy;
 
 pub use detect::{detect_format, FileFormat};

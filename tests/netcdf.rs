@@ -1,0 +1,105 @@
+//! NetCDF field data (feature `netcdf`): a file written with the same crate from an analytic
+//! field, read back by name with its CF coordinates and fill value; a (time, y, x) variable
+//! as a time-varying environment checked against the formula between frames.
+#![cfg(feature = "netcdf")]
+
+use gpomcp::env::field::StaticField;
+use gpomcp::env::loaders::netcdf::{load_netcdf, load_netcdf_frames};
+use gpomcp::env::loaders::{detect_format, FileFormat};
+use gpomcp::env::Environment;
+
+fn field(x: f64, y: f64, t: f64) -> f64 {
+    10.0 + (x / 20.0 + 0.3 * t).sin() * (y / 30.0).cos() + 0.2 * t
+}
+
+/// (time, y, x) = (4, 6, 5): x = 100 + 10 j, y = 50 + 10 i, t = 3 h steps; a 2-D
+/// `depth` variable with a fill value at (1, 2).
+fn write(path: &std::path::Path) {
+    let mut f = netcdf::create(path).unwrap();
+    f.add_dimension("time", 4).unwrap();
+    f.add_dimension("y", 6).unwrap();
+    f.add_dimension("x", 5).unwrap();
+    let xs: Vec<f64> = (0..5).map(|j| 100.0 + 10.0 * j as f64).collect();
+    let ys: Vec<f64> = (0..6).map(|i| 50.0 + 10.0 * i as f64).collect();
+    let ts: Vec<f64> = (0..4).map(|k| 3.0 * k as f64).collect();
+    let mut v = f.add_variable::<f64>("x", &["x"]).unwrap();
+    v.put_values(&xs, ..).unwrap();
+    let mut v = f.add_variable::<f64>("y", &["y"]).unwrap();
+    v.put_values(&ys, ..).unwrap();
+    let mut v = f.add_variable::<f64>("time", &["time"]).unwrap();
+    v.put_attribute("units", "hours since 2026-01-01").unwrap();
+    v.put_values(&ts, ..).unwrap();
+    let mut chl = Vec::new();
+    for &t in &ts {
+        for &y in &ys {
+            for &x in &xs {
+                chl.push(field(x, y, t) as f32);
+            }
+        }
+    }
+    let mut v = f.add_variable::<f32>("chl", &["time", "y", "x"]).unwrap();
+    v.put_values(&chl, ..).unwrap();
+    let mut depth: Vec<f64> = (0..30).map(|k| k as f64).collect();
+    depth[7] = -999.0;
+    let mut v = f.add_variable::<f64>("depth", &["y", "x"]).unwrap();
+    v.put_attribute("_FillValue", -999.0f64).unwrap();
+    v.put_values(&depth, ..).unwrap();
+}
+
+#[test]
+fn netcdf_variable_coordinates_fill_values_and_time_axis() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("model.nc");
+    write(&p);
+    assert_eq!(detect_format(&p).unwrap(), FileFormat::Netcdf);
+    // The 2-D variable: samples at the coordinates, the fill value left out.
+    let s = load_netcdf(&p, Some("depth"), None).unwrap();
+    assert_eq!(s.len(), 29);
+    assert_eq!(s.points[0], [100.0, 50.0, 0.0]);
+    assert_eq!(s.points[7], [130.0, 60.0, 0.0]); // index 8: row 1, column 3
+    assert_eq!(s.values[7], 8.0);
+    // Two data variables: one must be named; a time axis needs time_step.
+    let e = load_netcdf(&p, None, None).unwrap_err().to_string();
+    assert!(
+        e.contains("model.nc") && e.contains("chl") && e.contains("depth"),
+        "{e}"
+    );
+    let e = load_netcdf(&p, Some("chl"), None).unwrap_err().to_string();
+    assert!(e.contains("time_step"), "{e}");
+    let e = load_netcdf(&p, Some("nope"), None).unwrap_err().to_string();
+    assert!(e.contains("no variable \"nope\""), "{e}");
+    // The time-varying variable against the formula between frames.
+    let frames = load_netcdf_frames(&p, Some("chl")).unwrap();
+    assert_eq!(
+        (
+            frames.nt,
+            frames.ny,
+            frames.nx,
+            frames.cell,
+            frames.interval
+        ),
+        (4, 6, 5, 10.0, 3.0)
+    );
+    let env = StaticField::time_varying("model", &frames, 1.0, None).unwrap();
+    let g = env.grid();
+    assert_eq!(g.dims, [5, 6, 10]);
+    for c in 0..g.num_cells() as u32 {
+        let [x, y, t] = g.point(c);
+        // Positions are shifted to start at 0.
+        let (xa, ya) = (x + 100.0, y + 50.0);
+        let k = ((t / 3.0).floor() as usize).min(2);
+        let w = (t - 3.0 * k as f64) / 3.0;
+        let f = |tt: f64| field(xa, ya, tt) as f32 as f64;
+        let expect = (1.0 - w) * f(3.0 * k as f64) + w * f(3.0 * (k + 1) as f64);
+        assert!(
+            (env.truth(c) - expect).abs() < 1e-9,
+            "{x} {y} {t}: {} vs {expect}",
+            env.truth(c)
+        );
+    }
+    // A damaged file is an error, not a panic.
+    let mut bytes = std::fs::read(&p).unwrap();
+    bytes.truncate(bytes.len() / 2);
+    std::fs::write(&p, &bytes).unwrap();
+    assert!(load_netcdf(&p, Some("depth"), None).is_err());
+}
