@@ -201,10 +201,19 @@ enum Command {
         /// Survey data to fit (instead of an oracle grid).
         #[arg(long)]
         data: Option<PathBuf>,
-        /// Format of --data (default: detected — an EcoMapper log by its `;`-separated
-        /// header with Latitude/Longitude, a .npy file by its extension, else csv).
-        #[arg(long, value_enum)]
-        format: Option<gpomcp::config::DataFormat>,
+        /// Format of --data (auto: detected from its content and extension).
+        #[arg(long, value_enum, default_value = "auto")]
+        format: gpomcp::config::DataFormat,
+        /// Rasters: a no-data value besides NaN (overrides the file's own).
+        #[arg(long, allow_hyphen_values = true)]
+        nodata: Option<f64>,
+        /// .npz: the array to fit.
+        #[arg(long)]
+        npz_array: Option<String>,
+        /// Fit a time-varying field: --data is a 3-D array (t, y, x) of frames this far
+        /// apart in time; the samples are (x, y, t) (use --per-dimension).
+        #[arg(long)]
+        frame_interval: Option<f64>,
         /// Value column of a CSV file (x, y, z are the coordinate columns).
         #[arg(long, default_value = "value")]
         value_column: String,
@@ -224,6 +233,10 @@ enum Command {
         /// One lengthscale per dimension.
         #[arg(long)]
         per_dimension: bool,
+        /// Fit on at most this many points (an evenly strided subsample above it; the
+        /// cost is O(n³) per step).
+        #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(2..=50_000))]
+        max_points: u64,
     },
 }
 
@@ -875,13 +888,19 @@ fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
     println!("noise = {:.6e}", h.noise);
 }
 
+// One argument per `gpomcp fit` flag: a struct would only repeat the clap definition.
+#[allow(clippy::too_many_arguments)]
 fn fit_data(
     data: &Path,
-    format: Option<gpomcp::config::DataFormat>,
+    format: gpomcp::config::DataFormat,
     value_column: &str,
     mission_steps: Option<Vec<f64>>,
     raster_cell_size: f64,
     per_dimension: bool,
+    max_points: usize,
+    nodata: Option<f64>,
+    npz_array: Option<String>,
+    frame_interval: Option<f64>,
 ) -> Result<()> {
     if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
         bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
@@ -895,21 +914,39 @@ fn fit_data(
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
     };
-    let format = match format {
-        Some(f) => f,
-        None => {
-            let (f, why) = gpomcp::config::DataFormat::detect(data)?;
-            eprintln!(
-                "{}: detected format {} ({why})",
-                data.display(),
-                format!("{f:?}").to_lowercase()
-            );
-            f
+    if let Some(v) = nodata.filter(|v| !v.is_finite()) {
+        bail!("--nodata must be finite (NaN is always no data), got {v}");
+    }
+    let load = gpomcp::config::LoadOptions {
+        columns,
+        mission_steps: steps,
+        raster: gpomcp::env::loaders::RasterOptions {
+            cell: raster_cell_size,
+            nodata,
+            npz_array,
+        },
+        variable: None,
+    };
+    let (s, detected) = match frame_interval {
+        None => gpomcp::config::load_samples_with(data, format, &load)?,
+        Some(dt) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                bail!("--frame-interval must be finite and > 0, got {dt}");
+            }
+            let f = match format.file_format() {
+                Some(f) => f,
+                None => gpomcp::env::loaders::detect_format(data)?,
+            };
+            let frames = gpomcp::env::loaders::load_frames(data, f, &load.raster, dt)?;
+            (frames.samples(), f)
         }
     };
-    let s = gpomcp::config::load_samples(data, format, &columns, steps, raster_cell_size)?;
+    if format == gpomcp::config::DataFormat::Auto {
+        eprintln!("{}: detected format {detected}", data.display());
+    }
     let opts = FitOptions {
         per_dimension,
+        max_points,
         ..FitOptions::default()
     };
     let r = fit(&s.points, &s.values, opts)?;
@@ -930,7 +967,7 @@ fn fit_data(
     Ok(())
 }
 
-fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
+fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) -> Result<()> {
     if env != "dynamic" {
         bail!("--env {env:?}: unknown environment (known: dynamic)");
     }
@@ -952,6 +989,7 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool) -> Result<()> {
     }
     let opts = FitOptions {
         per_dimension,
+        max_points,
         ..FitOptions::default()
     };
     let r = fit(&x, &y, opts)?;
@@ -1102,6 +1140,10 @@ fn main() -> ExitCode {
             mission_steps,
             raster_cell_size,
             per_dimension,
+            max_points,
+            nodata,
+            npz_array,
+            frame_interval,
             ..
         } => fit_data(
             &data,
@@ -1110,13 +1152,18 @@ fn main() -> ExitCode {
             mission_steps,
             raster_cell_size,
             per_dimension,
+            max_points as usize,
+            nodata,
+            npz_array,
+            frame_interval,
         ),
         Command::Fit {
             env,
             points,
             per_dimension,
+            max_points,
             ..
-        } => fit_oracle(&env, points, per_dimension),
+        } => fit_oracle(&env, points, per_dimension, max_points as usize),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
