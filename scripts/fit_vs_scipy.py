@@ -8,8 +8,9 @@ then fits the same model on the same evenly strided 1,500 cells both ways:
     parameterisation θ = [m, ln s, ln l, ln(s_n² − floor)] and the same starts.
 Prints both log marginal likelihoods and wall times.
 
-Usage: python3 scripts/fit_vs_scipy.py BIN [--n 1500] [--out DIR]
-(`pip install scipy numpy`; BIN is target/release/gpomcp.)
+Usage: OPENBLAS_NUM_THREADS=1 python3 scripts/fit_vs_scipy.py BIN [--n 1500] [--out DIR]
+(`pip install scipy numpy`; BIN is target/release/gpomcp.) On a shared 2-core machine
+OpenBLAS's default threads make SciPy several times slower (BENCHMARKS.md has both).
 """
 import argparse
 import os
