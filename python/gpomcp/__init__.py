@@ -4,6 +4,8 @@ The engine is Rust (``gpomcp._gpomcp``); this package re-exports it:
 
 - ``run(config, seeds=range(5), backend="auto")``: whole episodes, as ``gpomcp run``
   (one summary dict per seed, the numbers of the CLI's summary.json);
+- ``sweep(config, out)``: a sweep file over any config keys, as ``gpomcp sweep`` (the same
+  crash-safe, resumable ``results.jsonl``; one dict per finished episode);
 - ``Planner(config)``: live planning, ``.plan()`` / ``.observe(position, value)`` /
   ``.belief(positions)``;
 - ``Field.from_array`` / ``Field.from_samples``: ground-truth fields from NumPy data;
@@ -16,13 +18,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Iterable
 
-from ._gpomcp import Field, Planner, fit
+from ._gpomcp import Field, Planner, fit, sweep
 from ._gpomcp import run as _run
 
 if TYPE_CHECKING:
     from ._gpomcp import Config
 
-__all__ = ["Field", "Planner", "fit", "run"]
+__all__ = ["Field", "Planner", "fit", "run", "sweep"]
 
 
 def run(

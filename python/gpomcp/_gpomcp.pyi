@@ -17,6 +17,14 @@ def run(
     field: Field | None = None,
     records: bool = False,
 ) -> list[dict[str, Any]]: ...
+def sweep(
+    config: Union[str, PathLike[str]],
+    out: Union[str, PathLike[str]],
+    resume: bool = False,
+    shard: str | None = None,
+    backend: str = "auto",
+    threads: int = 0,
+) -> list[dict[str, Any]]: ...
 def fit(
     x: npt.ArrayLike, y: npt.ArrayLike, per_dimension: bool = False
 ) -> dict[str, Any]: ...

@@ -684,9 +684,40 @@ impl Planner {
     }
 }
 
+/// Runs a sweep file (`gpomcp sweep`: a `base` config, `seeds` and a `[grid]` of dotted
+/// keys) into `out` — the same crash-safe `results.jsonl`, resumable and shardable — and
+/// returns every finished episode's result line (the shard's, earlier runs' included) as
+/// a dict, in job order.
+#[pyfunction]
+#[pyo3(signature = (config, out, resume=false, shard=None, backend="auto", threads=0))]
+fn sweep(
+    py: Python<'_>,
+    config: PathBuf,
+    out: PathBuf,
+    resume: bool,
+    shard: Option<String>,
+    backend: &str,
+    threads: usize,
+) -> PyResult<Vec<PyObject>> {
+    use gpomcp::experiment::grid::Shard;
+    let kind = backend_kind(backend)?;
+    let search = gpomcp::experiment::sweep::Sweep::from_path(&config).map_err(value_error)?;
+    let shard = match shard {
+        Some(s) => Shard::parse(&s).map_err(value_error)?,
+        None => Shard::ALL,
+    };
+    let outcome = py
+        .allow_threads(|| {
+            gpomcp::experiment::run::run_sweep(&search, shard, &out, resume, kind, threads, || {})
+        })
+        .map_err(value_error)?;
+    outcome.episodes.iter().map(|e| to_py(py, e)).collect()
+}
+
 #[pymodule]
 fn _gpomcp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(fit, m)?)?;
     m.add_class::<Planner>()?;
     m.add_class::<Field>()?;

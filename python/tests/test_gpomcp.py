@@ -280,3 +280,28 @@ def test_gpu_run_equals_the_cli_gpu_run(tmp_path):
     for seed, g in zip([0, 1], got):
         expected = json.loads((out / f"seed-{seed}" / "summary.json").read_text())
         assert without_time(g) == without_time(expected)
+
+
+def test_sweep_equals_the_cli_sweep(short_config, tmp_path):
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text(
+        'base = "short.toml"\nseeds = [0, 1]\n[grid]\n"reward.c" = [1.0, 10.0]\n'
+    )
+    lines = gpomcp.sweep(sweep_file, tmp_path / "py", backend="cpu")
+    subprocess.run(
+        [cli(), "sweep", "--config", str(sweep_file), "--out", str(tmp_path / "cli"),
+         "--backend", "cpu"],
+        check=True, capture_output=True,
+    )
+    want = [json.loads(l) for l in (tmp_path / "cli" / "results.jsonl").read_text().splitlines()[1:]]
+    strip = lambda d: {k: v for k, v in d.items() if k != "wall_seconds"}
+    got = sorted((strip(d) for d in lines), key=lambda d: d["key"])
+    assert got == sorted((strip(d) for d in want), key=lambda d: d["key"])
+    assert {d["params"]["reward.c"] for d in got} == {1.0, 10.0}
+    # Resuming a finished sweep runs nothing and returns the same lines.
+    again = gpomcp.sweep(sweep_file, tmp_path / "py", resume=True, backend="cpu")
+    assert sorted((strip(d) for d in again), key=lambda d: d["key"]) == got
+    with pytest.raises(ValueError, match="reward.nope"):
+        bad = tmp_path / "bad.toml"
+        bad.write_text('base = "short.toml"\nseeds = [0]\n[grid]\n"reward.nope" = [1.0]\n')
+        gpomcp.sweep(bad, tmp_path / "bad", backend="cpu")
