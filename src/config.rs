@@ -216,49 +216,6 @@ pub fn load_samples_with(
     Ok((s, f))
 }
 
-impl DataFormat {
-    /// Guesses the format of `file` for commands without `--format`: an EcoMapper log by
-    /// its header (`;`-separated, with `Latitude` and `Longitude` columns), a NumPy array
-    /// by its `.npy` extension, else a scattered-samples CSV. Returns the format and why.
-    pub fn detect(
-        file: &Path,
-    ) -> Result<(DataFormat, &'static str), crate::env::loaders::LoadError> {
-        if file
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("npy"))
-        {
-            return Ok((DataFormat::Npy, "extension .npy"));
-        }
-        use std::io::Read;
-        let mut text = Vec::new();
-        std::fs::File::open(file)
-            .and_then(|f| f.take(4096).read_to_end(&mut text))
-            .map_err(|e| crate::env::loaders::LoadError::Read {
-                path: file.to_path_buf(),
-                message: e.to_string(),
-            })?;
-        let head = String::from_utf8_lossy(&text).into_owned();
-        let header = head
-            .lines()
-            .map(str::trim)
-            .find(|l| !l.is_empty() && !l.starts_with('#'))
-            .unwrap_or("");
-        let cols: Vec<&str> = header.split(';').map(str::trim).collect();
-        let has = |name: &str| cols.iter().any(|c| c.eq_ignore_ascii_case(name));
-        if cols.len() > 1 && has("Latitude") && has("Longitude") {
-            Ok((
-                DataFormat::Ecomapper,
-                "the header is ';'-separated with Latitude and Longitude: an EcoMapper log",
-            ))
-        } else {
-            Ok((
-                DataFormat::Csv,
-                "no EcoMapper header: a CSV with a header row",
-            ))
-        }
-    }
-}
-
 /// Loads survey samples in `format`.
 /// `raster_cell` is the spacing of raster formats (metres between cells).
 pub fn load_samples(

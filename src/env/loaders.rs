@@ -67,6 +67,16 @@ pub enum LoadError {
     Data { path: PathBuf, message: String },
 }
 
+impl LoadError {
+    /// The mapping of an I/O error on `path` (for `map_err`).
+    pub fn read(path: &Path) -> impl FnOnce(std::io::Error) -> LoadError + '_ {
+        move |e| LoadError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
+    }
+}
+
 /// Column names of a scattered-samples CSV.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -151,10 +161,7 @@ impl Table {
     /// Reads `path` whole; `#` lines are comments, fields are trimmed, and short rows are
     /// reported by [`Table::number`] with their line.
     fn open(path: &Path, delimiter: u8) -> Result<Self, LoadError> {
-        let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        let bytes = std::fs::read(path).map_err(LoadError::read(path))?;
         let mut reader = csv::ReaderBuilder::new()
             .delimiter(delimiter)
             .comment(Some(b'#'))
@@ -600,10 +607,7 @@ pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
 
 /// A CSV matrix's (rows, columns, values).
 fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let text = std::fs::read_to_string(path).map_err(LoadError::read(path))?;
     let mut values = Vec::new();
     let mut cols = None;
     let mut rows = 0;

@@ -205,14 +205,6 @@ impl Search {
         }
     }
 
-    /// Simulations per wave and rollouts per leaf: (W, K).
-    pub fn parallelism(&self) -> (u32, u32) {
-        (
-            self.settings.simulations_per_wave.max(1),
-            self.settings.rollouts_per_leaf.max(1),
-        )
-    }
-
     /// Whether every simulation of the budget has been backed up.
     pub fn is_done(&self) -> bool {
         self.done >= self.budget

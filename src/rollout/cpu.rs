@@ -63,14 +63,19 @@ pub struct CpuBackend {
     threads: usize,
 }
 
+/// The threads a `--threads` value means: 0 = all cores.
+pub fn resolve_threads(threads: usize) -> usize {
+    if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+}
+
 impl CpuBackend {
     /// A backend on `threads` threads (1 = the calling thread only; 0 = all cores).
     pub fn new(threads: usize) -> Self {
-        let threads = if threads == 0 {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
-        } else {
-            threads
-        };
+        let threads = resolve_threads(threads);
         let pool = (threads > 1).then(|| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

@@ -231,11 +231,7 @@ pub fn make_backend(
     workload: &select::Workload,
 ) -> Result<MadeBackend, gpu::GpuError> {
     use gpu::{AdapterChoice, GpuBackend, Precision};
-    let cores = if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        threads
-    };
+    let cores = cpu::resolve_threads(threads);
     match kind {
         BackendKind::Cpu => {
             let b = cpu::CpuBackend::new(threads);

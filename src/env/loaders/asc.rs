@@ -7,10 +7,7 @@ use std::path::Path;
 use super::{Georef, LoadError, Raster};
 
 pub fn read_asc(path: &Path) -> Result<Raster, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let text = std::fs::read_to_string(path).map_err(LoadError::read(path))?;
     let at = |line: usize, message: String| LoadError::Data {
         path: path.to_path_buf(),
         message: format!("line {line}: {message}"),

@@ -42,10 +42,7 @@ pub fn detect_format(path: &Path) -> Result<FileFormat, LoadError> {
     let mut head = Vec::with_capacity(4096);
     std::fs::File::open(path)
         .and_then(|f| f.take(4096).read_to_end(&mut head))
-        .map_err(|e| LoadError::Read {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        .map_err(LoadError::read(path))?;
     let magic: [(&[u8], FileFormat); 9] = [
         (b"\x93NUMPY", FileFormat::Npy),
         (b"PK\x03\x04", FileFormat::Npz),

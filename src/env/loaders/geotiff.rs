@@ -16,10 +16,7 @@ pub fn read_geotiff(path: &Path, cell: f64) -> Result<Raster, LoadError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = std::fs::File::open(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let file = std::fs::File::open(path).map_err(LoadError::read(path))?;
     let mut dec = Decoder::new(std::io::BufReader::new(file))
         .map_err(|e| bad(format!("not a readable TIFF: {e}")))?;
     let (w, h) = dec

@@ -178,10 +178,7 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
 
 /// Reads a `.npy` file.
 pub fn read_npy(path: &Path) -> Result<NdArray, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let bytes = std::fs::read(path).map_err(LoadError::read(path))?;
     parse_npy(&bytes).map_err(|message| LoadError::Data {
         path: path.to_path_buf(),
         message,
@@ -195,10 +192,7 @@ pub fn read_npz(path: &Path, name: Option<&str>) -> Result<NdArray, LoadError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = std::fs::File::open(path).map_err(|e| LoadError::Read {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+    let file = std::fs::File::open(path).map_err(LoadError::read(path))?;
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| bad(format!("not a readable .npz (zip) archive: {e}")))?;
     let names: Vec<String> = zip
