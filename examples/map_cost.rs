@@ -6,8 +6,9 @@ fn main() {
         "configs/lake-synthetic-1.toml",
     ] {
         let cfg = Config::from_path(path.as_ref()).unwrap();
-        let r = gpomcp::episode::run_episode(&cfg, 0).unwrap();
-        let env = cfg.environment();
+        let scenario = cfg.build().unwrap();
+        let r = gpomcp::runner::run_episode(&scenario, 0).unwrap();
+        let env = scenario.env.clone();
         let g = env.grid();
         let s: Vec<_> = r
             .records
@@ -20,8 +21,8 @@ fn main() {
             .unwrap();
         for _ in 0..3 {
             let t = Instant::now();
-            let m =
-                pool.install(|| gpomcp::metrics::map_errors(&*env, cfg.hyperparams(), &s).unwrap());
+            let m = pool
+                .install(|| gpomcp::metrics::map_errors(&*env, scenario.hyperparams, &s).unwrap());
             println!(
                 "{path}: {} cells, n = {}, rmse {:.6}: {:.1} ms (1 thread)",
                 m.cells,

@@ -4,6 +4,7 @@
 #
 #   scripts/golden.sh record [BIN] [OUT]   # write the fingerprints (default tests/golden/cpu.tsv)
 #   scripts/golden.sh check  [BIN] [FILE] [CONFIG_REGEX]  # recompute and compare
+#   GOLDEN_SEEDS=0..2 scripts/golden.sh check ...          # a subset of the seeds (CI)
 #
 # One line per (config, seed): sha256 of steps.csv's result columns (everything but the
 # timing column, selected by name so new columns do not disturb it), then the summary's
@@ -69,9 +70,10 @@ case "$mode" in
     tmp="$(mktemp)"
     for c in $(configs); do fingerprint "$c" >>"$tmp"; done
     LC_ALL=C sort -o "$tmp" "$tmp"
-    # Compare only the configs recomputed (a filter may select a subset).
+    # Compare only the (config, seed) pairs recomputed (a filter or GOLDEN_SEEDS may
+    # select a subset).
     want="$(mktemp)"
-    awk -F'\t' 'NR == FNR { keep[$1] = 1; next } ($1 in keep)' "$tmp" "$file" | LC_ALL=C sort >"$want"
+    awk -F'\t' 'NR == FNR { keep[$1 FS $2] = 1; next } (($1 FS $2) in keep)' "$tmp" "$file" | LC_ALL=C sort >"$want"
     if diff "$want" "$tmp"; then
       echo "golden: $(wc -l <"$tmp") fingerprints identical"
     else

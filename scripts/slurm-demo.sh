@@ -59,20 +59,9 @@ for _ in $(seq 60); do
 done
 sinfo
 
-# A small search: 2 x 2 curves x 2 seeds of 60-step episodes.
-cat > "$work/base.toml" <<'TOML'
-backend = "cpu"
-[environment]
-kind = "dynamic"
-[gp]
-mean = 0.02
-outputscale = 0.03
-lengthscale = 4.0
-noise = 0.003
-[episode]
-steps = 60
-total_rollouts = 3000
-TOML
+# A small search: 2 x 2 curves x 2 seeds of the test config's 25-step episodes
+# (configs/test-small.toml, the same small config the test suite uses).
+cp configs/test-small.toml "$work/base.toml"
 cat > "$work/grid.toml" <<'TOML'
 [grid_search]
 base = "base.toml"

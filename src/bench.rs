@@ -9,9 +9,60 @@ use std::time::Instant;
 use crate::env::dynamic::DynamicFunction;
 use crate::env::{CellId, Environment, Grid};
 use crate::gp::Hyperparams;
+use crate::rollout::gpu::{GpuError, PrecisionChoice};
+use crate::rollout::select::Workload;
 use crate::rollout::{
-    rng, BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest,
+    make_backend, rng, BackendError, BackendKind, BeliefId, MadeBackend, RewardKind, RewardSpec,
+    RolloutBackend, SimRequest,
 };
+
+/// Steps of every benchmark simulation (tree path plus rollout): a planning call's depth
+/// in the paper's setting (gamma 0.9 and threshold 0.1 give a horizon of 22; 24 rounds
+/// it up), so the GPU's buffers are sized for it.
+pub const BENCH_DEPTH: u32 = 24;
+
+/// The backends `gpomcp bench --backends` knows.
+pub const BENCH_BACKENDS: &[&str] = &["cpu1", "cpu", "gpu", "gpu-f32", "gpu-f64"];
+
+/// Errors of making a benchmark backend.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchBackendError {
+    #[error("unknown backend {0:?} (known: cpu1, cpu, gpu, gpu-f32, gpu-f64)")]
+    Unknown(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+/// The backend a `--backends` name gives: `cpu1` (one thread), `cpu` (all cores), `gpu`
+/// (any adapter, f64 where it has it), `gpu-f32`, `gpu-f64`; sized for beliefs of up to
+/// `max_samples` samples.
+pub fn bench_backend(name: &str, max_samples: u32) -> Result<MadeBackend, BenchBackendError> {
+    let (kind, threads, precision) = match name {
+        "cpu1" => (BackendKind::Cpu, 1, PrecisionChoice::Auto),
+        "cpu" => (BackendKind::Cpu, 0, PrecisionChoice::Auto),
+        "gpu" => (BackendKind::Gpu, 0, PrecisionChoice::Auto),
+        "gpu-f32" => (BackendKind::Gpu, 0, PrecisionChoice::F32),
+        "gpu-f64" => (BackendKind::Gpu, 0, PrecisionChoice::F64),
+        other => return Err(BenchBackendError::Unknown(other.to_string())),
+    };
+    // The benchmark beliefs' shape (well conditioned, so no f32 warning applies).
+    let work = Workload {
+        episodes: 1,
+        simulations_per_episode: 1,
+        planning_calls: 1,
+        simulations_per_wave: 1,
+        rollouts_per_leaf: 1,
+        noise_ratio: bench_hyperparams().noise / bench_hyperparams().outputscale,
+    };
+    Ok(make_backend(
+        kind,
+        threads,
+        max_samples,
+        BENCH_DEPTH,
+        precision,
+        &work,
+    )?)
+}
 
 /// Hyperparameters of the benchmark beliefs (well conditioned, dynamic-function scale).
 pub fn bench_hyperparams() -> Hyperparams {
@@ -24,7 +75,8 @@ pub fn bench_hyperparams() -> Hyperparams {
 }
 
 /// `beliefs` beliefs with `n` samples each at keyed random cells of the first 150 time
-/// slices, each with a planning call begun at the centre of slice 150 (room for 24 steps).
+/// slices, each with a planning call begun at the centre of slice 150 (room for
+/// [`BENCH_DEPTH`] steps).
 pub fn setup_beliefs(
     backend: &mut dyn RolloutBackend,
     beliefs: usize,
@@ -51,14 +103,14 @@ pub fn setup_beliefs(
                 .observe(id, cell, env.truth(cell))
                 .expect("finite samples within capacity");
         }
-        backend.begin_call(id, root, 24);
+        backend.begin_call(id, root, BENCH_DEPTH);
         out.push((id, root));
     }
     (grid, out)
 }
 
 /// `count` requests spread round-robin over `beliefs`: a keyed tree path of 0–3 steps,
-/// then a rollout to 24 steps in all.
+/// then a rollout to [`BENCH_DEPTH`] steps in all.
 pub fn requests(grid: &Grid, beliefs: &[(BeliefId, CellId)], count: usize) -> Vec<SimRequest> {
     (0..count as u32)
         .map(|i| {
@@ -72,7 +124,7 @@ pub fn requests(grid: &Grid, beliefs: &[(BeliefId, CellId)], count: usize) -> Ve
             SimRequest {
                 belief: b.0,
                 path,
-                rollout_depth: 24 - tree,
+                rollout_depth: BENCH_DEPTH - tree,
                 key: rng::pcg_hash(i),
             }
         })
@@ -162,18 +214,20 @@ pub struct WaveBreakdown {
     pub tree: f64,
 }
 
-/// Runs `episodes` episodes of `cfg` (seeds 0..) in lockstep on `backend` and splits the
+/// Runs `episodes` episodes of `scenario` (seeds 0..) in lockstep on `backend` and splits the
 /// wall time per wave; for a backend without wave timings everything counts as `tree`
 /// (the CPU does its rollouts inside its waves).
 pub fn wave_breakdown(
     backend: &mut dyn RolloutBackend,
-    cfg: &crate::config::Config,
+    scenario: &crate::scenario::Scenario,
     episodes: usize,
 ) -> Result<WaveBreakdown, crate::episode::EpisodeError> {
     let before = backend.wave_timings().unwrap_or_default();
-    let jobs: Vec<(&crate::config::Config, u64)> = (0..episodes as u64).map(|s| (cfg, s)).collect();
+    let jobs: Vec<crate::runner::Job> = (0..episodes as u64)
+        .map(|seed| crate::runner::Job { scenario, seed })
+        .collect();
     let t = Instant::now();
-    crate::batch::run_lockstep(&jobs, backend, |_, _| {})?;
+    crate::runner::lockstep::run_lockstep(&jobs, backend, |_, _| {})?;
     let total = t.elapsed().as_secs_f64();
     let after = backend.wave_timings().unwrap_or_default();
     let waves = (after.waves - before.waves).max(1);

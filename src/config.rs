@@ -128,7 +128,7 @@ pub enum EnvironmentConfig {
 }
 
 /// `format = "auto" | "csv" | "ecomapper" | "raster_csv" | "npy" | "npz" | "geotiff" | "asc"`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum DataFormat {
     /// Detected from the file's content and extension ([`crate::env::loaders::detect_format`]).
@@ -150,6 +150,20 @@ pub enum DataFormat {
     Asc,
     /// A NetCDF variable (`variable = "chl"`; needs the `netcdf` cargo feature).
     Netcdf,
+}
+
+impl std::str::FromStr for DataFormat {
+    type Err = String;
+
+    /// The config's spelling (`--format` on the command line takes the same names).
+    fn from_str(s: &str) -> Result<Self, String> {
+        use serde::de::IntoDeserializer;
+        let d: serde::de::value::StrDeserializer<'_, serde::de::value::Error> =
+            s.into_deserializer();
+        Self::deserialize(d).map_err(|_| {
+            format!("unknown format {s:?} (known: auto, csv, ecomapper, raster_csv, npy, npz, geotiff, asc, netcdf)")
+        })
+    }
 }
 
 impl DataFormat {
@@ -283,6 +297,28 @@ pub struct GpConfig {
     pub lengthscales: Option<[f64; 3]>,
     /// Observation-noise variance.
     pub noise: f64,
+}
+
+impl GpConfig {
+    /// The `[gp]` table of fitted hyperparameters: one `lengthscale` unless `per_dimension`.
+    pub fn from_hyperparams(h: &Hyperparams, per_dimension: bool) -> Self {
+        Self {
+            mean: h.mean,
+            outputscale: h.outputscale,
+            lengthscale: (!per_dimension).then_some(h.lengthscales[0]),
+            lengthscales: per_dimension.then_some(h.lengthscales),
+            noise: h.noise,
+        }
+    }
+
+    /// The table as TOML, headed `[gp]`, ready to paste into a config.
+    pub fn to_toml_table(&self) -> String {
+        #[derive(Serialize)]
+        struct Table<'a> {
+            gp: &'a GpConfig,
+        }
+        toml::to_string(&Table { gp: self }).expect("finite hyperparameters serialise")
+    }
 }
 
 /// The reward of a visited cell.
@@ -889,14 +925,13 @@ impl Config {
         }
     }
 
-    /// The environment the config names.
-    pub fn environment(&self) -> Arc<dyn Environment> {
+    /// The environment the config names; `None` for a field whose data is not loaded (a
+    /// config assembled by hand rather than parsed).
+    pub fn environment(&self) -> Option<Arc<dyn Environment>> {
         match (&self.environment, &self.field) {
-            (EnvironmentConfig::Dynamic, _) => Arc::new(DynamicFunction::new()),
-            (EnvironmentConfig::Field { .. }, Some(f)) => f.0.clone(),
-            (EnvironmentConfig::Field { .. }, None) => {
-                panic!("a field config is only built by Config::from_toml, which loads its data")
-            }
+            (EnvironmentConfig::Dynamic, _) => Some(Arc::new(DynamicFunction::new())),
+            (EnvironmentConfig::Field { .. }, Some(f)) => Some(f.0.clone()),
+            (EnvironmentConfig::Field { .. }, None) => None,
         }
     }
 
@@ -993,6 +1028,31 @@ fn set_dotted(root: &mut toml::Value, key: &str, value: toml::Value) -> Result<(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_fitted_gp_table_reads_back_as_the_same_hyperparameters() {
+        let h = crate::gp::Hyperparams {
+            mean: 0.1,
+            outputscale: 2.5e-3,
+            lengthscales: [1.25, 3.0, 0.1 + 0.2],
+            noise: 1e-7,
+        };
+        for per_dimension in [false, true] {
+            let text = super::GpConfig::from_hyperparams(&h, per_dimension).to_toml_table();
+            assert!(text.starts_with("[gp]\n"), "{text}");
+            #[derive(serde::Deserialize)]
+            struct T {
+                gp: super::GpConfig,
+            }
+            let back: T = toml::from_str(&text).unwrap();
+            assert_eq!(back.gp.mean, h.mean);
+            assert_eq!(back.gp.noise, h.noise);
+            match per_dimension {
+                true => assert_eq!(back.gp.lengthscales, Some(h.lengthscales)),
+                false => assert_eq!(back.gp.lengthscale, Some(1.25)),
+            }
+        }
+    }
+
     use super::*;
 
     fn base() -> Config {

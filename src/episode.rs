@@ -7,14 +7,13 @@ use serde::Serialize;
 
 use std::collections::BTreeMap;
 
-use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
 use crate::planner::allocation::RolloutAllocation;
 use crate::planner::baselines::{self, Greedy, PlannerKind};
-use crate::planner::commit::{plan_commitment, Commitment, PlanCommitment};
+use crate::planner::commit::{Commitment, PlanCommitment};
 use crate::planner::{ObservedRange, Search, SearchSettings};
-use crate::rollout::cpu::CpuBackend;
 use crate::rollout::{BackendError, BeliefId, RolloutBackend, SimRequest};
+use crate::scenario::Scenario;
 
 /// What happened at one step of an episode (step 0 is the start sample).
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -84,26 +83,6 @@ pub enum EpisodeError {
     Backend(#[from] BackendError),
 }
 
-/// Runs one episode on a single-threaded CPU backend.
-pub fn run_episode(cfg: &Config, seed: u64) -> Result<EpisodeResult, EpisodeError> {
-    let mut backend = CpuBackend::new(1);
-    run_episode_with(cfg, seed, &mut backend, |_| {})
-}
-
-/// Runs one episode on `backend`; `on_step` is called after every executed action.
-///
-/// This is [`crate::batch::run_lockstep`] with a batch of one, so an episode behaves the
-/// same alone and inside a batch.
-pub fn run_episode_with(
-    cfg: &Config,
-    seed: u64,
-    backend: &mut dyn RolloutBackend,
-    mut on_step: impl FnMut(&StepRecord),
-) -> Result<EpisodeResult, EpisodeError> {
-    let mut results = crate::batch::run_lockstep(&[(cfg, seed)], backend, |_, r| on_step(r))?;
-    Ok(results.pop().expect("one episode in, one result out"))
-}
-
 /// The planning call in progress.
 struct Call {
     planning: Planning,
@@ -119,14 +98,7 @@ enum Planning {
     Chosen(usize),
 }
 
-/// One root arm after a planning call: how often it was pulled and its mean discounted
-/// return.
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
-pub struct RootArm {
-    pub action: u32,
-    pub visits: u32,
-    pub mean: f64,
-}
+pub use crate::planner::RootArm;
 
 /// A finished planning call: the actions it committed to, not yet executed.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,7 +121,7 @@ pub struct CallPlan {
 /// calls on the way), [`Episode::backup`] takes its rewards. Many episodes can thus share
 /// one batched backend, each keeping exact sequential POMCP semantics.
 pub struct Episode {
-    cfg: Config,
+    scenario: Scenario,
     seed: u64,
     env: std::sync::Arc<dyn Environment>,
     grid: Grid,
@@ -176,45 +148,34 @@ pub struct Episode {
 impl Episode {
     /// Opens the episode's belief on `backend` and takes the first sample (step 0).
     pub fn start(
-        cfg: &Config,
+        scenario: &Scenario,
         seed: u64,
         backend: &mut dyn RolloutBackend,
     ) -> Result<Self, EpisodeError> {
-        let env = cfg.environment();
-        let cell = env.start();
-        let value = env.truth(cell);
-        Self::start_with(cfg, seed, backend, env, cell, value)
+        let cell = scenario.env.start();
+        let value = scenario.env.truth(cell);
+        Self::start_at(scenario, seed, backend, cell, value)
     }
 
     /// Opens the episode's belief with a first sample given by the caller (a live robot's
     /// first measurement at `cell`) instead of the environment's start and ground truth.
     pub fn start_at(
-        cfg: &Config,
+        scenario: &Scenario,
         seed: u64,
         backend: &mut dyn RolloutBackend,
-        cell: CellId,
-        value: f64,
-    ) -> Result<Self, EpisodeError> {
-        Self::start_with(cfg, seed, backend, cfg.environment(), cell, value)
-    }
-
-    fn start_with(
-        cfg: &Config,
-        seed: u64,
-        backend: &mut dyn RolloutBackend,
-        env: std::sync::Arc<dyn Environment>,
         cell: CellId,
         value: f64,
     ) -> Result<Self, EpisodeError> {
         let started = Instant::now();
+        let env = scenario.env.clone();
         let grid = env.grid().clone();
-        let settings = cfg.search_settings();
-        let belief = backend.open_belief(&grid, cfg.hyperparams(), cfg.reward_spec())?;
+        let settings = scenario.settings;
+        let belief = backend.open_belief(&grid, scenario.hyperparams, scenario.reward)?;
         backend.observe(belief, cell, value)?;
-        let planner = cfg.planner.kind;
+        let planner = scenario.planner;
         let lawnmower_plan = match planner {
             PlannerKind::Lawnmower => {
-                baselines::lawnmower_actions(&grid, cell, cfg.episode.steps as usize - 1)
+                baselines::lawnmower_actions(&grid, cell, scenario.steps as usize - 1)
             }
             _ => Vec::new(),
         };
@@ -237,17 +198,17 @@ impl Episode {
         Ok(Self {
             seed,
             settings,
-            allocation: cfg.rollout_allocation(),
-            commitment: cfg.plan_commitment(),
+            allocation: scenario.allocation,
+            commitment: scenario.commitment,
             planner,
             lawnmower_plan,
-            cfg: cfg.clone(),
+            scenario: scenario.clone(),
             env,
             grid,
             belief,
             cell,
             accumulated: value,
-            budget: cfg.episode.steps,
+            budget: scenario.steps,
             step: 0,
             calls: 0,
             total: 0,
@@ -345,8 +306,8 @@ impl Episode {
         let k = self.grid.num_actions();
         let n = self.allocation.allocate(
             self.step,
-            self.cfg.episode.steps,
-            self.cfg.episode.total_rollouts,
+            self.scenario.steps,
+            self.scenario.total_rollouts,
             self.total,
             k,
         );
@@ -388,24 +349,12 @@ impl Episode {
         let remaining_actions = self.budget - 1;
         let (committed, simulations, root) = match call.planning {
             Planning::Pomcp(search) => {
-                self.observed = search.observed();
-                let committed = plan_commitment(
-                    &search.tree,
+                let out = search.finish(
                     self.commitment,
-                    search.best_action(),
                     remaining_actions.min(self.settings.horizon),
-                    search.exploration_constant(),
                 );
-                let tree = &search.tree;
-                let root = tree
-                    .children(0)
-                    .map(|i| RootArm {
-                        action: tree.action[i as usize] as u32,
-                        visits: tree.stats[i as usize].visits,
-                        mean: tree.stats[i as usize].mean,
-                    })
-                    .collect();
-                (committed, search.simulations(), root)
+                self.observed = out.observed;
+                (out.commitment, out.simulations, out.root)
             }
             // Baselines decide one step at a time.
             Planning::Greedy(greedy) => (
@@ -553,7 +502,7 @@ impl Episode {
             .iter()
             .map(|r| (self.grid.cell([r.ix, r.iy, r.iz]), r.value))
             .collect();
-        let map = crate::metrics::map_errors(&*self.env, self.cfg.hyperparams(), &samples).ok();
+        let map = crate::metrics::map_errors(&*self.env, self.scenario.hyperparams, &samples).ok();
         let summary = EpisodeSummary {
             environment: self.env.name().to_string(),
             seed: self.seed,
@@ -567,7 +516,7 @@ impl Episode {
             map_mae: map.map(|m| m.mae),
             wall_seconds,
             backend: backend.label(),
-            config: self.cfg.to_toml(),
+            config: self.scenario.config_toml.to_string(),
         };
         EpisodeResult {
             records: self.records,

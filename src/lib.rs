@@ -5,7 +5,9 @@
 //!
 //! - [`experiment`]: grid searches (crash-safe, resumable, shardable) and the paper's
 //!   suites; [`plot`] draws their figures.
-//! - [`batch`]: many episodes in lockstep on one backend.
+//! - [`runner`]: the one place that decides how episodes execute (episode-parallel on the
+//!   CPU, lockstep on the GPU, [`runner::lockstep`]).
+//! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
 //! - [`online`]: the same loop for live use (samples from the caller); [`serve`] puts it
 //!   on JSON lines.
@@ -19,11 +21,10 @@
 //! ```no_run
 //! use gpomcp::config::Config;
 //! let cfg = Config::from_path("configs/dynamic-baseline.toml".as_ref()).unwrap();
-//! let result = gpomcp::episode::run_episode(&cfg, 0).unwrap();
+//! let result = gpomcp::runner::run_episode(&cfg.build().unwrap(), 0).unwrap();
 //! println!("accumulated reward {}", result.summary.accumulated_reward);
 //! ```
 
-pub mod batch;
 pub mod bench;
 pub mod config;
 pub mod env;
@@ -36,4 +37,6 @@ pub mod planner;
 pub mod plot;
 pub mod results;
 pub mod rollout;
+pub mod runner;
+pub mod scenario;
 pub mod serve;

@@ -9,18 +9,14 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use gpomcp::batch::run_lockstep_with;
 use gpomcp::config::Config;
-use gpomcp::env::dynamic::DynamicFunction;
-use gpomcp::episode::{run_episode_with, EpisodeError, EpisodeResult};
 use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
 use gpomcp::experiment::run::run_sweep;
 use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
-use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::gpu::PrecisionChoice;
-use gpomcp::rollout::{make_backend, BackendKind};
-use rayon::prelude::*;
+use gpomcp::rollout::BackendKind;
+use gpomcp::runner::{run_episodes, Execution, Job};
 
 /// The built-in default: the paper's baseline planner on the dynamic function.
 const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
@@ -59,7 +55,7 @@ enum Command {
         /// Rollout backend (overrides the config's `backend`): auto = a hardware GPU when
         /// there is one, else the CPU.
         #[arg(long, value_enum)]
-        backend: Option<BackendKind>,
+        backend: Option<BackendArg>,
         /// GPU arithmetic (overrides the config's `gpu_precision`): auto = f64 where the
         /// adapter has it, else f32.
         #[arg(long, value_enum)]
@@ -105,6 +101,12 @@ enum Command {
         /// CPU threads (0 = all cores; the wallclock suite always uses one).
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Rollout backend (overrides the configs' `backend`; the wallclock suite always
+        /// runs on one CPU thread, as the paper timed it).
+        #[arg(long, value_enum)]
+        backend: Option<BackendArg>,
+        #[arg(long, value_enum)]
+        gpu_precision: Option<GpuPrecisionArg>,
     },
     /// Merge the results of grid-search shards (directories or results.jsonl files).
     Merge {
@@ -202,7 +204,7 @@ enum Command {
         #[arg(long)]
         data: Option<PathBuf>,
         /// Format of --data (auto: detected from its content and extension).
-        #[arg(long, value_enum, default_value = "auto")]
+        #[arg(long, default_value = "auto")]
         format: gpomcp::config::DataFormat,
         /// Rasters: a no-data value besides NaN (overrides the file's own).
         #[arg(long, allow_hyphen_values = true)]
@@ -258,15 +260,16 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     Ok((a..b).collect())
 }
 
-fn progress(total: u64) -> ProgressBar {
+/// A progress bar on a terminal (hidden otherwise) counting `unit`s.
+fn progress(total: u64, unit: &str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let pb = ProgressBar::new(total);
     pb.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps ({per_sec}, eta {eta})",
-        )
+        ProgressStyle::with_template(&format!(
+            "{{spinner}} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} {unit} ({{per_sec}}, eta {{eta}})"
+        ))
         .expect("the template is valid"),
     );
     pb
@@ -278,7 +281,7 @@ fn run(
     seeds: Option<String>,
     out: Option<PathBuf>,
     threads: usize,
-    backend: Option<BackendKind>,
+    backend: Option<BackendArg>,
     gpu_precision: Option<GpuPrecisionArg>,
 ) -> Result<()> {
     let (mut cfg, stem) = match &config {
@@ -308,19 +311,13 @@ fn run(
         PathBuf::from(format!("runs/{stem}-{secs}"))
     });
     if let Some(p) = gpu_precision {
+        // Set on the config, not only the execution: the summary records it.
         cfg.gpu_precision = p.into();
     }
-    let kind = backend.unwrap_or(cfg.backend);
-    let made = make_backend(
-        kind,
-        threads,
-        cfg.episode.steps,
-        cfg.search_settings().horizon,
-        cfg.gpu_precision,
-        &gpomcp::rollout::select::Workload::of(&cfg, seed_list.len()),
-    )?;
+    let scenario = cfg.build()?;
+    let exec = Execution::for_scenario(&scenario, backend.map(Into::into), None, threads);
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
-    let pb = progress(steps_per_episode * seed_list.len() as u64);
+    let pb = progress(steps_per_episode * seed_list.len() as u64, "steps");
     let multi = seeds.is_some();
     let dir_of = |seed: u64| {
         if multi {
@@ -332,51 +329,32 @@ fn run(
     // Each episode's files are written the moment it ends, so a later failure cannot take
     // finished results with it.
     let write_error = std::sync::Mutex::new(None);
-    let save = |r: &EpisodeResult| {
-        if let Err(e) = write_episode(&dir_of(r.summary.seed), r) {
-            write_error
-                .lock()
-                .expect("no writer panicked")
-                .get_or_insert(e);
-        }
-    };
-    let done = if made.kind == BackendKind::Cpu {
-        // On the CPU, whole episodes are the right grain of parallelism: one single-thread
-        // backend per episode, episodes spread over the pool. Each episode's numbers are
-        // those of the lockstep run (tests/lockstep.rs checks it).
-        drop(made.backend);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .context("cannot start the thread pool")?;
-        eprintln!(
-            "{}; {} episode(s), in parallel on {} thread(s)",
-            made.message,
-            seed_list.len(),
-            pool.current_num_threads()
-        );
-        let results: Vec<Result<EpisodeResult, EpisodeError>> = pool.install(|| {
-            seed_list
-                .par_iter()
-                .map(|&s| {
-                    let mut be = CpuBackend::new(1);
-                    let r = run_episode_with(&cfg, s, &mut be, |_| pb.inc(1))?;
-                    save(&r);
-                    Ok(r)
-                })
-                .collect()
-        });
-        results.into_iter().collect::<Result<Vec<_>, _>>()?
-    } else {
-        eprintln!("{}", made.message);
-        let mut be = made.backend;
-        let jobs: Vec<(&Config, u64)> = seed_list.iter().map(|&s| (&cfg, s)).collect();
-        run_lockstep_with(&jobs, be.as_mut(), |_, _| pb.inc(1), |_, r| save(r))?
-    };
+    let jobs: Vec<Job> = seed_list
+        .iter()
+        .map(|&seed| Job {
+            scenario: &scenario,
+            seed,
+        })
+        .collect();
+    let ran = run_episodes(
+        &jobs,
+        exec,
+        |_, _| pb.inc(1),
+        |_, r| {
+            if let Err(e) = write_episode(&dir_of(r.summary.seed), r) {
+                write_error
+                    .lock()
+                    .expect("no writer panicked")
+                    .get_or_insert(e);
+            }
+        },
+    )?;
     pb.finish_and_clear();
+    eprintln!("{}; {} episode(s)", ran.backend, seed_list.len());
     if let Some(e) = write_error.into_inner().expect("no writer panicked") {
         return Err(e.into());
     }
+    let done = ran.results;
     for r in &done {
         let s = &r.summary;
         println!(
@@ -434,7 +412,7 @@ fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
     let search = if sweep_file {
         gpomcp::experiment::sweep::Sweep::from_path(config)?
     } else {
-        GridSearch::from_path(config)?.sweep()
+        GridSearch::from_path(config)?.sweep()?
     };
     let shard = match shard {
         Some(s) => Shard::parse(&s).map_err(anyhow::Error::msg)?,
@@ -450,20 +428,13 @@ fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
         .iter()
         .filter(|j| shard.contains(j.index))
         .count();
-    let pb = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(total as u64);
-        pb.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} episodes ({per_sec}, eta {eta})",
-            )
-            .expect("the template is valid"),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
+    let pb = progress(total as u64, "episodes");
+    let exec = Execution {
+        backend: backend.map_or(search.base.backend, Into::into),
+        threads,
+        precision: search.base.gpu_precision,
     };
-    let kind = backend.unwrap_or(search.base.backend);
-    let outcome = run_sweep(&search, shard, &out, resume, kind, threads, || pb.inc(1))?;
+    let outcome = run_sweep(&search, shard, &out, resume, exec, || pb.inc(1))?;
     pb.finish_and_clear();
     eprintln!("{}", outcome.backend);
     let table = top_table(&outcome.episodes, 5);
@@ -528,13 +499,14 @@ fn curves(
     let alloc = RolloutAllocation::Beta { alpha, beta, mode };
     println!("step,allocated,cumulative");
     let mut used = 0u64;
-    let mut per = Vec::new();
     let mut cum = Vec::new();
-    for u in 0..steps - 1 {
-        let n = alloc.allocate(u, steps, total, used, actions);
-        used += n as u64;
+    for (u, n) in alloc
+        .schedule(steps, total, actions)
+        .into_iter()
+        .enumerate()
+    {
+        used += u64::from(n);
         println!("{u},{n},{used}");
-        per.push(n as f64);
         cum.push(used as f64);
     }
     eprintln!(
@@ -551,209 +523,6 @@ fn curves(
         println!("plot in {}", p.display());
     }
     Ok(())
-}
-
-/// Reads one column of a CSV file as numbers.
-fn csv_column(path: &Path, column: &str) -> Result<Vec<f64>> {
-    let mut rdr =
-        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let idx = rdr
-        .headers()?
-        .iter()
-        .position(|h| h == column)
-        .with_context(|| format!("{}: no column {column:?}", path.display()))?;
-    let mut out = Vec::new();
-    for (line, rec) in rdr.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: line {}", path.display(), line + 2))?;
-        out.push(rec[idx].parse().with_context(|| {
-            format!(
-                "{}: line {}: column {column:?} is not a number",
-                path.display(),
-                line + 2
-            )
-        })?);
-    }
-    Ok(out)
-}
-
-fn plot_dir(dir: &Path, png: bool) -> Result<()> {
-    let mut made = Vec::new();
-    let results = dir.join("results.jsonl");
-    if results.exists() {
-        let loaded = gpomcp::experiment::results::load(&results)?;
-        // A sweep's figures need no base config (whose field data, for a lake, lies
-        // relative to the sweep file, not to the results).
-        if loaded.episodes.iter().any(|e| e.params.is_some()) {
-            made.extend(plot_sweep(dir, &loaded.episodes)?);
-            return finish_plots(made, png);
-        }
-        let base_text = loaded
-            .header
-            .config
-            .split_once("# base\n")
-            .map(|(_, b)| b.to_string())
-            .context("the results header holds no base configuration")?;
-        let base = Config::from_toml(&base_text, &results)?;
-        let steps = base.episode.steps;
-        let total = base.episode.total_rollouts;
-        let mut curves: Vec<(f64, f64)> = Vec::new();
-        for e in &loaded.episodes {
-            let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
-            if !curves.contains(&curve) {
-                curves.push(curve);
-            }
-        }
-        let p = dir.join("fig2a-curves.svg");
-        gpomcp::plot::allocation_curves(&p, &curves, steps, total, 5)?;
-        made.push(p);
-        let ranked = gpomcp::experiment::grid::rank_curves(&loaded.episodes);
-        let p = dir.join("fig2b-grid.svg");
-        gpomcp::plot::grid_results(&p, &ranked, 3, steps, total, 5)?;
-        made.push(p);
-    }
-    // Experiment directories: one subdirectory per config with seed-N/steps.csv.
-    let mut methods: Vec<(String, PathBuf)> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .filter_map(|e| e.ok())
-        .map(|e| e.path())
-        .filter(|p| p.join("seed-0").join("steps.csv").exists())
-        .map(|p| {
-            (
-                p.file_name()
-                    .unwrap_or_default()
-                    .to_string_lossy()
-                    .into_owned(),
-                p,
-            )
-        })
-        .collect();
-    methods.sort();
-    if !methods.is_empty() {
-        let mut reward = Vec::new();
-        let mut rollouts = Vec::new();
-        for (name, p) in &methods {
-            let mut rs = Vec::new();
-            let mut ro = Vec::new();
-            let mut seeds: Vec<PathBuf> = std::fs::read_dir(p)?
-                .filter_map(|e| e.ok())
-                .map(|e| e.path().join("steps.csv"))
-                .filter(|p| p.exists())
-                .collect();
-            seeds.sort();
-            for s in seeds {
-                rs.push(csv_column(&s, "accumulated_reward")?);
-                ro.push(csv_column(&s, "total_simulations")?);
-            }
-            reward.push((name.clone(), rs));
-            rollouts.push((name.clone(), ro));
-        }
-        let p = dir.join("reward.svg");
-        gpomcp::plot::band(
-            &p,
-            "Accumulated reward (mean ± std over seeds)",
-            "accumulated reward",
-            &reward,
-        )?;
-        made.push(p);
-        let p = dir.join("rollouts.svg");
-        gpomcp::plot::band(
-            &p,
-            "Rollouts used (mean ± std over seeds)",
-            "rollouts",
-            &rollouts,
-        )?;
-        made.push(p);
-        // Trajectories of seed 0 over the field's maximum over time (the bump's track):
-        // drawn for the dynamic function only, whose field is known without its data.
-        let summary =
-            std::fs::read_to_string(methods[0].1.join("seed-0/summary.json")).unwrap_or_default();
-        let dynamic = summary.contains("\"environment\": \"dynamic\"");
-        if dynamic {
-            let env = gpomcp::env::dynamic::DynamicFunction::new();
-            let g = gpomcp::env::Environment::grid(&env).clone();
-            let field: Vec<Vec<f64>> = (0..g.dims[1])
-                .map(|iy| {
-                    (0..g.dims[0])
-                        .map(|ix| {
-                            (0..g.dims[2])
-                                .map(|it| {
-                                    gpomcp::env::Environment::truth(&env, g.cell([ix, iy, it]))
-                                })
-                                .fold(0.0, f64::max)
-                        })
-                        .collect()
-                })
-                .collect();
-            let mut panels = Vec::new();
-            for (name, p) in &methods {
-                let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
-                let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
-                panels.push((
-                    format!("{name}, seed 0"),
-                    xs.iter()
-                        .zip(&ys)
-                        .map(|(&x, &y)| (x as u32, y as u32))
-                        .collect(),
-                ));
-            }
-            let p = dir.join("trajectories.svg");
-            gpomcp::plot::trajectories(&p, &field, &panels)?;
-            made.push(p);
-        }
-    }
-    if made.is_empty() {
-        bail!(
-            "{}: neither a grid search (results.jsonl) nor an experiment (CONFIG/seed-0/steps.csv)",
-            dir.display()
-        );
-    }
-    finish_plots(made, png)
-}
-
-/// A per-episode figure of a results line.
-type Metric = fn(&gpomcp::experiment::results::EpisodeLine) -> Option<f64>;
-
-/// A sweep's figures: the final accumulated reward and the map RMSE against each swept
-/// key with a numeric value (mean ± std over seeds and the other keys' values).
-fn plot_sweep(
-    dir: &Path,
-    episodes: &[gpomcp::experiment::results::EpisodeLine],
-) -> Result<Vec<PathBuf>> {
-    use gpomcp::experiment::sweep::marginal;
-    let keys: Vec<String> = episodes
-        .iter()
-        .find_map(|e| e.params.as_ref())
-        .map(|p| p.keys().cloned().collect())
-        .unwrap_or_default();
-    let mut made = Vec::new();
-    for key in &keys {
-        let slug: String = key
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
-            .collect();
-        let metrics: [(&str, &str, Metric); 2] = [
-            ("reward", "accumulated reward", |e| {
-                Some(e.accumulated_reward)
-            }),
-            ("map-rmse", "map RMSE", |e| e.map_rmse),
-        ];
-        for (name, desc, metric) in metrics {
-            let points = marginal(episodes, key, metric);
-            if points.len() < 2 {
-                continue; // non-numeric values, or nothing to draw a line through
-            }
-            let p = dir.join(format!("sweep-{slug}-{name}.svg"));
-            gpomcp::plot::metric_vs_key(&p, key, desc, &points)?;
-            made.push(p);
-        }
-    }
-    if made.is_empty() {
-        bail!(
-            "{}: a sweep with no numeric key to plot against",
-            dir.display()
-        );
-    }
-    Ok(made)
 }
 
 fn finish_plots(made: Vec<PathBuf>, png: bool) -> Result<()> {
@@ -789,26 +558,8 @@ fn bench(
     println!("|---|---|---|---|---|---|");
     let mut waves = Vec::new();
     let mut breakdowns = Vec::new();
-    // The benchmark beliefs' shape (well conditioned, so no f32 warning applies).
-    let work = gpomcp::rollout::select::Workload {
-        episodes: 1,
-        simulations_per_episode: 1,
-        planning_calls: 1,
-        simulations_per_wave: 1,
-        rollouts_per_leaf: 1,
-        noise_ratio: 0.1,
-    };
     for name in backends {
-        let made = match name.as_str() {
-            "cpu1" => make_backend(BackendKind::Cpu, 1, max_n, 24, Default::default(), &work)?,
-            "cpu" => make_backend(BackendKind::Cpu, 0, max_n, 24, Default::default(), &work)?,
-            "gpu" => make_backend(BackendKind::Gpu, 0, max_n, 24, Default::default(), &work)?,
-            "gpu-f32" => make_backend(BackendKind::Gpu, 0, max_n, 24, PrecisionChoice::F32, &work)?,
-            "gpu-f64" => make_backend(BackendKind::Gpu, 0, max_n, 24, PrecisionChoice::F64, &work)?,
-            other => bail!(
-                "--backends: unknown backend {other:?} (known: cpu1, cpu, gpu, gpu-f32, gpu-f64)"
-            ),
-        };
+        let made = gpomcp::bench::bench_backend(name, max_n).context("--backends")?;
         let label = made.message.trim_start_matches("backend: ").to_string();
         let mut be = made.backend;
         for &n in ns {
@@ -833,7 +584,7 @@ fn bench(
             cfg.episode.total_rollouts = 150 * cfg.episode.steps;
             breakdowns.push((
                 label,
-                gpomcp::bench::wave_breakdown(be.as_mut(), &cfg, breakdown_episodes)?,
+                gpomcp::bench::wave_breakdown(be.as_mut(), &cfg.build()?, breakdown_episodes)?,
             ));
         }
     }
@@ -868,24 +619,15 @@ fn bench(
 }
 
 fn print_gp(header: &str, r: &gpomcp::gp::fit::FitResult, per_dimension: bool) {
-    let h = r.hyperparams;
     println!("{header}");
     println!(
         "# log marginal likelihood {:.4} on {} points",
         r.log_marginal_likelihood, r.points_used
     );
-    println!("[gp]");
-    println!("mean = {:.6e}", h.mean);
-    println!("outputscale = {:.6e}", h.outputscale);
-    if per_dimension {
-        println!(
-            "lengthscales = [{:.6e}, {:.6e}, {:.6e}]",
-            h.lengthscales[0], h.lengthscales[1], h.lengthscales[2]
-        );
-    } else {
-        println!("lengthscale = {:.6e}", h.lengthscales[0]);
-    }
-    println!("noise = {:.6e}", h.noise);
+    print!(
+        "{}",
+        gpomcp::config::GpConfig::from_hyperparams(&r.hyperparams, per_dimension).to_toml_table()
+    );
 }
 
 // One argument per `gpomcp fit` flag: a struct would only repeat the clap definition.
@@ -971,22 +713,9 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) 
     if env != "dynamic" {
         bail!("--env {env:?}: unknown environment (known: dynamic)");
     }
-    if points < 2 {
+    let Some((x, y)) = gpomcp::env::dynamic::oracle_grid(points) else {
         bail!("--points {points}: need at least 2 points per axis");
-    }
-    let axis: Vec<f64> = (0..points)
-        .map(|i| 30.0 * i as f64 / (points - 1) as f64)
-        .collect();
-    let mut x = Vec::new();
-    let mut y = Vec::new();
-    for &t in &axis {
-        for &py in &axis {
-            for &px in &axis {
-                x.push([px, py, t]);
-                y.push(DynamicFunction::value(px, py, t));
-            }
-        }
-    }
+    };
     let opts = FitOptions {
         per_dimension,
         max_points,
@@ -1016,10 +745,32 @@ struct SweepArgs {
     #[arg(long)]
     shard: Option<String>,
     #[arg(long, value_enum)]
-    backend: Option<BackendKind>,
+    backend: Option<BackendArg>,
     /// CPU threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+}
+
+/// `--backend` (the CLI's mirror of the config's `backend`, so the library carries no
+/// clap types).
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum BackendArg {
+    /// A hardware GPU when a cost model says it is faster for the job, else the CPU.
+    Auto,
+    /// The f64 CPU backend.
+    Cpu,
+    /// The WGSL backend on any adapter, software ones (Mesa lavapipe) included.
+    Gpu,
+}
+
+impl From<BackendArg> for BackendKind {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Auto => BackendKind::Auto,
+            BackendArg::Cpu => BackendKind::Cpu,
+            BackendArg::Gpu => BackendKind::Gpu,
+        }
+    }
 }
 
 /// `--gpu-precision` (the CLI's mirror of the config's `gpu_precision`, so the library
@@ -1063,11 +814,18 @@ fn main() -> ExitCode {
             seeds,
             out,
             threads,
+            backend,
+            gpu_precision,
         } => {
             let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/experiment-{suite}")));
             parse_seeds(&seeds).and_then(|seeds| {
+                let how = gpomcp::experiment::suite::SuiteExecution {
+                    backend: backend.map(Into::into),
+                    precision: gpu_precision.map(Into::into),
+                    threads,
+                };
                 let outcomes = gpomcp::experiment::suite::run_suite(
-                    &suite, &env, &configs, &seeds, threads, &out,
+                    &suite, &env, &configs, &seeds, how, &out,
                 )?;
                 print!(
                     "{}",
@@ -1086,7 +844,9 @@ fn main() -> ExitCode {
             actions,
             plot,
         } => curves(alpha, beta, &mode, steps, total, actions, plot),
-        Command::Plot { dir, png } => plot_dir(&dir, png),
+        Command::Plot { dir, png } => gpomcp::experiment::figures::plot_dir(&dir)
+            .map_err(anyhow::Error::from)
+            .and_then(|made| finish_plots(made, png)),
         Command::Bench {
             backends,
             batches,

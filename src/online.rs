@@ -30,6 +30,7 @@ use crate::episode::{CallPlan, Episode, EpisodeError, RootArm, StepRecord};
 use crate::gp::{Gp, GpError};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::RolloutBackend;
+use crate::scenario::Scenario;
 
 /// Errors of the live planner. None of them changes its state.
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +49,8 @@ pub enum OnlineError {
     Episode(#[from] EpisodeError),
     #[error("belief: {0}")]
     Gp(#[from] GpError),
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
 }
 
 /// The planner's answer: the action to take now and where it leads.
@@ -106,6 +109,7 @@ struct Committed {
 /// A live POMCP planner over a GP belief (see the module docs for its rules).
 pub struct Planner {
     cfg: Config,
+    scenario: Scenario,
     seed: u64,
     env: Arc<dyn Environment>,
     grid: Grid,
@@ -131,11 +135,13 @@ impl Planner {
         seed: u64,
         backend: Box<dyn RolloutBackend + Send>,
     ) -> Result<Self, OnlineError> {
-        let env = cfg.environment();
+        let scenario = cfg.build()?;
+        let env = scenario.env.clone();
         Ok(Self {
             grid: env.grid().clone(),
-            gp: Gp::new(cfg.hyperparams())?,
+            gp: Gp::new(scenario.hyperparams)?,
             cfg: cfg.clone(),
+            scenario,
             seed,
             env,
             backend,
@@ -150,7 +156,7 @@ impl Planner {
         if let Some(ep) = self.episode.take() {
             ep.finish(self.backend.as_mut());
         }
-        self.gp = Gp::new(self.cfg.hyperparams())?;
+        self.gp = Gp::new(self.scenario.hyperparams)?;
         self.seed = seed;
         self.committed = None;
         self.awaiting = None;
@@ -278,7 +284,7 @@ impl Planner {
         let planned = match self.episode.as_mut() {
             None => {
                 self.episode = Some(Episode::start_at(
-                    &self.cfg,
+                    &self.scenario,
                     self.seed,
                     self.backend.as_mut(),
                     cell,

@@ -45,13 +45,13 @@ pub fn cumulative_allocation(
         beta,
         mode: AllocationMode::CarryOver,
     };
-    let mut used = 0u64;
-    let mut out = vec![0.0];
-    for u in 0..steps - 1 {
-        used += alloc.allocate(u, steps, total, used, actions) as u64;
-        out.push(used as f64);
-    }
-    out
+    let mut used = 0.0;
+    std::iter::once(0.0)
+        .chain(alloc.schedule(steps, total, actions).into_iter().map(|n| {
+            used += f64::from(n);
+            used
+        }))
+        .collect()
 }
 
 /// The chart of one figure: a white 720 × 480 SVG with a title, a mesh and axis labels,

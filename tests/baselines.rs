@@ -2,37 +2,27 @@
 //! planner's rule picks, recomputed here from an independent GP over the same samples.
 
 use gpomcp::config::Config;
-use gpomcp::episode::run_episode;
 use gpomcp::gp::Gp;
 use gpomcp::planner::baselines::{in_workspace_actions, lawnmower_actions};
 
+mod common;
+
+/// The small config (noise 0.01) with `planner.kind` and `reward.c`.
 fn config(kind: &str, c: f64) -> Config {
-    let text = format!(
-        r#"
-[environment]
-kind = "dynamic"
-[gp]
-mean = 0.02
-outputscale = 0.03
-lengthscale = 4.0
-noise = 0.01
-[reward]
-c = {c}
-[planner]
-kind = "{kind}"
-[episode]
-steps = 25
-total_rollouts = 500
-"#
-    );
-    Config::from_toml(&text, "baseline.toml".as_ref()).unwrap()
+    common::small_with(&format!(
+        "\"planner.kind\" = \"{kind}\"\n\"reward.c\" = {c:?}\n\"gp.noise\" = 0.01"
+    ))
+}
+
+fn run_episode(cfg: &Config, seed: u64) -> gpomcp::episode::EpisodeResult {
+    gpomcp::runner::run_episode(&cfg.build().unwrap(), seed).unwrap()
 }
 
 #[test]
 fn greedy_executes_the_one_step_argmax_of_the_posterior_reward() {
     for c in [0.0, 1.0, 10.0] {
         let cfg = config("greedy", c);
-        let r = run_episode(&cfg, 0).unwrap();
+        let r = run_episode(&cfg, 0);
         // The CPU backend's f64 arithmetic differs from this dense GP only in rounding.
         assert_greedy(&cfg, &r, c, 1e-9);
     }
@@ -41,7 +31,7 @@ fn greedy_executes_the_one_step_argmax_of_the_posterior_reward() {
 /// Every action of `r` is within `rel` (relative) of the one-step argmax of μ + c·σ
 /// under a GP rebuilt here from the episode's own samples.
 fn assert_greedy(cfg: &Config, r: &gpomcp::episode::EpisodeResult, c: f64, rel: f64) {
-    let env = cfg.environment();
+    let env = cfg.environment().unwrap();
     let grid = env.grid();
     assert_eq!(r.records.len(), 25);
     let mut gp = Gp::new(cfg.hyperparams()).unwrap();
@@ -74,11 +64,11 @@ fn assert_greedy(cfg: &Config, r: &gpomcp::episode::EpisodeResult, c: f64, rel: 
 #[test]
 fn random_walk_and_lawnmower_follow_their_rules() {
     let cfg = config("random_walk", 10.0);
-    let env = cfg.environment();
+    let env = cfg.environment().unwrap();
     let grid = env.grid();
-    let a = run_episode(&cfg, 5).unwrap();
-    let b = run_episode(&cfg, 5).unwrap();
-    let c = run_episode(&cfg, 6).unwrap();
+    let a = run_episode(&cfg, 5);
+    let b = run_episode(&cfg, 5);
+    let c = run_episode(&cfg, 6);
     let actions = |r: &gpomcp::episode::EpisodeResult| {
         r.records
             .iter()
@@ -94,7 +84,7 @@ fn random_walk_and_lawnmower_follow_their_rules() {
         assert!(in_workspace_actions(grid, here).contains(&act));
     }
     let cfg = config("lawnmower", 10.0);
-    let r = run_episode(&cfg, 0).unwrap();
+    let r = run_episode(&cfg, 0);
     let want = lawnmower_actions(grid, env.start(), 24);
     assert_eq!(
         actions(&r).iter().map(|&x| x as usize).collect::<Vec<_>>(),
@@ -127,7 +117,8 @@ fn greedy_runs_on_the_gpu_backend() {
     // GPU's choices is the argmax up to f32 precision.
     for c in [1.0, 10.0] {
         let cfg = config("greedy", c);
-        let on_gpu = gpomcp::episode::run_episode_with(&cfg, 0, &mut gpu, |_| {}).unwrap();
+        let on_gpu =
+            gpomcp::runner::run_episode_with(&cfg.build().unwrap(), 0, &mut gpu, |_| {}).unwrap();
         assert_greedy(&cfg, &on_gpu, c, 1e-4);
     }
 }

@@ -8,9 +8,9 @@ use std::path::Path;
 
 use rand::{rngs::StdRng, Rng, SeedableRng};
 
-use gpomcp::batch::run_lockstep;
 use gpomcp::config::Config;
-use gpomcp::episode::run_episode_with;
+use gpomcp::runner::lockstep::run_lockstep;
+use gpomcp::runner::{run_episode_with, Job};
 
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::{Environment, Grid};
@@ -290,12 +290,17 @@ fn f64_episodes_follow_the_cpu_trajectories_for_both_gps() {
     };
     let fitted = dynamic_config(FITTED_GP, "", 40);
     let published = dynamic_config(PUBLISHED_GP, "", 40);
-    let jobs: Vec<(&Config, u64)> = (0..16u64)
-        .map(|i| (if i < 8 { &fitted } else { &published }, i % 8))
+    let (fitted, published) = (fitted.build().unwrap(), published.build().unwrap());
+    let jobs: Vec<Job> = (0..16u64)
+        .map(|i| Job {
+            scenario: if i < 8 { &fitted } else { &published },
+            seed: i % 8,
+        })
         .collect();
     let on_gpu = run_lockstep(&jobs, &mut gpu, |_, _| {}).unwrap();
-    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
-        let on_cpu = run_episode_with(cfg, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
+    for (i, job) in jobs.iter().enumerate() {
+        let seed = job.seed;
+        let on_cpu = run_episode_with(job.scenario, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
         assert_eq!(
             trajectory(&on_gpu[i]),
             trajectory(&on_cpu),
@@ -322,10 +327,17 @@ fn f64_rollouts_per_leaf_and_simulations_per_wave_match_the_cpu() {
         "rollouts_per_leaf = 8\nsimulations_per_wave = 4",
         10,
     );
-    let jobs: Vec<(&Config, u64)> = (0..4u64).map(|s| (&cfg, s)).collect();
+    let scenario = cfg.build().unwrap();
+    let jobs: Vec<Job> = (0..4u64)
+        .map(|seed| Job {
+            scenario: &scenario,
+            seed,
+        })
+        .collect();
     let on_gpu = run_lockstep(&jobs, &mut gpu, |_, _| {}).unwrap();
-    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
-        let on_cpu = run_episode_with(cfg, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
+    for (i, job) in jobs.iter().enumerate() {
+        let seed = job.seed;
+        let on_cpu = run_episode_with(job.scenario, seed, &mut CpuBackend::new(1), |_| {}).unwrap();
         assert_eq!(trajectory(&on_gpu[i]), trajectory(&on_cpu), "seed {seed}");
         assert_eq!(
             on_cpu.summary.leaf_rollouts,

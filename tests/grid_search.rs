@@ -94,13 +94,13 @@ fn numbers(path: &Path) -> Vec<(String, u64, u64, Vec<u64>)> {
 fn shards_partition_the_grid() {
     let dir = tempfile::tempdir().unwrap();
     let search = GridSearch::from_path(&small_search(dir.path())).unwrap();
-    let all: Vec<usize> = search.jobs().iter().map(|j| j.index).collect();
+    let all: Vec<usize> = search.jobs().unwrap().iter().map(|j| j.index).collect();
     assert_eq!(all.len(), 18);
     for n in [1usize, 2, 3, 5, 7, 18, 25] {
         let mut seen = vec![0u32; all.len()];
         for i in 0..n {
             let s = Shard::parse(&format!("{i}/{n}")).unwrap();
-            for j in search.jobs() {
+            for j in search.jobs().unwrap() {
                 if s.contains(j.index) {
                     seen[j.index] += 1;
                 }

@@ -1,33 +1,23 @@
 //! Lockstep batching: an episode inside a batch behaves exactly as it does alone.
 
-use std::path::Path;
-
-use gpomcp::batch::run_lockstep;
-use gpomcp::config::Config;
-use gpomcp::episode::{run_episode_with, EpisodeResult};
+use gpomcp::episode::EpisodeResult;
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, PrecisionChoice};
 use gpomcp::rollout::RolloutBackend;
+use gpomcp::runner::lockstep::run_lockstep;
+use gpomcp::runner::{run_episode_with, Job};
+use gpomcp::scenario::Scenario;
 
-fn config(extra_planner: &str, allocation: &str) -> Config {
-    let text = format!(
-        r#"
-[environment]
-kind = "dynamic"
-[gp]
-mean = 0.02
-outputscale = 0.03
-lengthscale = 4.0
-noise = 0.003
-[planner]
-{extra_planner}
-[episode]
-steps = 25
-total_rollouts = 500
-allocation = {allocation}
-"#
-    );
-    Config::from_toml(&text, Path::new("<test>")).unwrap()
+mod common;
+
+/// The small config with these `[planner]` lines and `episode.allocation`.
+fn config(planner: &[(&str, &str)], allocation: &str) -> Scenario {
+    let mut lines: Vec<String> = planner
+        .iter()
+        .map(|(k, v)| format!("\"planner.{k}\" = {v}"))
+        .collect();
+    lines.push(format!("\"episode.allocation\" = {allocation}"));
+    common::small_with(&lines.join("\n")).build().unwrap()
 }
 
 /// One step without its wall-clock field.
@@ -53,23 +43,32 @@ fn fingerprint(r: &EpisodeResult) -> Vec<StepPrint> {
 }
 
 fn check_batch_equals_alone(mut make: impl FnMut() -> Box<dyn RolloutBackend>) {
-    let baseline = config("", r#"{ kind = "fixed" }"#);
+    let baseline = config(&[], r#"{ kind = "fixed" }"#);
     let combined = config(
-        r#"root_exploration = { algorithm = "ugapeb", epsilon = 10.0 }
-commitment = { kind = "ttest", p = 0.05 }"#,
+        &[
+            (
+                "root_exploration",
+                r#"{ algorithm = "ugapeb", epsilon = 10.0 }"#,
+            ),
+            ("commitment", r#"{ kind = "ttest", p = 0.05 }"#),
+        ],
         r#"{ kind = "beta", alpha = 6.0, beta = 1.0, mode = "slice" }"#,
     );
     // 16 episodes: two configs interleaved, different seeds.
-    let jobs: Vec<(&Config, u64)> = (0..16u64)
-        .map(|i| (if i % 2 == 0 { &baseline } else { &combined }, i / 2))
+    let jobs: Vec<Job> = (0..16u64)
+        .map(|i| Job {
+            scenario: if i % 2 == 0 { &baseline } else { &combined },
+            seed: i / 2,
+        })
         .collect();
     let mut be = make();
     let batch = run_lockstep(&jobs, be.as_mut(), |_, _| {}).unwrap();
     // One backend runs the episodes alone one after another (each closes its belief), so
     // a device backend compiles its shaders once.
     let mut be = make();
-    for (i, &(cfg, seed)) in jobs.iter().enumerate() {
-        let alone = run_episode_with(cfg, seed, be.as_mut(), |_| {}).unwrap();
+    for (i, job) in jobs.iter().enumerate() {
+        let seed = job.seed;
+        let alone = run_episode_with(job.scenario, seed, be.as_mut(), |_| {}).unwrap();
         assert_eq!(
             fingerprint(&batch[i]),
             fingerprint(&alone),

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use gpomcp::config::Config;
-use gpomcp::episode::{run_episode, StepRecord};
+use gpomcp::episode::StepRecord;
 use gpomcp::online::{OnlineError, Planner};
 
 fn config(planner: &str, steps: u32, total: u32) -> Config {
@@ -71,7 +71,7 @@ commitment = { kind = "ugapec", epsilon = 5.0 }"#,
         ),
     ] {
         let cfg = config(planner, 40, 2000);
-        let reference = run_episode(&cfg, seed).unwrap();
+        let reference = gpomcp::runner::run_episode(&cfg.build().unwrap(), seed).unwrap();
         let (live, committed) = live_episode(&cfg, seed);
         let a: Vec<_> = reference.records.iter().map(strip).collect();
         let b: Vec<_> = live.records().iter().map(strip).collect();

@@ -8,7 +8,6 @@ use std::process::{Command, Stdio};
 
 use gpomcp::config::Config;
 use gpomcp::env::dynamic::DynamicFunction;
-use gpomcp::episode::run_episode;
 use serde_json::{json, Value};
 
 const CONFIG: &str = r#"
@@ -78,7 +77,7 @@ fn a_live_session_on_the_ground_truth_retraces_the_episode() {
     let dir = tempfile::tempdir().unwrap();
     let path = write_config(dir.path());
     let cfg = Config::from_path(&path).unwrap();
-    let reference = run_episode(&cfg, 2).unwrap();
+    let reference = gpomcp::runner::run_episode(&cfg.build().unwrap(), 2).unwrap();
     let mut s = Session::start(&path);
     let info = s.ask(r#"{"info": {}}"#);
     assert_eq!(info["ok"], true, "{info}");

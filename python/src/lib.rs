@@ -11,16 +11,15 @@ use numpy::{AllowTypeChange, PyArray1, PyArrayDyn, PyArrayLike1, PyArrayLike2, P
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
-use rayon::prelude::*;
 
 use gpomcp::config::{Config, EnvironmentConfig, InterpolationKind, LoadedField};
 use gpomcp::env::field::{GridSize, Interpolation, StaticField};
 use gpomcp::env::loaders::Samples;
 use gpomcp::env::Environment;
-use gpomcp::episode::{run_episode_with, EpisodeResult};
+use gpomcp::episode::EpisodeResult;
 use gpomcp::gp::Hyperparams;
-use gpomcp::rollout::cpu::CpuBackend;
-use gpomcp::rollout::{make_backend, BackendKind};
+use gpomcp::rollout::BackendKind;
+use gpomcp::runner::{run_episodes, Execution, Job};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -108,38 +107,20 @@ fn run(
         return Err(value_error("seeds: need at least one seed"));
     }
     let kind = backend_kind(backend)?;
+    let scenario = cfg.build().map_err(value_error)?;
     let results: Vec<EpisodeResult> = py
         .allow_threads(|| -> Result<_, String> {
-            let made = make_backend(
-                kind,
-                threads,
-                cfg.episode.steps,
-                cfg.search_settings().horizon,
-                cfg.gpu_precision,
-                &gpomcp::rollout::select::Workload::of(&cfg, seeds.len()),
-            )
-            .map_err(|e| e.to_string())?;
-            if made.kind == BackendKind::Cpu {
-                drop(made.backend);
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .map_err(|e| e.to_string())?;
-                pool.install(|| {
-                    seeds
-                        .par_iter()
-                        .map(|&s| {
-                            let mut be = CpuBackend::new(1);
-                            run_episode_with(&cfg, s, &mut be, |_| {}).map_err(|e| e.to_string())
-                        })
-                        .collect()
+            let jobs: Vec<Job> = seeds
+                .iter()
+                .map(|&seed| Job {
+                    scenario: &scenario,
+                    seed,
                 })
-            } else {
-                let mut be = made.backend;
-                let jobs: Vec<(&Config, u64)> = seeds.iter().map(|&s| (&cfg, s)).collect();
-                gpomcp::batch::run_lockstep(&jobs, be.as_mut(), |_, _| {})
-                    .map_err(|e| e.to_string())
-            }
+                .collect();
+            let exec = Execution::for_scenario(&scenario, Some(kind), None, threads);
+            run_episodes(&jobs, exec, |_, _| {}, |_, _| {})
+                .map(|ran| ran.results)
+                .map_err(|e| e.to_string())
         })
         .map_err(value_error)?;
     results
@@ -708,7 +689,12 @@ fn sweep(
     };
     let outcome = py
         .allow_threads(|| {
-            gpomcp::experiment::run::run_sweep(&search, shard, &out, resume, kind, threads, || {})
+            let exec = Execution {
+                backend: kind,
+                threads,
+                precision: search.base.gpu_precision,
+            };
+            gpomcp::experiment::run::run_sweep(&search, shard, &out, resume, exec, || {})
         })
         .map_err(value_error)?;
     outcome.episodes.iter().map(|e| to_py(py, e)).collect()

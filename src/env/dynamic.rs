@@ -41,6 +41,45 @@ impl DynamicFunction {
     }
 }
 
+/// Inputs and values of eq. 2 on a `points`³ grid spanning the workspace [0, 30]³ (the
+/// reference procedure fits the GP on 10³ such points); `None` below 2 points per axis.
+pub fn oracle_grid(points: usize) -> Option<(Vec<[f64; 3]>, Vec<f64>)> {
+    if points < 2 {
+        return None;
+    }
+    let axis: Vec<f64> = (0..points)
+        .map(|i| WORKSPACE * i as f64 / (points - 1) as f64)
+        .collect();
+    let mut x = Vec::with_capacity(points.pow(3));
+    let mut y = Vec::with_capacity(points.pow(3));
+    for &t in &axis {
+        for &py in &axis {
+            for &px in &axis {
+                x.push([px, py, t]);
+                y.push(DynamicFunction::value(px, py, t));
+            }
+        }
+    }
+    Some((x, y))
+}
+
+/// The largest value over time of every (x, y) cell of an environment's grid, rows = y:
+/// the track of a moving feature (the bump's circle, for the dynamic function).
+pub fn max_over_time(env: &dyn Environment) -> Vec<Vec<f64>> {
+    let g = env.grid();
+    (0..g.dims[1])
+        .map(|iy| {
+            (0..g.dims[0])
+                .map(|ix| {
+                    (0..g.dims[2])
+                        .map(|it| env.truth(g.cell([ix, iy, it])))
+                        .fold(f64::NEG_INFINITY, f64::max)
+                })
+                .collect()
+        })
+        .collect()
+}
+
 impl Environment for DynamicFunction {
     fn name(&self) -> &str {
         "dynamic"
@@ -101,5 +140,39 @@ mod tests {
         for (c, v) in all.iter().enumerate() {
             assert_eq!(v.to_bits(), env.truth(c as CellId).to_bits(), "cell {c}");
         }
+    }
+
+    #[test]
+    fn the_oracle_grid_spans_the_workspace_with_eq_2_values() {
+        assert!(oracle_grid(1).is_none());
+        let (x, y) = oracle_grid(3).unwrap();
+        assert_eq!(x.len(), 27);
+        assert_eq!(x[0], [0.0, 0.0, 0.0]);
+        assert_eq!(x[26], [30.0, 30.0, 30.0]);
+        // x varies fastest, then y, then t.
+        assert_eq!(x[1], [15.0, 0.0, 0.0]);
+        assert_eq!(x[3], [0.0, 15.0, 0.0]);
+        assert_eq!(x[9], [0.0, 0.0, 15.0]);
+        // At t = 0 the bump is centred at x_n = 0.4, y_n = 0.7: (12, 21) in workspace
+        // units, so (15, 15, 0) sees exp(-(0.5/0.7)^2) * exp(-(-1)^2/0.7^2).
+        let want = (-(0.5f64 / 0.7).powi(2)).exp() * (-(1.0f64 / 0.7).powi(2)).exp();
+        assert!((y[4] - want).abs() < 1e-15, "{} vs {want}", y[4]);
+    }
+
+    #[test]
+    fn the_maximum_over_time_bounds_every_slice() {
+        let env = DynamicFunction::new();
+        let m = max_over_time(&env);
+        assert_eq!((m.len(), m[0].len()), (50, 50));
+        let g = env.grid();
+        for &(ix, iy) in &[(0u32, 0u32), (20, 35), (49, 10)] {
+            let best = (0..g.dims[2])
+                .map(|t| env.truth(g.cell([ix, iy, t])))
+                .fold(0.0, f64::max);
+            assert_eq!(m[iy as usize][ix as usize], best);
+        }
+        // The bump's peak (1 at its centre) passes close to some cell.
+        let top = m.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
+        assert!(top > 0.9 && top <= 1.0, "{top}");
     }
 }

@@ -22,6 +22,10 @@ use super::sweep::{Combo, LineStyle, Sweep};
 use crate::config::{AllocationConfig, Config, ConfigError};
 use crate::planner::allocation::AllocationMode;
 
+/// Separates a results header's sweep text from the base config it ran on (readers split
+/// on it to recover the base).
+pub const BASE_MARKER: &str = "\n# base\n";
+
 /// The `[grid_search]` table.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -142,33 +146,33 @@ impl GridSearch {
     }
 
     /// Every job, in order (alpha-major, then beta, then seed).
-    pub fn jobs(&self) -> Vec<Job> {
-        self.sweep().jobs()
+    pub fn jobs(&self) -> Result<Vec<Job>, ConfigError> {
+        Ok(self.sweep()?.jobs())
     }
 
     /// The search as a sweep over the allocation's α and β: the same jobs, keys
     /// ("alpha=6,beta=1,seed=0"), header and result lines as before sweeps existed.
-    pub fn sweep(&self) -> Sweep {
+    pub fn sweep(&self) -> Result<Sweep, ConfigError> {
         let mut combos = Vec::new();
         for &alpha in &self.spec.alpha {
             for &beta in &self.spec.beta {
-                combos.push(Combo {
-                    params: vec![
+                combos.push(Combo::new(
+                    vec![
                         ("alpha".to_string(), toml::Value::Float(alpha)),
                         ("beta".to_string(), toml::Value::Float(beta)),
                     ],
-                    config: self.config_with(alpha, beta),
-                });
+                    self.config_with(alpha, beta),
+                )?);
             }
         }
-        Sweep {
+        Ok(Sweep {
             base: self.base.clone(),
             keys: vec!["alpha".into(), "beta".into()],
             combos,
             seeds: self.spec.seeds.clone(),
             canonical: self.canonical(),
             style: LineStyle::AlphaBeta,
-        }
+        })
     }
 
     /// The base with the beta curve (α, β).
@@ -185,7 +189,7 @@ impl GridSearch {
     /// The canonical text of the whole search (spec + base), which results files carry.
     pub fn canonical(&self) -> String {
         format!(
-            "{}\n# base\n{}",
+            "{}{BASE_MARKER}{}",
             toml::to_string(&self.spec).expect("specs serialise"),
             self.base.to_toml()
         )

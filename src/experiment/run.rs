@@ -4,17 +4,11 @@
 use std::path::Path;
 use std::sync::Mutex;
 
-use rayon::prelude::*;
-
 use super::grid::{GridSearch, Shard};
 use super::results::{EpisodeLine, ResultsError, ResultsWriter};
 use super::sweep::{Job, Sweep};
-use crate::batch::run_lockstep_with;
-use crate::config::Config;
-use crate::episode::{run_episode_with, EpisodeError};
-use crate::rollout::cpu::CpuBackend;
-use crate::rollout::gpu::GpuError;
-use crate::rollout::{make_backend, BackendKind};
+use crate::config::ConfigError;
+use crate::runner::{run_episodes, Execution, RunnerError};
 
 /// Errors of a grid search.
 #[derive(Debug, thiserror::Error)]
@@ -22,9 +16,9 @@ pub enum RunError {
     #[error(transparent)]
     Results(#[from] ResultsError),
     #[error(transparent)]
-    Episode(#[from] EpisodeError),
+    Runner(#[from] RunnerError),
     #[error(transparent)]
-    Gpu(#[from] GpuError),
+    Config(#[from] ConfigError),
 }
 
 /// What a run did.
@@ -45,19 +39,10 @@ pub fn run_grid_search(
     shard: Shard,
     dir: &Path,
     resume: bool,
-    backend: BackendKind,
-    threads: usize,
+    exec: Execution,
     on_episode: impl Fn() + Sync,
 ) -> Result<RunOutcome, RunError> {
-    run_sweep(
-        &search.sweep(),
-        shard,
-        dir,
-        resume,
-        backend,
-        threads,
-        on_episode,
-    )
+    run_sweep(&search.sweep()?, shard, dir, resume, exec, on_episode)
 }
 
 /// Runs the shard's unfinished jobs of `sweep`, appending to `dir/results.jsonl`: the one
@@ -67,8 +52,7 @@ pub fn run_sweep(
     shard: Shard,
     dir: &Path,
     resume: bool,
-    backend: BackendKind,
-    threads: usize,
+    exec: Execution,
     on_episode: impl Fn() + Sync,
 ) -> Result<RunOutcome, RunError> {
     let path = dir.join("results.jsonl");
@@ -79,82 +63,38 @@ pub fn run_sweep(
         .into_iter()
         .filter(|j| shard.contains(j.index) && !finished.contains(&j.key))
         .collect();
-    let configs: Vec<&Config> = todo.iter().map(|j| search.config_for(j)).collect();
-    let made = make_backend(
-        backend,
-        threads,
-        // A sweep may vary the budget or the horizon: size the backend for the largest.
-        search
-            .combos
-            .iter()
-            .map(|c| c.config.episode.steps)
-            .max()
-            .unwrap_or(search.base.episode.steps),
-        search
-            .combos
-            .iter()
-            .map(|c| c.config.search_settings().horizon)
-            .max()
-            .unwrap_or(search.base.search_settings().horizon),
-        search.base.gpu_precision,
-        &crate::rollout::select::Workload::of(&search.base, todo.len()),
-    )?;
+    let jobs: Vec<crate::runner::Job> = todo
+        .iter()
+        .map(|j| crate::runner::Job {
+            scenario: search.scenario_for(j),
+            seed: j.seed,
+        })
+        .collect();
     let writer = Mutex::new(writer);
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);
-    let mut new_lines: Vec<EpisodeLine> = Vec::new();
-    let record = |job: &Job, r: &crate::episode::EpisodeResult| -> EpisodeLine {
-        let line = search.episode_line(job, r);
-        if let Err(e) = writer.lock().expect("no writer panicked").append(&line) {
-            write_error
-                .lock()
-                .expect("no writer panicked")
-                .get_or_insert(e);
-        }
-        on_episode();
-        line
-    };
-    let backend_line = made.message.clone();
-    if made.kind == BackendKind::Cpu {
-        drop(made.backend);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("a thread pool builds");
-        let lines: Vec<Result<EpisodeLine, EpisodeError>> = pool.install(|| {
-            todo.par_iter()
-                .zip(configs.par_iter())
-                .map(|(job, cfg)| {
-                    let mut be = CpuBackend::new(1);
-                    let r = run_episode_with(cfg, job.seed, &mut be, |_| {})?;
-                    Ok(record(job, &r))
-                })
-                .collect()
-        });
-        for l in lines {
-            new_lines.push(l?);
-        }
-    } else {
-        let mut be = made.backend;
-        let jobs: Vec<(&Config, u64)> = configs
-            .iter()
-            .zip(&todo)
-            .map(|(c, j)| (*c, j.seed))
-            .collect();
-        let lines = Mutex::new(Vec::new());
-        run_lockstep_with(
-            &jobs,
-            be.as_mut(),
-            |_, _| {},
-            |i, r| {
-                let l = record(&todo[i], r);
-                lines.lock().expect("no writer panicked").push(l);
-            },
-        )?;
-        new_lines = lines.into_inner().expect("no writer panicked");
-    }
+    // Lines in the order their episodes finished (as they were appended).
+    let lines = Mutex::new(Vec::new());
+    let ran = run_episodes(
+        &jobs,
+        exec,
+        |_, _| {},
+        |i, r| {
+            let line = search.episode_line(&todo[i], r);
+            if let Err(e) = writer.lock().expect("no writer panicked").append(&line) {
+                write_error
+                    .lock()
+                    .expect("no writer panicked")
+                    .get_or_insert(e);
+            }
+            on_episode();
+            lines.lock().expect("no writer panicked").push(line);
+        },
+    )?;
     if let Some(e) = write_error.into_inner().expect("no writer panicked") {
         return Err(e.into());
     }
+    let backend_line = ran.backend;
+    let new_lines = lines.into_inner().expect("no writer panicked");
     let ran = new_lines.len();
     let mut episodes = done;
     episodes.extend(new_lines);

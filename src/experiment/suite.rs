@@ -4,13 +4,13 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use rayon::prelude::*;
+use std::sync::Mutex;
 
 use crate::config::{Config, ConfigError};
-use crate::episode::{run_episode_with, EpisodeError, EpisodeSummary};
+use crate::episode::EpisodeSummary;
 use crate::planner::baselines::PlannerKind;
 use crate::results::{write_atomic, write_episode, Aggregate, PairedDiff, WriteError};
-use crate::rollout::cpu::CpuBackend;
+use crate::runner::{run_episodes, Execution, Job, RunnerError};
 
 /// The suites and the configurations (file stems, without the environment prefix) each runs.
 pub const SUITES: &[(&str, &[&str])] = &[
@@ -54,7 +54,7 @@ pub enum SuiteError {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
-    Episode(#[from] EpisodeError),
+    Runner(#[from] RunnerError),
     #[error(transparent)]
     Write(#[from] WriteError),
 }
@@ -98,48 +98,69 @@ pub fn suite_files(
         .collect())
 }
 
-/// Runs `suite` over `seeds` on the CPU (episodes in parallel on `threads`, or — for the
-/// wallclock suite — one after another on one thread, as the paper timed them), writes
-/// `out/<config>/seed-N/`, `out/<config>/summary.json` and `out/table.md`.
+/// How a suite's episodes execute: each config's own `backend` and `gpu_precision` unless
+/// these override them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SuiteExecution {
+    pub backend: Option<crate::rollout::BackendKind>,
+    pub precision: Option<crate::rollout::gpu::PrecisionChoice>,
+    /// CPU threads (0 = all cores).
+    pub threads: usize,
+}
+
+/// Runs `suite` over `seeds` (episodes in parallel on the CPU, lockstep on the GPU —
+/// except the wallclock suite, which runs one episode after another on one CPU thread, as
+/// the paper timed them), writes `out/<config>/seed-N/`, `out/<config>/summary.json` and
+/// `out/table.md`.
 pub fn run_suite(
     suite: &str,
     env: &str,
     configs: &Path,
     seeds: &[u64],
-    threads: usize,
+    how: SuiteExecution,
     out: &Path,
 ) -> Result<Vec<ConfigOutcome>, SuiteError> {
     let files = suite_files(suite, env, configs)?;
-    let loaded: Vec<(String, Config)> = files
+    let loaded: Vec<(String, crate::scenario::Scenario)> = files
         .into_iter()
         .map(|(name, path, kind)| {
             let mut cfg = Config::from_path(&path)?;
             if let Some(kind) = kind {
                 cfg.planner.kind = kind;
             }
-            Ok((name, cfg))
+            Ok((name, cfg.build()?))
         })
         .collect::<Result<_, SuiteError>>()?;
     let sequential = suite == "wallclock";
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(if sequential { 1 } else { threads })
-        .build()
-        .expect("a thread pool builds");
     let mut outcomes = Vec::new();
-    for (name, cfg) in &loaded {
+    for (name, scenario) in &loaded {
+        let exec = if sequential {
+            Execution::SEQUENTIAL_CPU
+        } else {
+            Execution::for_scenario(scenario, how.backend, how.precision, how.threads)
+        };
         let started = Instant::now();
-        let summaries: Vec<Result<EpisodeSummary, SuiteError>> = pool.install(|| {
-            seeds
-                .par_iter()
-                .map(|&seed| {
-                    let mut be = CpuBackend::new(1);
-                    let r = run_episode_with(cfg, seed, &mut be, |_| {})?;
-                    write_episode(&out.join(name).join(format!("seed-{seed}")), &r)?;
-                    Ok(r.summary)
-                })
-                .collect()
-        });
-        let summaries = summaries.into_iter().collect::<Result<Vec<_>, _>>()?;
+        let jobs: Vec<Job> = seeds.iter().map(|&seed| Job { scenario, seed }).collect();
+        // Each episode's files are written the moment it ends.
+        let write_error: Mutex<Option<WriteError>> = Mutex::new(None);
+        let ran = run_episodes(
+            &jobs,
+            exec,
+            |_, _| {},
+            |i, r| {
+                let dir = out.join(name).join(format!("seed-{}", seeds[i]));
+                if let Err(e) = write_episode(&dir, r) {
+                    write_error
+                        .lock()
+                        .expect("no writer panicked")
+                        .get_or_insert(e);
+                }
+            },
+        )?;
+        if let Some(e) = write_error.into_inner().expect("no writer panicked") {
+            return Err(e.into());
+        }
+        let summaries: Vec<EpisodeSummary> = ran.results.into_iter().map(|r| r.summary).collect();
         let elapsed = started.elapsed().as_secs_f64();
         let aggregate = Aggregate::of(&summaries);
         write_atomic(

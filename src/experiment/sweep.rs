@@ -23,6 +23,7 @@ use serde::Deserialize;
 use super::results::{fingerprint, EpisodeLine, Header};
 use crate::config::{Config, ConfigError};
 use crate::episode::EpisodeResult;
+use crate::scenario::Scenario;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -38,6 +39,20 @@ pub struct Combo {
     /// (key, value) in key order.
     pub params: Vec<(String, toml::Value)>,
     pub config: Config,
+    /// The config's scenario, built once for all its seeds.
+    pub scenario: Scenario,
+}
+
+impl Combo {
+    /// A combination and its built scenario.
+    pub fn new(params: Vec<(String, toml::Value)>, config: Config) -> Result<Self, ConfigError> {
+        let scenario = config.build()?;
+        Ok(Self {
+            params,
+            config,
+            scenario,
+        })
+    }
 }
 
 /// One episode of a sweep.
@@ -129,7 +144,7 @@ impl Sweep {
                 ConfigError::Value { key, message, .. } => err(&format!("grid.\"{key}\""), message),
                 other => other,
             })?;
-            combos.push(Combo { params, config });
+            combos.push(Combo::new(params, config)?);
         }
         let spec = toml::to_string(&toml::Value::Table(
             [
@@ -153,7 +168,7 @@ impl Sweep {
         ))
         .expect("a sweep serialises");
         Ok(Self {
-            canonical: format!("{spec}\n# base\n{}", base.to_toml()),
+            canonical: format!("{spec}{}{}", super::grid::BASE_MARKER, base.to_toml()),
             keys: axes.iter().map(|(k, _)| k.clone()).collect(),
             base,
             combos,
@@ -187,6 +202,11 @@ impl Sweep {
     /// The configuration of one job.
     pub fn config_for(&self, job: &Job) -> &Config {
         &self.combos[job.combo].config
+    }
+
+    /// The scenario a job runs.
+    pub fn scenario_for(&self, job: &Job) -> &Scenario {
+        &self.combos[job.combo].scenario
     }
 
     /// The header of this sweep's results file for `shard`.

@@ -92,6 +92,19 @@ impl RolloutAllocation {
         };
         raw.max(floor)
     }
+
+    /// Each planning call's allocation over a whole episode without plan commitment (one
+    /// call per step, calls u = 0..T−2): what `gpomcp curves` prints and Fig. 2a draws.
+    pub fn schedule(&self, steps: u32, total: u32, num_actions: usize) -> Vec<u32> {
+        let mut used = 0u64;
+        (0..steps.saturating_sub(1))
+            .map(|u| {
+                let n = self.allocate(u, steps, total, used, num_actions);
+                used += u64::from(n);
+                n
+            })
+            .collect()
+    }
 }
 
 /// Added before rounding down an allocation: far above the CDF's error, far below one
@@ -104,4 +117,45 @@ pub fn beta_cdf(alpha: f64, beta: f64, x: f64) -> f64 {
     Beta::new(alpha, beta)
         .expect("Beta curve parameters must be positive and finite")
         .cdf(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fixed_schedule_is_the_even_split_with_its_floor() {
+        // R/T = 30000/200 = 150 per call, 199 calls.
+        let s = RolloutAllocation::Fixed.schedule(200, 30000, 5);
+        assert_eq!(s.len(), 199);
+        assert!(s.iter().all(|&n| n == 150));
+        // Below the floor K + 2 = 7 every call gets 7.
+        assert!(RolloutAllocation::Fixed
+            .schedule(10, 20, 5)
+            .iter()
+            .all(|&n| n == 7));
+    }
+
+    #[test]
+    fn a_carry_over_schedule_spends_the_curve_up_to_the_last_call() {
+        // beta(1, 1) is the identity CDF: each call brings the total to floor(u+1)/T * R.
+        let a = RolloutAllocation::Beta {
+            alpha: 1.0,
+            beta: 1.0,
+            mode: AllocationMode::CarryOver,
+        };
+        let s = a.schedule(200, 30000, 5);
+        assert!(s.iter().all(|&n| n == 150), "{s:?}");
+        // beta(6, 1): F(x) = x^6, so the first calls are floored at K + 2 and the total
+        // after the last call (u = 198) is floor((199/200)^6 * 30000).
+        let a = RolloutAllocation::Beta {
+            alpha: 6.0,
+            beta: 1.0,
+            mode: AllocationMode::CarryOver,
+        };
+        let s = a.schedule(200, 30000, 5);
+        assert_eq!(s[0], 7);
+        let want = ((199.0f64 / 200.0).powi(6) * 30000.0).floor() as u64;
+        assert_eq!(s.iter().map(|&n| u64::from(n)).sum::<u64>(), want);
+    }
 }

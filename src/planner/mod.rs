@@ -431,6 +431,57 @@ impl Search {
     }
 }
 
+/// One root arm after a planning call: how often it was pulled and its mean discounted
+/// return.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct RootArm {
+    pub action: u32,
+    pub visits: u32,
+    pub mean: f64,
+}
+
+/// What a finished search decided: the committed actions (the first is the one to
+/// execute now) with their test statistics, and the root's statistics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOutput {
+    pub commitment: commit::Commitment,
+    /// Simulations the search backed up.
+    pub simulations: u32,
+    /// Root arms in action order.
+    pub root: Vec<RootArm>,
+    /// The episode's return range after this search (to hand to the next one).
+    pub observed: ObservedRange,
+}
+
+impl Search {
+    /// Ends the search: the recommended action, the actions `rule` commits to beyond it
+    /// (at most `max_steps` in all), and the root's statistics.
+    pub fn finish(self, rule: commit::PlanCommitment, max_steps: u32) -> PlanOutput {
+        let commitment = commit::plan_commitment(
+            &self.tree,
+            rule,
+            self.best_action(),
+            max_steps,
+            self.exploration_constant(),
+        );
+        let tree = &self.tree;
+        let root = tree
+            .children(0)
+            .map(|i| RootArm {
+                action: tree.action[i as usize] as u32,
+                visits: tree.stats[i as usize].visits,
+                mean: tree.stats[i as usize].mean,
+            })
+            .collect();
+        PlanOutput {
+            commitment,
+            simulations: self.done,
+            root,
+            observed: self.observed,
+        }
+    }
+}
+
 /// Runs one search to completion on its own, one wave per backend call.
 pub fn plan(
     search: &mut Search,

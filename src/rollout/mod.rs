@@ -198,7 +198,7 @@ pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
 }
 
 /// Which backend evaluates simulations (`--backend`, config key `backend`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BackendKind {
     /// A hardware GPU when there is one, else the CPU.

@@ -6,7 +6,7 @@
 //! independently on its cores, so its time grows with episodes × K. `auto` uses the GPU
 //! only where the model says it is faster, and never in f32 for a belief f32 cannot carry.
 
-use crate::config::Config;
+use crate::scenario::Scenario;
 
 /// The CPU's measured cost of one simulation (tree + one rollout of 24 steps) on one core:
 /// 0.45–0.57 s per paper-baseline episode of 29,850 simulations (BENCHMARKS.md).
@@ -41,15 +41,15 @@ pub struct Workload {
 }
 
 impl Workload {
-    /// `episodes` episodes of `cfg`.
-    pub fn of(cfg: &Config, episodes: usize) -> Self {
+    /// `episodes` episodes of `scenario`.
+    pub fn of(scenario: &Scenario, episodes: usize) -> Self {
         Self {
             episodes,
-            simulations_per_episode: cfg.episode.total_rollouts as u64,
-            planning_calls: (cfg.episode.steps.max(2) - 1) as u64,
-            simulations_per_wave: cfg.planner.simulations_per_wave.max(1),
-            rollouts_per_leaf: cfg.planner.rollouts_per_leaf.max(1),
-            noise_ratio: cfg.gp.noise / cfg.gp.outputscale,
+            simulations_per_episode: u64::from(scenario.total_rollouts),
+            planning_calls: u64::from(scenario.steps.max(2) - 1),
+            simulations_per_wave: scenario.settings.simulations_per_wave.max(1),
+            rollouts_per_leaf: scenario.settings.rollouts_per_leaf.max(1),
+            noise_ratio: scenario.hyperparams.noise / scenario.hyperparams.outputscale,
         }
     }
 

@@ -12,20 +12,20 @@
 //! other half's results and walks its trees for the next (double-buffering). Each
 //! episode still sees exactly its own sequence of waves, so the numbers are the same.
 
-use crate::config::Config;
-use crate::episode::{Episode, EpisodeError, EpisodeResult, StepRecord};
 use rayon::prelude::*;
 
+use super::Job;
+use crate::episode::{Episode, EpisodeError, EpisodeResult, StepRecord};
 use crate::rollout::{RolloutBackend, SimRequest, WaveTicket};
 
 /// From this many episodes on, a lockstep batch walks its trees on all cores (below it,
 /// the thread handoffs cost more than the descents).
 pub const PARALLEL_EPISODES: usize = 4;
 
-/// Runs every (config, seed) episode in lockstep on `backend`; results come back in input
+/// Runs every (scenario, seed) episode in lockstep on `backend`; results come back in input
 /// order. `on_step(i, record)` reports episode i's executed steps as they happen.
 pub fn run_lockstep(
-    jobs: &[(&Config, u64)],
+    jobs: &[Job<'_>],
     backend: &mut dyn RolloutBackend,
     on_step: impl FnMut(usize, &StepRecord),
 ) -> Result<Vec<EpisodeResult>, EpisodeError> {
@@ -117,14 +117,14 @@ impl Group {
 /// [`run_lockstep`], also calling `on_finish(i, result)` the moment episode i ends (so a
 /// caller can write its results before the batch is over).
 pub fn run_lockstep_with(
-    jobs: &[(&Config, u64)],
+    jobs: &[Job<'_>],
     backend: &mut dyn RolloutBackend,
     mut on_step: impl FnMut(usize, &StepRecord),
     mut on_finish: impl FnMut(usize, &EpisodeResult),
 ) -> Result<Vec<EpisodeResult>, EpisodeError> {
     let mut episodes = Vec::with_capacity(jobs.len());
-    for &(cfg, seed) in jobs {
-        episodes.push(Some(Episode::start(cfg, seed, backend)?));
+    for job in jobs {
+        episodes.push(Some(Episode::start(job.scenario, job.seed, backend)?));
     }
     let mut results: Vec<Option<EpisodeResult>> = (0..jobs.len()).map(|_| None).collect();
     // Two halves take turns on an asynchronous backend; otherwise one group.

@@ -1,0 +1,267 @@
+//! The figures of an output directory (`gpomcp plot DIR`): a grid search's allocation
+//! curves and ranked results (Fig. 2), a sweep's metric-vs-key plots, and an experiment's
+//! reward, rollouts and trajectories (Figs. 3–4).
+
+use std::path::{Path, PathBuf};
+
+use super::results::{load, EpisodeLine, ResultsError};
+use crate::config::{Config, ConfigError};
+use crate::plot::PlotError;
+
+/// Errors of drawing a directory's figures.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    #[error(transparent)]
+    Results(#[from] ResultsError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error("{path}: {message}")]
+    Read { path: PathBuf, message: String },
+    #[error(
+        "{0}: neither a grid search (results.jsonl) nor an experiment (CONFIG/seed-0/steps.csv)"
+    )]
+    Nothing(PathBuf),
+    #[error("{0}: a sweep with no numeric key to plot against")]
+    NoNumericKey(PathBuf),
+}
+
+fn read_error(path: &Path, message: impl std::fmt::Display) -> FigureError {
+    FigureError::Read {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    }
+}
+
+/// Reads one column of a CSV file as numbers.
+pub fn csv_column(path: &Path, column: &str) -> Result<Vec<f64>, FigureError> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| read_error(path, e))?;
+    let idx = rdr
+        .headers()
+        .map_err(|e| read_error(path, e))?
+        .iter()
+        .position(|h| h == column)
+        .ok_or_else(|| read_error(path, format!("no column {column:?}")))?;
+    let mut out = Vec::new();
+    for (line, rec) in rdr.records().enumerate() {
+        let rec = rec.map_err(|e| read_error(path, format!("line {}: {e}", line + 2)))?;
+        let v = rec.get(idx).and_then(|t| t.parse().ok()).ok_or_else(|| {
+            read_error(
+                path,
+                format!("line {}: column {column:?} is not a number", line + 2),
+            )
+        })?;
+        out.push(v);
+    }
+    Ok(out)
+}
+
+/// Draws every figure `dir` holds data for and returns the files written.
+pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
+    let mut made = Vec::new();
+    let results = dir.join("results.jsonl");
+    if results.exists() {
+        let loaded = load(&results)?;
+        // A sweep's figures need no base config (whose field data, for a lake, lies
+        // relative to the sweep file, not to the results).
+        if loaded.episodes.iter().any(|e| e.params.is_some()) {
+            return plot_sweep(dir, &loaded.episodes);
+        }
+        let base_text = loaded
+            .header
+            .config
+            .split_once(super::grid::BASE_MARKER)
+            .map(|(_, b)| b.to_string())
+            .ok_or_else(|| {
+                read_error(&results, "the results header holds no base configuration")
+            })?;
+        let base = Config::from_toml(&base_text, &results)?;
+        let steps = base.episode.steps;
+        let total = base.episode.total_rollouts;
+        let actions = base.build()?.env.grid().num_actions();
+        let mut curves: Vec<(f64, f64)> = Vec::new();
+        for e in &loaded.episodes {
+            let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
+            if !curves.contains(&curve) {
+                curves.push(curve);
+            }
+        }
+        let p = dir.join("fig2a-curves.svg");
+        crate::plot::allocation_curves(&p, &curves, steps, total, actions)?;
+        made.push(p);
+        let ranked = super::grid::rank_curves(&loaded.episodes);
+        let p = dir.join("fig2b-grid.svg");
+        crate::plot::grid_results(&p, &ranked, 3, steps, total, actions)?;
+        made.push(p);
+    }
+    made.extend(plot_experiment(dir)?);
+    if made.is_empty() {
+        return Err(FigureError::Nothing(dir.to_path_buf()));
+    }
+    Ok(made)
+}
+
+/// An experiment directory's figures: one subdirectory per config with seed-N/steps.csv.
+fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
+    let mut made = Vec::new();
+    let mut methods: Vec<(String, PathBuf)> = std::fs::read_dir(dir)
+        .map_err(|e| read_error(dir, e))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.join("seed-0").join("steps.csv").exists())
+        .map(|p| {
+            (
+                p.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
+                p,
+            )
+        })
+        .collect();
+    methods.sort();
+    if methods.is_empty() {
+        return Ok(made);
+    }
+    let mut reward = Vec::new();
+    let mut rollouts = Vec::new();
+    for (name, p) in &methods {
+        let mut rs = Vec::new();
+        let mut ro = Vec::new();
+        let mut seeds: Vec<PathBuf> = std::fs::read_dir(p)
+            .map_err(|e| read_error(p, e))?
+            .filter_map(|e| e.ok())
+            .map(|e| e.path().join("steps.csv"))
+            .filter(|p| p.exists())
+            .collect();
+        seeds.sort();
+        for s in seeds {
+            rs.push(csv_column(&s, "accumulated_reward")?);
+            ro.push(csv_column(&s, "total_simulations")?);
+        }
+        reward.push((name.clone(), rs));
+        rollouts.push((name.clone(), ro));
+    }
+    let p = dir.join("reward.svg");
+    crate::plot::band(
+        &p,
+        "Accumulated reward (mean ± std over seeds)",
+        "accumulated reward",
+        &reward,
+    )?;
+    made.push(p);
+    let p = dir.join("rollouts.svg");
+    crate::plot::band(
+        &p,
+        "Rollouts used (mean ± std over seeds)",
+        "rollouts",
+        &rollouts,
+    )?;
+    made.push(p);
+    // Trajectories of seed 0 over the field's maximum over time (the bump's track):
+    // drawn for the dynamic function only, whose field is known without its data.
+    if environment_of(&methods[0].1.join("seed-0/summary.json"))?.as_deref() == Some("dynamic") {
+        let env = crate::env::dynamic::DynamicFunction::new();
+        let field = crate::env::dynamic::max_over_time(&env);
+        let mut panels = Vec::new();
+        for (name, p) in &methods {
+            let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
+            let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
+            panels.push((
+                format!("{name}, seed 0"),
+                xs.iter()
+                    .zip(&ys)
+                    .map(|(&x, &y)| (x as u32, y as u32))
+                    .collect(),
+            ));
+        }
+        let p = dir.join("trajectories.svg");
+        crate::plot::trajectories(&p, &field, &panels)?;
+        made.push(p);
+    }
+    Ok(made)
+}
+
+/// The `environment` an episode's summary.json names (`None` without the file).
+fn environment_of(summary: &Path) -> Result<Option<String>, FigureError> {
+    let text = match std::fs::read_to_string(summary) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(read_error(summary, e)),
+    };
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| read_error(summary, e))?;
+    Ok(v.get("environment")
+        .and_then(|e| e.as_str())
+        .map(str::to_string))
+}
+
+/// A per-episode figure of a results line.
+type Metric = fn(&EpisodeLine) -> Option<f64>;
+
+/// A sweep's figures: the final accumulated reward and the map RMSE against each swept
+/// key with a numeric value (mean ± std over seeds and the other keys' values).
+fn plot_sweep(dir: &Path, episodes: &[EpisodeLine]) -> Result<Vec<PathBuf>, FigureError> {
+    use super::sweep::marginal;
+    let keys: Vec<String> = episodes
+        .iter()
+        .find_map(|e| e.params.as_ref())
+        .map(|p| p.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut made = Vec::new();
+    for key in &keys {
+        let slug: String = key
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+            .collect();
+        let metrics: [(&str, &str, Metric); 2] = [
+            ("reward", "accumulated reward", |e| {
+                Some(e.accumulated_reward)
+            }),
+            ("map-rmse", "map RMSE", |e| e.map_rmse),
+        ];
+        for (name, desc, metric) in metrics {
+            let points = marginal(episodes, key, metric);
+            if points.len() < 2 {
+                continue; // non-numeric values, or nothing to draw a line through
+            }
+            let p = dir.join(format!("sweep-{slug}-{name}.svg"));
+            crate::plot::metric_vs_key(&p, key, desc, &points)?;
+            made.push(p);
+        }
+    }
+    if made.is_empty() {
+        return Err(FigureError::NoNumericKey(dir.to_path_buf()));
+    }
+    Ok(made)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_column_reads_numbers_and_names_bad_lines() {
+        let dir = std::env::temp_dir().join(format!("gpomcp-fig-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("a.csv");
+        std::fs::write(&p, "step,x\n0,1.5\n1,-2\n").unwrap();
+        assert_eq!(csv_column(&p, "x").unwrap(), vec![1.5, -2.0]);
+        let e = csv_column(&p, "y").unwrap_err().to_string();
+        assert!(e.contains("no column \"y\""), "{e}");
+        std::fs::write(&p, "step,x\n0,1.5\n1,abc\n").unwrap();
+        let e = csv_column(&p, "x").unwrap_err().to_string();
+        assert!(e.contains("line 3"), "{e}");
+        std::fs::write(dir.join("summary.json"), r#"{"environment": "dynamic"}"#).unwrap();
+        assert_eq!(
+            environment_of(&dir.join("summary.json"))
+                .unwrap()
+                .as_deref(),
+            Some("dynamic")
+        );
+        assert_eq!(environment_of(&dir.join("none.json")).unwrap(), None);
+        let e = plot_dir(&dir).unwrap_err();
+        assert!(matches!(e, FigureError::Nothing(_)), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

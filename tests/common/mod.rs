@@ -1,0 +1,33 @@
+//! Shared helpers of the integration tests: one small config, one command builder.
+//! (Each test binary uses a subset of them.)
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use gpomcp::config::Config;
+
+/// A path under the repository root.
+pub fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// `configs/test-small.toml`: the dynamic function, 25 steps, 500 simulations.
+pub fn small() -> Config {
+    Config::from_path(&repo("configs/test-small.toml")).expect("configs/test-small.toml is valid")
+}
+
+/// The small config with dotted keys replaced, given as TOML lines such as
+/// `"reward.c" = 1.0` or `"episode.allocation" = { kind = "fixed" }`.
+pub fn small_with(overrides: &str) -> Config {
+    let table: toml::Table = toml::from_str(overrides).expect("overrides are TOML");
+    let pairs: Vec<(String, toml::Value)> = table.into_iter().collect();
+    small()
+        .with_overrides(&pairs)
+        .expect("the overrides are valid keys")
+}
+
+/// The `gpomcp` binary of this build.
+pub fn gpomcp() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gpomcp"))
+}
