@@ -4,7 +4,7 @@
 //! Considerations* (Salhotra et al., ICRA 2021). Layers, top to bottom:
 //!
 //! - [`experiment`]: grid searches (crash-safe, resumable, shardable) and the paper's
-//!   suites; [`plot`] draws their figures.
+//!   suites; [`experiment::plot`] draws their figures.
 //! - [`runner`]: the one place that decides how episodes execute (episode-parallel on the
 //!   CPU, lockstep on the GPU, [`runner::lockstep`]).
 //! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
@@ -34,7 +34,6 @@ pub mod gp;
 pub mod metrics;
 pub mod online;
 pub mod planner;
-pub mod plot;
 pub mod results;
 pub mod rollout;
 pub mod runner;

@@ -514,7 +514,7 @@ fn curves(
         steps - 1
     );
     if let Some(p) = plot {
-        gpomcp::plot::band(
+        gpomcp::experiment::plot::band(
             &p,
             &format!("beta({alpha}, {beta}) allocation, {mode:?}: cumulative rollouts"),
             "rollouts used",

@@ -16,6 +16,7 @@ use crate::planner::baselines::PlannerKind;
 use crate::planner::commit::PlanCommitment;
 use crate::planner::SearchSettings;
 use crate::rollout::gpu::PrecisionChoice;
+use crate::rollout::select::Workload;
 use crate::rollout::BackendKind;
 use crate::rollout::RewardSpec;
 
@@ -54,6 +55,20 @@ impl std::fmt::Debug for Scenario {
             .field("steps", &self.steps)
             .field("total_rollouts", &self.total_rollouts)
             .finish_non_exhaustive()
+    }
+}
+
+impl Scenario {
+    /// What `episodes` episodes of this scenario ask of a backend (what `auto` decides on).
+    pub fn workload(&self, episodes: usize) -> Workload {
+        Workload {
+            episodes,
+            simulations_per_episode: u64::from(self.total_rollouts),
+            planning_calls: u64::from(self.steps.max(2) - 1),
+            simulations_per_wave: self.settings.simulations_per_wave.max(1),
+            rollouts_per_leaf: self.settings.rollouts_per_leaf.max(1),
+            noise_ratio: self.hyperparams.noise / self.hyperparams.outputscale,
+        }
     }
 }
 

@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+use super::plot::PlotError;
 use super::results::{load, EpisodeLine, ResultsError};
 use crate::config::{Config, ConfigError};
-use crate::plot::PlotError;
 
 /// Errors of drawing a directory's figures.
 #[derive(Debug, thiserror::Error)]
@@ -88,11 +88,11 @@ pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             }
         }
         let p = dir.join("fig2a-curves.svg");
-        crate::plot::allocation_curves(&p, &curves, steps, total, actions)?;
+        super::plot::allocation_curves(&p, &curves, steps, total, actions)?;
         made.push(p);
         let ranked = super::grid::rank_curves(&loaded.episodes);
         let p = dir.join("fig2b-grid.svg");
-        crate::plot::grid_results(&p, &ranked, 3, steps, total, actions)?;
+        super::plot::grid_results(&p, &ranked, 3, steps, total, actions)?;
         made.push(p);
     }
     made.extend(plot_experiment(dir)?);
@@ -144,7 +144,7 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
         rollouts.push((name.clone(), ro));
     }
     let p = dir.join("reward.svg");
-    crate::plot::band(
+    super::plot::band(
         &p,
         "Accumulated reward (mean ± std over seeds)",
         "accumulated reward",
@@ -152,7 +152,7 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
     )?;
     made.push(p);
     let p = dir.join("rollouts.svg");
-    crate::plot::band(
+    super::plot::band(
         &p,
         "Rollouts used (mean ± std over seeds)",
         "rollouts",
@@ -177,7 +177,7 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             ));
         }
         let p = dir.join("trajectories.svg");
-        crate::plot::trajectories(&p, &field, &panels)?;
+        super::plot::trajectories(&p, &field, &panels)?;
         made.push(p);
     }
     Ok(made)
@@ -226,7 +226,7 @@ fn plot_sweep(dir: &Path, episodes: &[EpisodeLine]) -> Result<Vec<PathBuf>, Figu
                 continue; // non-numeric values, or nothing to draw a line through
             }
             let p = dir.join(format!("sweep-{slug}-{name}.svg"));
-            crate::plot::metric_vs_key(&p, key, desc, &points)?;
+            super::plot::metric_vs_key(&p, key, desc, &points)?;
             made.push(p);
         }
     }

@@ -3,6 +3,7 @@
 
 pub mod figures;
 pub mod grid;
+pub mod plot;
 pub mod results;
 pub mod run;
 pub mod suite;

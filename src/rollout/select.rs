@@ -6,8 +6,6 @@
 //! independently on its cores, so its time grows with episodes × K. `auto` uses the GPU
 //! only where the model says it is faster, and never in f32 for a belief f32 cannot carry.
 
-use crate::scenario::Scenario;
-
 /// The CPU's measured cost of one simulation (tree + one rollout of 24 steps) on one core:
 /// 0.45–0.57 s per paper-baseline episode of 29,850 simulations (BENCHMARKS.md).
 pub const CPU_SECONDS_PER_SIMULATION: f64 = 0.5 / 29_850.0;
@@ -41,18 +39,6 @@ pub struct Workload {
 }
 
 impl Workload {
-    /// `episodes` episodes of `scenario`.
-    pub fn of(scenario: &Scenario, episodes: usize) -> Self {
-        Self {
-            episodes,
-            simulations_per_episode: u64::from(scenario.total_rollouts),
-            planning_calls: u64::from(scenario.steps.max(2) - 1),
-            simulations_per_wave: scenario.settings.simulations_per_wave.max(1),
-            rollouts_per_leaf: scenario.settings.rollouts_per_leaf.max(1),
-            noise_ratio: scenario.hyperparams.noise / scenario.hyperparams.outputscale,
-        }
-    }
-
     /// Estimated seconds on `cores` CPU cores.
     pub fn cpu_seconds(&self, cores: usize) -> f64 {
         let sims = self.episodes as f64 * self.simulations_per_episode as f64;

@@ -15,7 +15,6 @@ use rayon::prelude::*;
 use crate::episode::{EpisodeError, EpisodeResult, StepRecord};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::gpu::{GpuError, PrecisionChoice};
-use crate::rollout::select::Workload;
 use crate::rollout::{make_backend, BackendKind, RolloutBackend};
 use crate::scenario::Scenario;
 
@@ -112,7 +111,7 @@ pub fn run_episodes(
         max_steps,
         max_depth,
         exec.precision,
-        &Workload::of(first.scenario, jobs.len()),
+        &first.scenario.workload(jobs.len()),
     )?;
     let mut message = made.message;
     let results = if made.kind == BackendKind::Cpu {

@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::experiment::grid::CurveResult;
+use super::grid::CurveResult;
 use crate::planner::allocation::{AllocationMode, RolloutAllocation};
 
 /// A plotting error, naming the file.
