@@ -456,6 +456,41 @@ pub enum AllocationConfig {
         #[serde(default = "default_mode")]
         mode: AllocationMode,
     },
+    /// Each call stops when `rule` says the root's choice is settled (or at its cap), the
+    /// budget left re-spread over the steps left ([`crate::planner::adaptive`]). Keys left
+    /// out take the defaults of [`crate::planner::adaptive`]'s README section; a key of
+    /// another rule is an error.
+    Adaptive {
+        /// "ugapec", "ttest" or "voi".
+        rule: AdaptiveRuleName,
+        /// ttest: stop once p < this.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        p: Option<f64>,
+        /// ugapec: stop once B_J < epsilon · b.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        epsilon: Option<f64>,
+        /// ugapec: confidence 1 − delta.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        delta: Option<f64>,
+        /// voi: stop once the expected opportunity cost ≤ threshold · b.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        threshold: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        check_every: Option<u32>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cap_factor: Option<f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        min_share: Option<f64>,
+    },
+}
+
+/// The stopping rule of an adaptive allocation.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptiveRuleName {
+    Ugapec,
+    Ttest,
+    Voi,
 }
 
 fn default_mode() -> AllocationMode {
@@ -517,6 +552,7 @@ impl Config {
         })?;
         cfg.validate(path)?;
         cfg.load_field(path)?;
+        crate::config_adaptive::check_budget(&cfg, path)?;
         Ok(cfg)
     }
 
@@ -655,6 +691,9 @@ impl Config {
                     return Err(err(key, format!("must be finite and > 0, got {v}")));
                 }
             }
+        }
+        if let AllocationConfig::Adaptive { .. } = e.allocation {
+            crate::config_adaptive::validate(&e.allocation, &err)?;
         }
         if e.steps < 2 {
             return Err(err(
@@ -886,6 +925,9 @@ impl Config {
             AllocationConfig::Beta { alpha, beta, mode } => {
                 RolloutAllocation::Beta { alpha, beta, mode }
             }
+            ref a @ AllocationConfig::Adaptive { .. } => RolloutAllocation::Adaptive(
+                crate::config_adaptive::resolve(a).expect("validated"),
+            ),
         }
     }
 
@@ -952,6 +994,7 @@ impl Config {
         } else {
             cfg.field = self.field.clone();
         }
+        crate::config_adaptive::check_budget(&cfg, &path)?;
         Ok(cfg)
     }
 

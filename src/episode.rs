@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 
 use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
+use crate::planner::adaptive::CallStop;
 use crate::planner::allocation::RolloutAllocation;
 use crate::planner::baselines::{self, Greedy, PlannerKind};
 use crate::planner::commit::{plan_commitment, Commitment, PlanCommitment};
@@ -108,6 +109,8 @@ pub fn run_episode_with(
 struct Call {
     planning: Planning,
     started: Instant,
+    /// The adaptive allocation's stopping rule for this call (`None` for the others).
+    stop: Option<CallStop>,
 }
 
 /// What a planning call runs: a POMCP search, a greedy one-step scan (both ask the
@@ -292,7 +295,18 @@ impl Episode {
             return false;
         };
         match &mut call.planning {
-            Planning::Pomcp(search) => search.next_wave(&self.grid, out) > 0,
+            Planning::Pomcp(search) => {
+                // Between waves only: a wave in flight is always backed up whole.
+                if let Some(stop) = call.stop.as_mut().filter(|s| s.is_due(search.simulations())) {
+                    let tree = &search.tree;
+                    let arms: Vec<_> = tree.children(0).map(|c| tree.stats[c as usize]).collect();
+                    if stop.should_stop(search.simulations(), &arms, search.exploration_constant())
+                    {
+                        return false;
+                    }
+                }
+                search.next_wave(&self.grid, out) > 0
+            }
             Planning::Greedy(greedy) => match greedy.next_request() {
                 Some(req) => {
                     out.push(req);
@@ -335,7 +349,11 @@ impl Episode {
             }
         };
         if let Some(planning) = planning {
-            self.call = Some(Call { planning, started });
+            self.call = Some(Call {
+                planning,
+                started,
+                stop: None,
+            });
             return;
         }
         // Simulations end with the episode: no reward is collected past the budget.
@@ -361,9 +379,23 @@ impl Episode {
             remaining_actions,
             self.observed,
         );
+        let stop = match self.allocation {
+            RolloutAllocation::Adaptive(a) => Some(CallStop::new(
+                &a,
+                a.call_budget(
+                    remaining_actions,
+                    self.cfg.episode.steps,
+                    self.cfg.episode.total_rollouts,
+                    self.total,
+                    k,
+                ),
+            )),
+            _ => None,
+        };
         self.call = Some(Call {
             planning: Planning::Pomcp(Box::new(search)),
             started,
+            stop,
         });
     }
 

@@ -26,6 +26,7 @@
 pub mod batch;
 pub mod bench;
 pub mod config;
+pub mod config_adaptive;
 pub mod env;
 pub mod episode;
 pub mod experiment;

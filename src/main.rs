@@ -86,9 +86,10 @@ enum Command {
     },
     /// Run one of the paper's comparison suites over seeds and write a markdown table:
     /// allocation (Fig. 3a), commitment (Fig. 3d-e), combined (Fig. 4), wallclock (appendix),
-    /// baselines (random walk, greedy and lawnmower beside the baseline and combined method).
+    /// baselines (random walk, greedy and lawnmower beside the baseline and combined method),
+    /// adaptive (adaptive rollout allocation beside fixed, beta curves and the combined method).
     Experiment {
-        /// allocation | commitment | combined | wallclock | baselines
+        /// allocation | commitment | combined | wallclock | baselines | adaptive
         suite: String,
         /// Environment prefix of the config files.
         #[arg(long, default_value = "dynamic")]

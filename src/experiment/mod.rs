@@ -1,6 +1,7 @@
 //! Experiments: sweeps over any config keys (the allocation grid search among them) with
 //! crash-safe, resumable, shardable results, and the paper's comparison suites.
 
+pub mod adaptive;
 pub mod grid;
 pub mod results;
 pub mod run;

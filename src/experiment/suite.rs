@@ -34,6 +34,19 @@ pub const SUITES: &[(&str, &[&str])] = &[
         "baselines",
         &["baseline", "combined", "random-walk", "greedy", "lawnmower"],
     ),
+    // Adaptive allocation (issue 15) beside fixed, the environment's best searched curve,
+    // beta(6, 1) and the combined method; see `super::adaptive`.
+    (
+        "adaptive",
+        &[
+            "baseline",
+            "best-curve",
+            "beta-6-1",
+            "adaptive",
+            "combined",
+            "combined-adaptive",
+        ],
+    ),
 ];
 
 /// Suite entries that are not files of their own: the environment's baseline config with
@@ -48,7 +61,7 @@ const DERIVED: &[(&str, PlannerKind)] = &[
 #[derive(Debug, thiserror::Error)]
 pub enum SuiteError {
     #[error(
-        "unknown experiment {0:?} (known: allocation, commitment, combined, wallclock, baselines)"
+        "unknown experiment {0:?} (known: allocation, commitment, combined, wallclock, baselines, adaptive)"
     )]
     Unknown(String),
     #[error(transparent)]
@@ -57,6 +70,8 @@ pub enum SuiteError {
     Episode(#[from] EpisodeError),
     #[error(transparent)]
     Write(#[from] WriteError),
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
 }
 
 /// One configuration's outcome.
@@ -158,10 +173,12 @@ pub fn run_suite(
             sequential_seconds: sequential.then_some(elapsed),
         });
     }
-    write_atomic(
-        &out.join("table.md"),
-        table(suite, seeds, &outcomes).as_bytes(),
-    )?;
+    let mut text = table(suite, seeds, &outcomes);
+    if suite == "adaptive" {
+        text.push_str(&super::adaptive::comparisons(&outcomes));
+        super::adaptive::allocation_figure(out, &outcomes)?;
+    }
+    write_atomic(&out.join("table.md"), text.as_bytes())?;
     Ok(outcomes)
 }
 
@@ -202,7 +219,7 @@ pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
 }
 
 /// The paired difference of `o` to `reference` in accumulated reward over their common seeds.
-fn paired(o: &ConfigOutcome, reference: &ConfigOutcome) -> Option<PairedDiff> {
+pub(crate) fn paired(o: &ConfigOutcome, reference: &ConfigOutcome) -> Option<PairedDiff> {
     let pairs: Vec<(f64, f64)> = o
         .summaries
         .iter()

@@ -54,6 +54,9 @@ pub enum RolloutAllocation {
         beta: f64,
         mode: AllocationMode,
     },
+    /// Stop each call when a rule says the root's choice is settled, re-spreading what is
+    /// left over the remaining steps ([`super::adaptive`]).
+    Adaptive(super::adaptive::AdaptiveAllocation),
 }
 
 impl RolloutAllocation {
@@ -61,6 +64,7 @@ impl RolloutAllocation {
     /// of `steps` steps (T) with total budget `total` (R), `used` simulations spent so
     /// far, and `num_actions` = K.
     ///
+    /// (Adaptive: the call's cap, [`super::adaptive::AdaptiveAllocation::call_budget`].)
     /// The result is the round-down of the mode's value (carry-over saturates at 0 when
     /// `used` is already past the curve), raised to the floor K + 2; see the module docs
     /// for what this makes an episode spend. Panics if `steps` is 0, or (Beta) if α or β
@@ -76,6 +80,12 @@ impl RolloutAllocation {
         let floor = u32::try_from(num_actions + 2).unwrap_or(u32::MAX);
         let raw = match *self {
             Self::Fixed => total / steps,
+            // The call's cap; its stopping rule may end it earlier. Actions still to
+            // execute: the episode's T − 1 less those executed.
+            Self::Adaptive(a) => {
+                let remaining = steps.saturating_sub(executed + 1);
+                a.call_budget(remaining, steps, total, used, num_actions).cap
+            }
             Self::Beta { alpha, beta, mode } => {
                 let curve = |u: u32| beta_cdf(alpha, beta, f64::from(u) / f64::from(steps));
                 let r = f64::from(total);

@@ -4,6 +4,7 @@
 //! one simulation, [`Search::backup`] takes that simulation's rewards — so one search can
 //! run alone ([`plan`]) or in lockstep with many others that share one batched backend.
 
+pub mod adaptive;
 pub mod allocation;
 pub mod baselines;
 pub mod commit;
