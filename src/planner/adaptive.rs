@@ -69,7 +69,7 @@ pub const DEFAULT_EPSILON: f64 = 0.1;
 /// Default `delta` of the UGapEc rule.
 pub const DEFAULT_DELTA: f64 = 0.05;
 /// Default `threshold` of the VOI rule (in units of b).
-pub const DEFAULT_THRESHOLD: f64 = 0.001;
+pub const DEFAULT_THRESHOLD: f64 = 0.01;
 
 /// Which rule ends a planning call early.
 #[derive(Debug, Clone, Copy, PartialEq)]
