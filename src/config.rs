@@ -458,7 +458,8 @@ pub enum AllocationConfig {
     },
     /// Each call stops when `rule` says the root's choice is settled (or at its cap), the
     /// budget left re-spread over the steps left ([`crate::planner::adaptive`]). Keys left
-    /// out take the defaults of [`crate::planner::adaptive`]'s README section; a key of
+    /// out take the defaults `crate::planner::adaptive::DEFAULT_*` (README: "Adaptive
+    /// rollout allocation"); a key of
     /// another rule is an error.
     Adaptive {
         /// "ugapec", "ttest" or "voi".
@@ -925,9 +926,9 @@ impl Config {
             AllocationConfig::Beta { alpha, beta, mode } => {
                 RolloutAllocation::Beta { alpha, beta, mode }
             }
-            ref a @ AllocationConfig::Adaptive { .. } => RolloutAllocation::Adaptive(
-                crate::config_adaptive::resolve(a).expect("validated"),
-            ),
+            ref a @ AllocationConfig::Adaptive { .. } => {
+                RolloutAllocation::Adaptive(crate::config_adaptive::resolve(a).expect("validated"))
+            }
         }
     }
 

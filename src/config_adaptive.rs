@@ -68,7 +68,10 @@ pub fn validate(
     open_unit("p", p)?;
     open_unit("delta", delta)?;
     if let Some(v) = epsilon.filter(|v| !(v.is_finite() && *v > 0.0)) {
-        return Err(err(&key("epsilon"), format!("must be finite and > 0, got {v}")));
+        return Err(err(
+            &key("epsilon"),
+            format!("must be finite and > 0, got {v}"),
+        ));
     }
     if let Some(v) = threshold.filter(|v| !(v.is_finite() && *v > 0.0)) {
         return Err(err(
@@ -86,7 +89,10 @@ pub fn validate(
         ));
     }
     if let Some(v) = min_share.filter(|v| !(0.0..=1.0).contains(v)) {
-        return Err(err(&key("min_share"), format!("must lie in [0, 1], got {v}")));
+        return Err(err(
+            &key("min_share"),
+            format!("must lie in [0, 1], got {v}"),
+        ));
     }
     Ok(())
 }
@@ -167,7 +173,10 @@ total_rollouts = 3000
 "#;
 
     fn parse(alloc: &str) -> Result<Config, ConfigError> {
-        Config::from_toml(&format!("{BASE}allocation = {alloc}\n"), Path::new("t.toml"))
+        Config::from_toml(
+            &format!("{BASE}allocation = {alloc}\n"),
+            Path::new("t.toml"),
+        )
     }
 
     fn key_of(r: Result<Config, ConfigError>) -> String {
@@ -182,13 +191,19 @@ total_rollouts = 3000
     fn defaults_fill_in_and_round_trip() {
         let cfg = parse(r#"{ kind = "adaptive", rule = "ttest" }"#).unwrap();
         let a = resolve(&cfg.episode.allocation).unwrap();
-        assert_eq!(a.rule, StopRule::TTest { p: adaptive::DEFAULT_P });
+        assert_eq!(
+            a.rule,
+            StopRule::TTest {
+                p: adaptive::DEFAULT_P
+            }
+        );
         assert_eq!(a.check_every, adaptive::DEFAULT_CHECK_EVERY);
         // The recorded config reads back to the same allocation.
         let again = Config::from_toml(&cfg.to_toml(), Path::new("again.toml")).unwrap();
         assert_eq!(again.episode.allocation, cfg.episode.allocation);
-        let cfg = parse(r#"{ kind = "adaptive", rule = "ugapec", epsilon = 0.3, check_every = 4 }"#)
-            .unwrap();
+        let cfg =
+            parse(r#"{ kind = "adaptive", rule = "ugapec", epsilon = 0.3, check_every = 4 }"#)
+                .unwrap();
         let a = resolve(&cfg.episode.allocation).unwrap();
         assert_eq!(
             a.rule,
@@ -203,15 +218,42 @@ total_rollouts = 3000
     #[test]
     fn bad_keys_and_values_name_the_key() {
         for (alloc, key) in [
-            (r#"{ kind = "adaptive", rule = "ttest", threshold = 0.1 }"#, "episode.allocation.threshold"),
-            (r#"{ kind = "adaptive", rule = "voi", p = 0.1 }"#, "episode.allocation.p"),
-            (r#"{ kind = "adaptive", rule = "ttest", p = 1.5 }"#, "episode.allocation.p"),
-            (r#"{ kind = "adaptive", rule = "ugapec", delta = 0.0 }"#, "episode.allocation.delta"),
-            (r#"{ kind = "adaptive", rule = "ugapec", epsilon = -1.0 }"#, "episode.allocation.epsilon"),
-            (r#"{ kind = "adaptive", rule = "voi", threshold = 0.0 }"#, "episode.allocation.threshold"),
-            (r#"{ kind = "adaptive", rule = "voi", check_every = 0 }"#, "episode.allocation.check_every"),
-            (r#"{ kind = "adaptive", rule = "voi", cap_factor = 0.5 }"#, "episode.allocation.cap_factor"),
-            (r#"{ kind = "adaptive", rule = "voi", min_share = 1.5 }"#, "episode.allocation.min_share"),
+            (
+                r#"{ kind = "adaptive", rule = "ttest", threshold = 0.1 }"#,
+                "episode.allocation.threshold",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "voi", p = 0.1 }"#,
+                "episode.allocation.p",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "ttest", p = 1.5 }"#,
+                "episode.allocation.p",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "ugapec", delta = 0.0 }"#,
+                "episode.allocation.delta",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "ugapec", epsilon = -1.0 }"#,
+                "episode.allocation.epsilon",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "voi", threshold = 0.0 }"#,
+                "episode.allocation.threshold",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "voi", check_every = 0 }"#,
+                "episode.allocation.check_every",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "voi", cap_factor = 0.5 }"#,
+                "episode.allocation.cap_factor",
+            ),
+            (
+                r#"{ kind = "adaptive", rule = "voi", min_share = 1.5 }"#,
+                "episode.allocation.min_share",
+            ),
         ] {
             assert_eq!(key_of(parse(alloc)), key, "{alloc}");
         }

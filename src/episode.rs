@@ -297,7 +297,11 @@ impl Episode {
         match &mut call.planning {
             Planning::Pomcp(search) => {
                 // Between waves only: a wave in flight is always backed up whole.
-                if let Some(stop) = call.stop.as_mut().filter(|s| s.is_due(search.simulations())) {
+                if let Some(stop) = call
+                    .stop
+                    .as_mut()
+                    .filter(|s| s.is_due(search.simulations()))
+                {
                     let tree = &search.tree;
                     let arms: Vec<_> = tree.children(0).map(|c| tree.stats[c as usize]).collect();
                     if stop.should_stop(search.simulations(), &arms, search.exploration_constant())

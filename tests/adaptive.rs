@@ -118,7 +118,15 @@ commitment = { kind = "ttest", p = 0.05 }"#,
     let print = |r: &EpisodeResult| {
         r.records
             .iter()
-            .map(|s| (s.step, s.action, s.simulations, s.total_simulations, s.value.to_bits()))
+            .map(|s| {
+                (
+                    s.step,
+                    s.action,
+                    s.simulations,
+                    s.total_simulations,
+                    s.value.to_bits(),
+                )
+            })
             .collect::<Vec<_>>()
     };
     for cfg in [&plain, &combined] {
@@ -150,7 +158,11 @@ fn binary_same_seed_same_steps_and_bad_keys_refused() {
             .arg(dir.path().join(out))
             .output()
             .unwrap();
-        assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
         let text = std::fs::read_to_string(dir.path().join(out).join("steps.csv")).unwrap();
         let mut rows = csv::Reader::from_reader(text.as_bytes());
         let h = rows.headers().unwrap().clone();

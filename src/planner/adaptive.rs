@@ -276,7 +276,10 @@ mod tests {
         assert_eq!(a.guarantee(200, 30_000, 5), 75);
         // First call: left 30000, m 199, share 150.75..., c·share = 452.26 → 452;
         // room = 30000 − 75 · 198 = 15150.
-        assert_eq!(a.call_budget(199, 200, 30_000, 0, 5), CallBudget { floor: 7, cap: 452 });
+        assert_eq!(
+            a.call_budget(199, 200, 30_000, 0, 5),
+            CallBudget { floor: 7, cap: 452 }
+        );
         // Last call: all that is left (c·share = 3·left > left, no later call to keep).
         assert_eq!(a.call_budget(1, 200, 30_000, 29_000, 5).cap, 1000);
         // Two calls left with 200 left: share 100, 3·100 = 300, room = 200 − 75 = 125.
@@ -330,11 +333,15 @@ mod tests {
 
     #[test]
     fn checks_at_the_floor_then_every_check_every() {
-        let a = adaptive(StopRule::Voi { threshold: f64::INFINITY });
+        let a = adaptive(StopRule::Voi {
+            threshold: f64::INFINITY,
+        });
         let mut stop = CallStop::new(&a, CallBudget { floor: 7, cap: 100 });
         let arms = [arm(4, 1.0, 0.1), arm(4, 0.0, 0.1)];
         // Settled from the start (infinite threshold), but only checked at 7, 17, 27.
-        let stops: Vec<u32> = (0..30).filter(|&d| stop.should_stop(d, &arms, 1.0)).collect();
+        let stops: Vec<u32> = (0..30)
+            .filter(|&d| stop.should_stop(d, &arms, 1.0))
+            .collect();
         assert_eq!(stops, vec![7, 17, 27]);
         // A wave-based search overshoots: checks count from where they happened.
         let mut stop = CallStop::new(&a, CallBudget { floor: 7, cap: 100 });
@@ -379,7 +386,9 @@ mod tests {
             let t = f64::from(2 * n);
             b * (0.5 * (8.0 * t.powi(3) / delta).ln() / f64::from(n)).sqrt()
         };
-        let first_n = (1..100_000).find(|&n| 2.0 * beta(n) - 1.0 < eps * b).unwrap();
+        let first_n = (1..100_000)
+            .find(|&n| 2.0 * beta(n) - 1.0 < eps * b)
+            .unwrap();
         let rule = StopRule::UGapEc {
             epsilon: eps,
             delta,

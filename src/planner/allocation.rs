@@ -84,7 +84,8 @@ impl RolloutAllocation {
             // execute: the episode's T − 1 less those executed.
             Self::Adaptive(a) => {
                 let remaining = steps.saturating_sub(executed + 1);
-                a.call_budget(remaining, steps, total, used, num_actions).cap
+                a.call_budget(remaining, steps, total, used, num_actions)
+                    .cap
             }
             Self::Beta { alpha, beta, mode } => {
                 let curve = |u: u32| beta_cdf(alpha, beta, f64::from(u) / f64::from(steps));
