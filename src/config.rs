@@ -459,8 +459,7 @@ pub enum AllocationConfig {
     /// Each call stops when `rule` says the root's choice is settled (or at its cap), the
     /// budget left re-spread over the steps left ([`crate::planner::adaptive`]). Keys left
     /// out take the defaults `crate::planner::adaptive::DEFAULT_*` (README: "Adaptive
-    /// rollout allocation"); a key of
-    /// another rule is an error.
+    /// rollout allocation"); a key of another rule is an error.
     Adaptive {
         /// "ugapec", "ttest" or "voi".
         rule: AdaptiveRuleName,
