@@ -1043,6 +1043,11 @@ impl From<GpuPrecisionArg> for PrecisionChoice {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A bad GPOMCP_SIMD (the CPU kernels' instruction set) is refused before any work.
+    if let Err(e) = gpomcp::rollout::cpu::kernel::Simd::from_env() {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let r = match cli.command {
         Command::Run {
             config,

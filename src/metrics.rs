@@ -5,16 +5,19 @@
 //! Exact and batched: with α = K⁻¹(y − m) the mean at x is m + Σ_j α_j k(x, x_j), O(n)
 //! per cell. The RBF kernel factorises over the axes of a regular grid,
 //! k(x, x_j) = s · e_x(ix, j) · e_y(iy, j) · e_z(iz, j), so the exponentials are tabulated
-//! once per axis ((nx + ny + nz) · n of them) and each cell costs one n-long dot product,
-//! [`crate::gp::dot`] (fixed summation order, no runtime CPU dispatch), so the figures are
-//! the same bits on every machine — a BLAS-style GEMM picks its kernel (and so its
-//! rounding) by CPU features.
+//! once per axis ((nx + ny + nz) · n of them) and each cell costs one n-long dot product
+//! in [`crate::gp::dot`]'s fixed summation order, so the figures are the same bits on
+//! every machine — a BLAS-style GEMM picks its kernel (and so its rounding) by CPU
+//! features. The x rows of a slice share their other operand, so they run as one
+//! multi-operand call of the CPU backend's SIMD kernels
+//! ([`crate::rollout::cpu::kernel::dots`], the same bits as `gp::dot` at every level).
 
 use rayon::prelude::*;
 
 use crate::env::{CellId, Environment};
 
-use crate::gp::{dot, Gp, GpError, Hyperparams};
+use crate::gp::{Gp, GpError, Hyperparams};
+use crate::rollout::cpu::kernel::{dots, Simd, Strided};
 
 /// Errors of the posterior mean over every cell.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,6 +73,12 @@ pub fn map_errors(
     let tx = table(0, nx);
     let weighted: Vec<f64> = alpha.iter().map(|a| a * hyp.outputscale).collect();
     let truth = env.truth_all();
+    let simd = Simd::from_env_or_best();
+    let x_rows = Strided {
+        data: &tx,
+        stride: n,
+        count: nx,
+    };
     // One (squared, absolute) error sum per time/depth slice, summed in slice order so the
     // result does not depend on how rayon splits the work.
     let per_slice: Vec<(f64, f64)> = (0..nz)
@@ -77,13 +86,15 @@ pub fn map_errors(
         .map(|iz| {
             let (mut sq, mut abs) = (0.0, 0.0);
             let mut w = vec![0.0; n];
+            let mut row_dots = vec![0.0; nx];
             for iy in 0..ny {
                 // w_j = s · α_j · e_y(iy, j) · e_z(iz, j)
                 for (j, wj) in w.iter_mut().enumerate() {
                     *wj = weighted[j] * ty[iy * n + j] * tz[iz * n + j];
                 }
+                dots(simd, &w, &x_rows, &mut row_dots);
                 for ix in 0..nx {
-                    let mean = hyp.mean + dot(&tx[ix * n..(ix + 1) * n], &w);
+                    let mean = hyp.mean + row_dots[ix];
                     let e = mean - truth[(iz * ny + iy) * nx + ix];
                     sq += e * e;
                     abs += e.abs();

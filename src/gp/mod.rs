@@ -13,7 +13,6 @@
 //! which bounds every new pivot below by s²; no extra jitter is added, so the factor is
 //! exactly that of K.
 
-pub mod cache;
 pub mod fantasy;
 pub mod fit;
 
@@ -100,12 +99,25 @@ impl Kernel {
     /// k(a, b).
     #[inline]
     pub fn eval(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
+        self.from_exponent(self.exponent(a, b).exp())
+    }
+
+    /// The exponent of k(a, b) = s · exp(e), computed exactly as [`Self::eval`] does (so a
+    /// cache of exp(e) keyed by e's bits gives `eval`'s bits).
+    #[inline]
+    pub fn exponent(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
         let mut e = 0.0;
         for i in 0..3 {
             let d = a[i] - b[i];
             e += self.neg_half_inv_l2[i] * d * d;
         }
-        self.outputscale * e.exp()
+        e
+    }
+
+    /// k from exp(e) of [`Self::exponent`].
+    #[inline]
+    pub fn from_exponent(&self, exp_e: f64) -> f64 {
+        self.outputscale * exp_e
     }
 
     /// k(x, x).

@@ -234,7 +234,7 @@ pub fn make_backend(
     let cores = cpu::resolve_threads(threads);
     match kind {
         BackendKind::Cpu => {
-            let b = cpu::CpuBackend::new(threads);
+            let b = cpu::CpuBackend::from_env(threads)?;
             let message = format!("backend: {}", b.name());
             Ok(MadeBackend {
                 backend: Box::new(b),
@@ -286,7 +286,7 @@ pub fn make_backend(
                                 b.adapter_name()
                             );
                             Ok(MadeBackend {
-                                backend: Box::new(cpu::CpuBackend::new(threads)),
+                                backend: Box::new(cpu::CpuBackend::from_env(threads)?),
                                 message,
                                 kind: BackendKind::Cpu,
                             })
@@ -294,7 +294,7 @@ pub fn make_backend(
                     }
                 }
                 Err(e) => {
-                    let b = cpu::CpuBackend::new(threads);
+                    let b = cpu::CpuBackend::from_env(threads)?;
                     let message = match &e {
                         // The only adapters are software ones: say so instead of advising
                         // the install of the driver that was just found.

@@ -39,6 +39,9 @@ pub enum GpuError {
         precision: Precision,
         message: String,
     },
+    /// `make_backend` also builds CPU backends, whose kernels `GPOMCP_SIMD` picks.
+    #[error(transparent)]
+    Simd(#[from] crate::rollout::cpu::kernel::SimdError),
 }
 
 pub(super) fn is_hardware(t: wgpu::DeviceType) -> bool {

@@ -7,9 +7,17 @@ use rayon::prelude::*;
 
 use super::{walk_cells, BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
 use crate::env::{CellId, Grid};
-use crate::gp::cache::PosteriorCache;
-use crate::gp::fantasy::PathConditioner;
-use crate::gp::{dot, Gp, Hyperparams};
+use crate::gp::{Gp, Hyperparams};
+
+pub mod cache;
+pub mod expmemo;
+pub mod kernel;
+pub mod path;
+
+use cache::PosteriorCache;
+use expmemo::ExpMemo;
+use kernel::{dots, Simd};
+use path::PathSolver;
 
 /// One episode's belief: the real-data GP and its per-cell cache.
 #[derive(Debug)]
@@ -18,6 +26,8 @@ struct CpuBelief {
     gp: Gp,
     cache: PosteriorCache,
     reward: RewardSpec,
+    simd: Simd,
+    memo: ExpMemo,
     /// Scratch reused across simulations.
     scratch: Scratch,
 }
@@ -26,32 +36,66 @@ struct CpuBelief {
 struct Scratch {
     cells: Vec<CellId>,
     slots: Vec<u32>,
+    stale: Vec<u32>,
+    /// The path's posterior covariances, kn[a * d + j] for a < j.
     kn: Vec<f64>,
-    path: PathConditioner,
+    kn_self: Vec<f64>,
+    /// v_a · v_j of one step j with every earlier step a.
+    gram: Vec<f64>,
+    var: Vec<f64>,
+    path: PathSolver,
 }
 
 impl CpuBelief {
     /// Per-step rewards of one simulation (see [`crate::gp::fantasy`] for the math).
+    ///
+    /// The same arithmetic as conditioning step by step with
+    /// [`crate::gp::fantasy::PathConditioner`] on `kn(a, j) = k(a, j) − v_a · v_j`, done
+    /// in an order the CPU runs faster: first every out-of-date cell of the path together,
+    /// then the path's Gram products step by step (one multi-operand kernel call per step),
+    /// then the fantasy variances column by column ([`PathSolver`]).
     fn simulate(&mut self, req: &SimRequest, out: &mut Vec<f64>) {
         out.clear();
         let s = &mut self.scratch;
         walk_cells(&self.grid, req, &mut s.cells);
         s.slots.clear();
+        s.stale.clear();
         for &c in &s.cells {
-            s.slots.push(self.cache.slot(&self.gp, &self.grid, c));
+            let slot = self.cache.lookup(&self.grid, c);
+            s.slots.push(slot);
+            if !self.cache.is_current(slot, &self.gp) && !s.stale.contains(&slot) {
+                s.stale.push(slot);
+            }
         }
-        s.path.clear();
+        self.cache
+            .update(&self.gp, self.simd, &mut self.memo, &mut s.stale);
+        let d = s.slots.len();
         let kernel = *self.gp.kernel();
         let noise = self.gp.hyperparams().noise;
-        for j in 0..s.slots.len() {
+        s.kn.clear();
+        s.kn.resize(d * d, 0.0);
+        s.kn_self.clear();
+        let path_v: Vec<&[f64]> = s
+            .slots
+            .iter()
+            .map(|&slot| self.cache.get(slot).v.as_slice())
+            .collect();
+        for j in 0..d {
             let pj = self.cache.get(s.slots[j]);
-            s.kn.clear();
-            for &sa in &s.slots[..j] {
-                let pa = self.cache.get(sa);
-                s.kn.push(kernel.eval(&pa.point, &pj.point) - dot(&pa.v, &pj.v));
+            s.kn_self.push(pj.var);
+            s.gram.resize(j, 0.0);
+            dots(self.simd, &pj.v, &path_v[..j], &mut s.gram);
+            for (a, &g) in s.gram.iter().enumerate() {
+                let pa = self.cache.get(s.slots[a]);
+                let k = kernel.from_exponent(self.memo.exp(kernel.exponent(&pa.point, &pj.point)));
+                s.kn[a * d + j] = k - g;
             }
-            let var = s.path.push(&s.kn, pj.var, noise);
-            out.push(self.reward.reward(pj.mean, var + noise));
+        }
+        s.path
+            .solve(self.simd, d, &s.kn, &s.kn_self, noise, &mut s.var);
+        for (&slot, &var) in s.slots.iter().zip(&s.var) {
+            let p = self.cache.get(slot);
+            out.push(self.reward.reward(p.mean, var + noise));
         }
     }
 }
@@ -61,6 +105,7 @@ pub struct CpuBackend {
     beliefs: Vec<Option<CpuBelief>>,
     pool: Option<rayon::ThreadPool>,
     threads: usize,
+    simd: Simd,
 }
 
 /// The threads a `--threads` value means: 0 = all cores.
@@ -73,8 +118,22 @@ pub fn resolve_threads(threads: usize) -> usize {
 }
 
 impl CpuBackend {
-    /// A backend on `threads` threads (1 = the calling thread only; 0 = all cores).
+    /// A backend on `threads` threads (1 = the calling thread only; 0 = all cores), with
+    /// the kernels `GPOMCP_SIMD` asks for, by default the fastest this CPU runs. Every
+    /// level gives the same bits, so a bad value only costs speed here: it falls back to
+    /// [`Simd::best`]; the CLI and [`super::make_backend`] refuse it ([`Self::from_env`]).
     pub fn new(threads: usize) -> Self {
+        Self::with_simd(threads, Simd::from_env_or_best())
+    }
+
+    /// [`Self::new`], refusing a bad `GPOMCP_SIMD`.
+    pub fn from_env(threads: usize) -> Result<Self, kernel::SimdError> {
+        Ok(Self::with_simd(threads, Simd::from_env()?))
+    }
+
+    /// A backend whose kernels run at `simd`'s instruction-set level ([`Simd::SCALAR`]:
+    /// the portable reference code).
+    pub fn with_simd(threads: usize, simd: Simd) -> Self {
         let threads = resolve_threads(threads);
         let pool = (threads > 1).then(|| {
             rayon::ThreadPoolBuilder::new()
@@ -86,6 +145,7 @@ impl CpuBackend {
             beliefs: Vec::new(),
             pool,
             threads,
+            simd,
         }
     }
 
@@ -117,6 +177,8 @@ impl RolloutBackend for CpuBackend {
             gp: Gp::new(hyp)?,
             cache: PosteriorCache::new(),
             reward,
+            simd: self.simd,
+            memo: ExpMemo::default(),
             scratch: Scratch::default(),
         };
         Ok(BeliefId(

@@ -1,0 +1,489 @@
+//! Dot-product kernels of the CPU backend: explicit SIMD with run-time dispatch, bit for
+//! bit equal to [`crate::gp::dot`] on every instruction set.
+//!
+//! `gp::dot` fixes its summation order: eight accumulators, accumulator i adding the
+//! products of the elements ≡ i (mod 8) in index order, the tail (n mod 8 elements) summed
+//! left to right, then ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7)) + tail. The GPU's
+//! f64 shader follows the same order, and same seed + config must give the same trajectory
+//! on every machine, so no kernel here may change it. A SIMD lane therefore holds one of the
+//! eight accumulators (an AVX-512 register all eight, two AVX registers, four SSE2 ones),
+//! every lane does exactly the scalar additions in the scalar order, and multiply and add
+//! stay separate instructions (never FMA: it rounds once where the scalar code rounds
+//! twice). The tail and the final combine are the scalar code itself.
+//!
+//! One such dot product is bound by the latency of its eight add chains (an add every four
+//! cycles per chain), whatever the vector width — which is why `-C target-cpu=native` did
+//! not help. The speed comes from computing several independent dot products at once
+//! (the path's Gram products, the rows of a multi-cell triangular solve): K dots share the
+//! loads of their common operand and give the core K × 8 independent chains.
+
+use std::fmt;
+
+use crate::gp::dot;
+
+/// An instruction-set level of the kernels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Level {
+    /// Portable Rust ([`crate::gp::dot`] itself); the reference.
+    Scalar,
+    /// 128-bit SSE2 (every x86-64 CPU).
+    Sse2,
+    /// 256-bit AVX (the f64 arithmetic AVX2 machines run; AVX2 proper adds integer ops).
+    Avx,
+    /// 512-bit AVX-512F.
+    Avx512,
+}
+
+impl Level {
+    /// Every level, slowest first.
+    pub const ALL: [Level; 4] = [Level::Scalar, Level::Sse2, Level::Avx, Level::Avx512];
+
+    /// The name `GPOMCP_SIMD` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Scalar => "scalar",
+            Level::Sse2 => "sse2",
+            Level::Avx => "avx",
+            Level::Avx512 => "avx512",
+        }
+    }
+
+    /// Whether this CPU runs the level.
+    pub fn is_available(self) -> bool {
+        match self {
+            Level::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            Level::Sse2 => std::arch::is_x86_feature_detected!("sse2"),
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx => std::arch::is_x86_feature_detected!("avx"),
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+}
+
+impl fmt::Display for Level {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A kernel level this CPU is known to run: only [`Simd::new`] (which checks) and
+/// [`Simd::best`] make one, so dispatching on it never executes an unsupported instruction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Simd(Level);
+
+/// The environment variable that picks the kernels: `auto` (default) or a level's name.
+pub const SIMD_ENV: &str = "GPOMCP_SIMD";
+
+/// A bad `GPOMCP_SIMD`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SimdError {
+    #[error("{SIMD_ENV}={value:?} is not one of auto, scalar, sse2, avx, avx512")]
+    Unknown { value: String },
+    #[error("{SIMD_ENV}={value:?}: this CPU has no {value} instructions (available: {available})")]
+    Unavailable { value: String, available: String },
+}
+
+impl Simd {
+    /// The portable scalar kernels, on every machine.
+    pub const SCALAR: Simd = Simd(Level::Scalar);
+
+    /// `level` if this CPU runs it.
+    pub fn new(level: Level) -> Option<Simd> {
+        level.is_available().then_some(Simd(level))
+    }
+
+    /// The fastest level this CPU runs. AVX-512 is preferred to AVX: on the development
+    /// machine (Skylake-SP) it is the faster of the two for these kernels (BENCHMARKS.md),
+    /// and the results are the same bits either way.
+    pub fn best() -> Simd {
+        Level::ALL
+            .iter()
+            .rev()
+            .find_map(|&l| Simd::new(l))
+            .unwrap_or(Simd::SCALAR)
+    }
+
+    /// Every level this CPU runs, slowest first.
+    pub fn available() -> Vec<Simd> {
+        Level::ALL.iter().filter_map(|&l| Simd::new(l)).collect()
+    }
+
+    pub fn level(self) -> Level {
+        self.0
+    }
+
+    /// The level a `GPOMCP_SIMD` value asks for (`None` or `auto`: [`Simd::best`]).
+    pub fn parse(value: Option<&str>) -> Result<Simd, SimdError> {
+        let v = match value {
+            None => return Ok(Simd::best()),
+            Some(v) => v.trim(),
+        };
+        if v.eq_ignore_ascii_case("auto") {
+            return Ok(Simd::best());
+        }
+        let level = Level::ALL
+            .into_iter()
+            .find(|l| v.eq_ignore_ascii_case(l.name()))
+            .ok_or_else(|| SimdError::Unknown {
+                value: v.to_string(),
+            })?;
+        Simd::new(level).ok_or_else(|| SimdError::Unavailable {
+            value: v.to_string(),
+            available: Simd::available()
+                .iter()
+                .map(|s| s.0.name())
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+    }
+
+    /// The level `GPOMCP_SIMD` asks for, or [`Simd::best`] if it names none this CPU
+    /// runs. Every level gives the same bits, so this only affects speed; the entry points
+    /// (the CLI, `make_backend`) refuse a bad value with [`Simd::from_env`] first.
+    pub fn from_env_or_best() -> Simd {
+        Simd::from_env().unwrap_or_else(|_| Simd::best())
+    }
+
+    /// The level `GPOMCP_SIMD` asks for.
+    pub fn from_env() -> Result<Simd, SimdError> {
+        match std::env::var(SIMD_ENV) {
+            Ok(v) => Simd::parse(Some(&v)),
+            Err(std::env::VarError::NotPresent) => Simd::parse(None),
+            Err(std::env::VarError::NotUnicode(v)) => Err(SimdError::Unknown {
+                value: v.to_string_lossy().into_owned(),
+            }),
+        }
+    }
+}
+
+/// The operands of [`dots`]: where operand k starts, all checked to hold ≥ n elements.
+pub trait Operands {
+    /// Number of operands.
+    fn count(&self) -> usize;
+    /// Operand k, or a panic if it holds fewer than `n` elements.
+    fn get(&self, k: usize, n: usize) -> &[f64];
+}
+
+impl Operands for [&[f64]] {
+    #[inline(always)]
+    fn count(&self) -> usize {
+        self.len()
+    }
+    #[inline(always)]
+    fn get(&self, k: usize, n: usize) -> &[f64] {
+        let y = self[k];
+        assert!(y.len() >= n, "operand {k} has {} < {n} elements", y.len());
+        y
+    }
+}
+
+/// `count` operands in one buffer: operand k starts at `k * stride` (rows of a matrix).
+#[derive(Debug, Clone, Copy)]
+pub struct Strided<'a> {
+    pub data: &'a [f64],
+    pub stride: usize,
+    pub count: usize,
+}
+
+impl Operands for Strided<'_> {
+    #[inline(always)]
+    fn count(&self) -> usize {
+        self.count
+    }
+    #[inline(always)]
+    fn get(&self, k: usize, n: usize) -> &[f64] {
+        assert!(k < self.count);
+        &self.data[k * self.stride..k * self.stride + n]
+    }
+}
+
+/// `out[k] = gp::dot(x, y_k)` for every operand y_k of `ys` (only its first `x.len()`
+/// elements are read), bit for bit.
+///
+/// # Panics
+/// If `out.len()` differs from the number of operands or an operand is shorter than `x`.
+#[inline]
+pub fn dots<Y: Operands + ?Sized>(simd: Simd, x: &[f64], ys: &Y, out: &mut [f64]) {
+    assert_eq!(out.len(), ys.count(), "one output per operand");
+    match simd.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` holds only levels this CPU runs (see `Simd::new`).
+        Level::Avx512 => unsafe { x86::avx512::dots(x, ys, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Avx => unsafe { x86::avx::dots(x, ys, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Sse2 => unsafe { x86::sse2::dots(x, ys, out) },
+        _ => {
+            let n = x.len();
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = dot(x, ys.get(k, n));
+            }
+        }
+    }
+}
+
+/// `gp::dot(x, y)` on `simd`'s kernels (one dot product: no faster than `gp::dot`, for
+/// callers that have only one).
+#[inline]
+pub fn dot1(simd: Simd, x: &[f64], y: &[f64]) -> f64 {
+    let mut out = [0.0];
+    dots(simd, x, &[y][..], &mut out);
+    out[0]
+}
+
+/// The tail and the final combine of [`crate::gp::dot`], written as it writes them.
+#[inline(always)]
+fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
+    let tail: f64 = x_tail.iter().zip(y_tail).map(|(a, b)| a * b).sum();
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    /// One instruction set's kernels: `$lanes` f64 per register, `8 / $lanes` registers
+    /// per dot product's eight accumulators, `$block` dot products at a time (enough
+    /// independent add chains to cover the add latency without spilling registers).
+    macro_rules! kernels {
+        ($name:ident, $feature:literal, $vec:ty, $lanes:expr, $block:expr,
+         $zero:ident, $load:ident, $mul:ident, $add:ident, $store:ident) => {
+            pub mod $name {
+                use std::arch::x86_64::*;
+
+                const LANES: usize = $lanes;
+                const REGS: usize = 8 / LANES;
+                const BLOCK: usize = $block;
+
+                /// The eight accumulators of K dot products of `x` with `ys[k]`, over the
+                /// first `chunks` × 8 elements.
+                ///
+                /// # Safety
+                /// The CPU runs `$feature`; `x` and every `ys[k]` hold ≥ chunks × 8 f64.
+                #[target_feature(enable = $feature)]
+                #[inline]
+                unsafe fn block<const K: usize>(
+                    x: *const f64,
+                    ys: [*const f64; K],
+                    chunks: usize,
+                ) -> [[f64; 8]; K] {
+                    let mut acc: [[$vec; REGS]; K] = [[$zero(); REGS]; K];
+                    for c in 0..chunks {
+                        for r in 0..REGS {
+                            let off = c * 8 + r * LANES;
+                            // SAFETY: off + LANES ≤ chunks × 8 (the caller's bound).
+                            let xv = unsafe { $load(x.add(off)) };
+                            for k in 0..K {
+                                let yv = unsafe { $load(ys[k].add(off)) };
+                                // acc += x·y as two roundings, as gp::dot does.
+                                acc[k][r] = $add(acc[k][r], $mul(xv, yv));
+                            }
+                        }
+                    }
+                    let mut out = [[0.0f64; 8]; K];
+                    for k in 0..K {
+                        for r in 0..REGS {
+                            // SAFETY: out[k] has 8 = REGS × LANES slots.
+                            unsafe { $store(out[k].as_mut_ptr().add(r * LANES), acc[k][r]) };
+                        }
+                    }
+                    out
+                }
+
+                /// K dot products starting at operand `first`, written to `out[first..]`.
+                ///
+                /// # Safety
+                /// The CPU runs `$feature`.
+                #[target_feature(enable = $feature)]
+                #[inline]
+                unsafe fn run<Y: super::super::Operands + ?Sized, const K: usize>(
+                    x: &[f64],
+                    ys: &Y,
+                    first: usize,
+                    out: &mut [f64],
+                ) {
+                    let n = x.len();
+                    let body = n - n % 8;
+                    let mut ptrs = [std::ptr::null(); K];
+                    for (k, p) in ptrs.iter_mut().enumerate() {
+                        // Checked: ≥ n elements.
+                        *p = ys.get(first + k, n).as_ptr();
+                    }
+                    // SAFETY: every operand holds ≥ n ≥ body elements (checked above).
+                    let acc = unsafe { block::<K>(x.as_ptr(), ptrs, body / 8) };
+                    for k in 0..K {
+                        let yk = ys.get(first + k, n);
+                        out[first + k] = super::super::finish(&acc[k], &x[body..], &yk[body..n]);
+                    }
+                }
+
+                /// [`super::super::dots`] on this instruction set.
+                ///
+                /// # Safety
+                /// The CPU runs `$feature`.
+                #[target_feature(enable = $feature)]
+                pub unsafe fn dots<Y: super::super::Operands + ?Sized>(
+                    x: &[f64],
+                    ys: &Y,
+                    out: &mut [f64],
+                ) {
+                    let count = out.len();
+                    let mut k = 0;
+                    while k + BLOCK <= count {
+                        unsafe { run::<Y, BLOCK>(x, ys, k, out) };
+                        k += BLOCK;
+                    }
+                    // The remainder as one block of its own size (no wasted dot products).
+                    // SAFETY (all arms): the caller's guarantee.
+                    unsafe {
+                        match count - k {
+                            0 => {}
+                            1 => run::<Y, 1>(x, ys, k, out),
+                            2 => run::<Y, 2>(x, ys, k, out),
+                            3 => run::<Y, 3>(x, ys, k, out),
+                            4 => run::<Y, 4>(x, ys, k, out),
+                            5 => run::<Y, 5>(x, ys, k, out),
+                            6 => run::<Y, 6>(x, ys, k, out),
+                            7 => run::<Y, 7>(x, ys, k, out),
+                            _ => unreachable!("BLOCK ≤ 8"),
+                        }
+                    }
+                }
+            }
+        };
+    }
+
+    kernels!(
+        avx512,
+        "avx512f",
+        __m512d,
+        8,
+        8,
+        _mm512_setzero_pd,
+        _mm512_loadu_pd,
+        _mm512_mul_pd,
+        _mm512_add_pd,
+        _mm512_storeu_pd
+    );
+    kernels!(
+        avx,
+        "avx",
+        __m256d,
+        4,
+        4,
+        _mm256_setzero_pd,
+        _mm256_loadu_pd,
+        _mm256_mul_pd,
+        _mm256_add_pd,
+        _mm256_storeu_pd
+    );
+    kernels!(
+        sse2,
+        "sse2",
+        __m128d,
+        2,
+        2,
+        _mm_setzero_pd,
+        _mm_loadu_pd,
+        _mm_mul_pd,
+        _mm_add_pd,
+        _mm_storeu_pd
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random_vec(rng: &mut impl Rng, n: usize) -> Vec<f64> {
+        // Mixed magnitudes and signs, so that a changed rounding order shows in the bits.
+        (0..n)
+            .map(|_| {
+                let m: f64 = rng.gen_range(-1.0..1.0);
+                m * 10f64.powi(rng.gen_range(-6..6))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_level_equals_the_scalar_dot_bit_for_bit() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(13);
+        let levels = Simd::available();
+        assert!(levels.contains(&Simd::SCALAR));
+        for n in 0..=70 {
+            for count in [0usize, 1, 2, 3, 5, 7, 8, 9, 17, 23] {
+                let x = random_vec(&mut rng, n);
+                // Operands longer than x: only the first n elements may be read.
+                let ys: Vec<Vec<f64>> = (0..count)
+                    .map(|k| random_vec(&mut rng, n + k % 3))
+                    .collect();
+                let want: Vec<u64> = ys.iter().map(|y| dot(&x, &y[..n]).to_bits()).collect();
+                for &simd in &levels {
+                    let mut out = vec![f64::NAN; count];
+                    let refs: Vec<&[f64]> = ys.iter().map(Vec::as_slice).collect();
+                    dots(simd, &x, &refs[..], &mut out);
+                    if count > 0 {
+                        // The same operands as rows of one buffer.
+                        let stride = n + 2;
+                        let mut buf = vec![f64::NAN; count * stride];
+                        for (k, y) in ys.iter().enumerate() {
+                            buf[k * stride..k * stride + n].copy_from_slice(&y[..n]);
+                        }
+                        let mut strided = vec![f64::NAN; count];
+                        let rows = Strided {
+                            data: &buf,
+                            stride,
+                            count,
+                        };
+                        dots(simd, &x, &rows, &mut strided);
+                        assert_eq!(
+                            strided.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                            want
+                        );
+                    }
+                    let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
+                    assert_eq!(
+                        got,
+                        want,
+                        "level {}, n = {n}, count = {count}",
+                        simd.level()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_reordered_sum_would_be_caught() {
+        // The test above is only as good as its inputs' sensitivity to the order: summing
+        // the same products left to right differs from gp::dot's order on these inputs.
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let (x, y) = (random_vec(&mut rng, 64), random_vec(&mut rng, 64));
+        let serial: f64 = x.iter().zip(&y).map(|(a, b)| a * b).sum();
+        assert_ne!(serial.to_bits(), dot(&x, &y).to_bits());
+    }
+
+    #[test]
+    fn gpomcp_simd_values_are_parsed_strictly() {
+        assert_eq!(Simd::parse(None), Ok(Simd::best()));
+        assert_eq!(Simd::parse(Some("auto")), Ok(Simd::best()));
+        assert_eq!(Simd::parse(Some("scalar")), Ok(Simd::SCALAR));
+        assert_eq!(Simd::parse(Some(" Scalar ")), Ok(Simd::SCALAR));
+        let e = Simd::parse(Some("avx3")).unwrap_err();
+        assert!(e.to_string().contains("GPOMCP_SIMD=\"avx3\""), "{e}");
+        for level in Level::ALL {
+            match Simd::parse(Some(level.name())) {
+                Ok(s) => assert_eq!(s.level(), level),
+                Err(e) => {
+                    assert!(!level.is_available());
+                    assert!(e.to_string().contains("this CPU has no"), "{e}");
+                }
+            }
+        }
+    }
+}
