@@ -93,8 +93,8 @@ pub fn map_errors(
                     *wj = weighted[j] * ty[iy * n + j] * tz[iz * n + j];
                 }
                 dots(simd, &w, &x_rows, &mut row_dots);
-                for ix in 0..nx {
-                    let mean = hyp.mean + row_dots[ix];
+                for (ix, &row_dot) in row_dots.iter().enumerate() {
+                    let mean = hyp.mean + row_dot;
                     let e = mean - truth[(iz * ny + iy) * nx + ix];
                     sq += e * e;
                     abs += e.abs();

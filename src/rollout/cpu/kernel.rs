@@ -277,18 +277,18 @@ mod x86 {
                             let off = c * 8 + r * LANES;
                             // SAFETY: off + LANES ≤ chunks × 8 (the caller's bound).
                             let xv = unsafe { $load(x.add(off)) };
-                            for k in 0..K {
-                                let yv = unsafe { $load(ys[k].add(off)) };
+                            for (acc_k, &y) in acc.iter_mut().zip(&ys) {
+                                let yv = unsafe { $load(y.add(off)) };
                                 // acc += x·y as two roundings, as gp::dot does.
-                                acc[k][r] = $add(acc[k][r], $mul(xv, yv));
+                                acc_k[r] = $add(acc_k[r], $mul(xv, yv));
                             }
                         }
                     }
                     let mut out = [[0.0f64; 8]; K];
-                    for k in 0..K {
-                        for r in 0..REGS {
-                            // SAFETY: out[k] has 8 = REGS × LANES slots.
-                            unsafe { $store(out[k].as_mut_ptr().add(r * LANES), acc[k][r]) };
+                    for (o, acc_k) in out.iter_mut().zip(&acc) {
+                        for (r, &v) in acc_k.iter().enumerate() {
+                            // SAFETY: o has 8 = REGS × LANES slots.
+                            unsafe { $store(o.as_mut_ptr().add(r * LANES), v) };
                         }
                     }
                     out
@@ -315,9 +315,9 @@ mod x86 {
                     }
                     // SAFETY: every operand holds ≥ n ≥ body elements (checked above).
                     let acc = unsafe { block::<K>(x.as_ptr(), ptrs, body / 8) };
-                    for k in 0..K {
+                    for (k, acc_k) in acc.iter().enumerate() {
                         let yk = ys.get(first + k, n);
-                        out[first + k] = super::super::finish(&acc[k], &x[body..], &yk[body..n]);
+                        out[first + k] = super::super::finish(acc_k, &x[body..], &yk[body..n]);
                     }
                 }
 
