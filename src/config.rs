@@ -59,6 +59,12 @@ pub struct Config {
     pub planner: PlannerConfig,
     #[serde(default)]
     pub episode: EpisodeConfig,
+    /// Cost limits raised above their defaults ([`crate::limits`]).
+    #[serde(
+        default,
+        skip_serializing_if = "crate::limits::LimitsConfig::is_default"
+    )]
+    pub limits: crate::limits::LimitsConfig,
     /// Where the config was read from (not a key; filled in by [`Config::from_path`]).
     #[serde(skip)]
     pub source: Option<PathBuf>,
@@ -113,16 +119,28 @@ pub enum EnvironmentConfig {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         variable: Option<String>,
         /// EcoMapper only: keep the rows whose `Current Step` is in [a, b].
-        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "crate::limits::exact_array"
+        )]
         mission_steps: Option<[f64; 2]>,
         /// Rasters only: metres between raster cells (default: `cell_size`).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         raster_cell_size: Option<f64>,
         /// Cells per axis [x, y, depth] spanning the data, instead of `cell_size`.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "crate::limits::exact_array"
+        )]
         cells: Option<[u32; 3]>,
         /// Start cell [ix, iy, iz] (default: the x-y centre at depth index 0).
-        #[serde(default, skip_serializing_if = "Option::is_none")]
+        #[serde(
+            default,
+            skip_serializing_if = "Option::is_none",
+            deserialize_with = "crate::limits::exact_array"
+        )]
         start: Option<[u32; 3]>,
     },
 }
@@ -279,7 +297,11 @@ pub struct GpConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lengthscale: Option<f64>,
     /// ...or one per dimension (x, y, third axis).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::limits::exact_array"
+    )]
     pub lengthscales: Option<[f64; 3]>,
     /// Observation-noise variance.
     pub noise: f64,
@@ -679,6 +701,16 @@ impl Config {
                 ));
             }
         }
+        self.limits
+            .validate()
+            .and_then(|()| {
+                crate::limits::episode_budget(
+                    e.steps,
+                    e.total_rollouts,
+                    self.limits.episode_budget(),
+                )
+            })
+            .map_err(|l| err(&l.key, l.message))?;
         if e.total_rollouts < e.steps {
             return Err(err(
                 "episode.total_rollouts",
@@ -722,7 +754,12 @@ impl Config {
         let raster_cell = raster_cell_size.unwrap_or(*cell_size);
         if !(raster_cell.is_finite() && raster_cell > 0.0) {
             return Err(err(
-                "environment.raster_cell_size",
+                // Blame the key the value came from.
+                if raster_cell_size.is_some() {
+                    "environment.raster_cell_size"
+                } else {
+                    "environment.cell_size"
+                },
                 format!("must be finite and > 0, got {raster_cell}"),
             ));
         }
@@ -805,7 +842,7 @@ impl Config {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },
             InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
         };
-        let field = StaticField::new(
+        let field = StaticField::with_truth_limit(
             &name,
             &samples,
             match cells {
@@ -814,8 +851,12 @@ impl Config {
             },
             *start,
             how,
+            self.limits.truth_cost(),
         )
-        .map_err(|e| err("environment", e.to_string()))?;
+        .map_err(|e| match e {
+            crate::env::field::FieldError::Limit(l) => err(&l.key, l.message),
+            e => err("environment", e.to_string()),
+        })?;
         self.field = Some(LoadedField(Arc::new(field)));
         Ok(())
     }
@@ -944,10 +985,12 @@ impl Config {
         })?;
         cfg.validate(&path)?;
         cfg.source = self.source.clone();
-        if overrides
-            .iter()
-            .any(|(k, _)| k == "environment" || k.starts_with("environment."))
-        {
+        if overrides.iter().any(|(k, _)| {
+            k == "environment"
+                || k.starts_with("environment.")
+                || k == "limits"
+                || k.starts_with("limits.")
+        }) {
             cfg.load_field(&path)?;
         } else {
             cfg.field = self.field.clone();

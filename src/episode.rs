@@ -47,7 +47,7 @@ pub struct StepRecord {
 }
 
 /// The outcome of an episode.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct EpisodeSummary {
     pub environment: String,
     pub seed: u64,
@@ -82,6 +82,14 @@ pub struct EpisodeResult {
 pub enum EpisodeError {
     #[error("rollout backend: {0}")]
     Backend(#[from] BackendError),
+    /// A sample or the accumulated reward stopped being a finite number (values near
+    /// f64::MAX overflow the sum): results files cannot hold it, so the episode stops.
+    #[error("step {step}: the sampled value {value} makes the accumulated reward {accumulated}, not a finite number")]
+    NonFiniteReward {
+        step: u32,
+        value: f64,
+        accumulated: f64,
+    },
 }
 
 /// Runs one episode on a single-threaded CPU backend.
@@ -209,6 +217,13 @@ impl Episode {
         let started = Instant::now();
         let grid = env.grid().clone();
         let settings = cfg.search_settings();
+        if !value.is_finite() {
+            return Err(EpisodeError::NonFiniteReward {
+                step: 0,
+                value,
+                accumulated: value,
+            });
+        }
         let belief = backend.open_belief(&grid, cfg.hyperparams(), cfg.reward_spec())?;
         backend.observe(belief, cell, value)?;
         let planner = cfg.planner.kind;
@@ -481,9 +496,17 @@ impl Episode {
         value: f64,
         backend: &mut dyn RolloutBackend,
     ) -> Result<StepRecord, EpisodeError> {
+        let accumulated = self.accumulated + value;
+        if !accumulated.is_finite() {
+            return Err(EpisodeError::NonFiniteReward {
+                step: self.step + 1,
+                value,
+                accumulated,
+            });
+        }
         self.cell = cell;
         backend.observe(self.belief, self.cell, value)?;
-        self.accumulated += value;
+        self.accumulated = accumulated;
         self.budget = self.budget.saturating_sub(1).max(1);
         self.step += 1;
         let c = self.grid.coords(self.cell);

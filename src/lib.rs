@@ -30,6 +30,7 @@ pub mod env;
 pub mod episode;
 pub mod experiment;
 pub mod gp;
+pub mod limits;
 pub mod metrics;
 pub mod online;
 pub mod planner;

@@ -64,6 +64,12 @@ enum Command {
         /// adapter has it, else f32.
         #[arg(long, value_enum)]
         gpu_precision: Option<GpuPrecisionArg>,
+        /// --out holds an earlier run of this config: keep its finished seeds, run the rest.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// --out holds an earlier run: clear gpomcp's results from it first.
+        #[arg(long)]
+        force: bool,
     },
     /// Sweep over any config keys (a sweep TOML: `base`, `seeds`, a `[grid]` of dotted keys
     /// and their values); crash-safe, resumable, shardable like grid-search; prints the
@@ -111,6 +117,9 @@ enum Command {
         /// Output directory for the merged results.jsonl and top.md.
         #[arg(long)]
         out: PathBuf,
+        /// Merge even when the shards miss some of the search's jobs.
+        #[arg(long)]
+        partial: bool,
         inputs: Vec<PathBuf>,
     },
     /// Print the per-step rollout allocation of a beta curve (and draw it), to see a
@@ -252,10 +261,7 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
         .trim()
         .parse()
         .with_context(|| format!("--seeds {s:?}: end {b:?} is not a non-negative integer"))?;
-    if b <= a {
-        bail!("--seeds {s:?}: the range is empty (the end is excluded)");
-    }
-    Ok((a..b).collect())
+    Ok(gpomcp::limits::seed_range("--seeds", a, b)?.collect())
 }
 
 fn progress(total: u64) -> ProgressBar {
@@ -272,6 +278,8 @@ fn progress(total: u64) -> ProgressBar {
     pb
 }
 
+// The lead's runner refactor (issue 9) gathers these into one struct.
+#[allow(clippy::too_many_arguments)]
 fn run(
     config: Option<PathBuf>,
     seed: Option<u64>,
@@ -280,7 +288,9 @@ fn run(
     threads: usize,
     backend: Option<BackendKind>,
     gpu_precision: Option<GpuPrecisionArg>,
+    existing: gpomcp::experiment::outdir::Existing,
 ) -> Result<()> {
+    gpomcp::limits::threads(threads)?;
     let (mut cfg, stem) = match &config {
         Some(p) => (
             Config::from_path(p)?,
@@ -310,6 +320,23 @@ fn run(
     if let Some(p) = gpu_precision {
         cfg.gpu_precision = p.into();
     }
+    let multi = seeds.is_some();
+    // One writer per directory, and never into an earlier run's results unless told how.
+    let _lock = gpomcp::experiment::outdir::lock(&out)?;
+    let kept =
+        gpomcp::experiment::outdir::prepare_run(&out, existing, &cfg.to_toml(), &seed_list, multi)?;
+    if !kept.is_empty() {
+        eprintln!(
+            "{}: {} finished seed(s) kept, {} to run",
+            out.display(),
+            kept.len(),
+            seed_list.len() - kept.len()
+        );
+    }
+    let seed_list: Vec<u64> = seed_list
+        .into_iter()
+        .filter(|s| !kept.iter().any(|k| k.seed == *s))
+        .collect();
     let kind = backend.unwrap_or(cfg.backend);
     let made = make_backend(
         kind,
@@ -321,7 +348,6 @@ fn run(
     )?;
     let steps_per_episode = (cfg.episode.steps - 1) as u64;
     let pb = progress(steps_per_episode * seed_list.len() as u64);
-    let multi = seeds.is_some();
     let dir_of = |seed: u64| {
         if multi {
             out.join(format!("seed-{seed}"))
@@ -390,7 +416,9 @@ fn run(
         );
     }
     if multi {
-        let summaries: Vec<_> = done.iter().map(|r| r.summary.clone()).collect();
+        let mut summaries: Vec<_> = kept;
+        summaries.extend(done.iter().map(|r| r.summary.clone()));
+        summaries.sort_by_key(|s| s.seed);
         let agg = Aggregate::of(&summaries);
         write_atomic(
             &out.join("summary.json"),
@@ -478,7 +506,7 @@ fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
     Ok(())
 }
 
-fn merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
+fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
     if inputs.is_empty() {
         bail!("merge: give the shards' directories or results.jsonl files");
     }
@@ -492,7 +520,8 @@ fn merge(out: &Path, inputs: &[PathBuf]) -> Result<()> {
             }
         })
         .collect();
-    let episodes = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"))?;
+    let _lock = gpomcp::experiment::outdir::lock(out)?;
+    let episodes = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"), partial)?;
     let table = top_table(&episodes, 5);
     write_atomic(&out.join("top.md"), table.as_bytes())?;
     println!(
@@ -1052,10 +1081,25 @@ fn main() -> ExitCode {
             threads,
             backend,
             gpu_precision,
-        } => run(config, seed, seeds, out, threads, backend, gpu_precision),
+            resume,
+            force,
+        } => run(
+            config,
+            seed,
+            seeds,
+            out,
+            threads,
+            backend,
+            gpu_precision,
+            gpomcp::experiment::outdir::Existing::from_flags(resume, force),
+        ),
         Command::GridSearch { config, run } => grid_search(&config, run, false),
         Command::Sweep { config, run } => grid_search(&config, run, true),
-        Command::Merge { out, inputs } => merge(&out, &inputs),
+        Command::Merge {
+            out,
+            partial,
+            inputs,
+        } => merge(&out, &inputs, partial),
         Command::Experiment {
             suite,
             env,
@@ -1066,6 +1110,7 @@ fn main() -> ExitCode {
         } => {
             let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/experiment-{suite}")));
             parse_seeds(&seeds).and_then(|seeds| {
+                gpomcp::limits::threads(threads)?;
                 let outcomes = gpomcp::experiment::suite::run_suite(
                     &suite, &env, &configs, &seeds, threads, &out,
                 )?;

@@ -19,7 +19,14 @@ pub struct WriteError {
 }
 
 /// Writes `bytes` to `path` atomically (temporary file + rename).
+///
+/// The temporary file's name is unique to this process and call
+/// (`NAME.gpomcp-PID-N.tmp`), so two processes writing the same path can never pair one's
+/// bytes with the other's rename, and it is removed when any step fails (a full disk
+/// leaves nothing behind).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
     let err = |e: &dyn std::fmt::Display| WriteError {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -27,15 +34,29 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
     }
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(
+        "{name}.gpomcp-{}-{}.tmp",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
     ));
-    let mut f = std::fs::File::create(&tmp).map_err(|e| err(&e))?;
-    f.write_all(bytes).map_err(|e| err(&e))?;
-    f.sync_all().map_err(|e| err(&e))?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(|e| err(&e))
+    let written = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(&e)
+    })
 }
 
 /// The per-step table as CSV text.

@@ -52,6 +52,8 @@ pub enum FieldError {
     TimeStep(f64),
     #[error("GP ground truth: {0}")]
     Gp(#[from] GpError),
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// A static field on a grid.
@@ -72,6 +74,26 @@ impl StaticField {
         start: Option<[u32; 3]>,
         how: Interpolation,
     ) -> Result<Self, FieldError> {
+        Self::with_truth_limit(
+            name,
+            samples,
+            size,
+            start,
+            how,
+            crate::limits::MAX_TRUTH_COST,
+        )
+    }
+
+    /// As [`StaticField::new`], refusing (before any interpolation) a ground truth whose
+    /// cost exceeds `max_truth_cost` ([`crate::limits::truth_cost`]).
+    pub fn with_truth_limit(
+        name: &str,
+        samples: &Samples,
+        size: GridSize,
+        start: Option<[u32; 3]>,
+        how: Interpolation,
+        max_truth_cost: f64,
+    ) -> Result<Self, FieldError> {
         let (lo, hi) = samples.bounds();
         let axes = if samples.three_d { 3 } else { 2 };
         let mut dims = [1u32; 3];
@@ -82,7 +104,9 @@ impl StaticField {
                     return Err(FieldError::CellSize(cell));
                 }
                 for d in 0..axes {
-                    dims[d] = ((hi[d] - lo[d]) / cell).floor() as u32 + 1;
+                    // In f64 and checked: a tiny cell or a far sample must not wrap.
+                    dims[d] =
+                        crate::limits::cells_along("environment.cell_size", hi[d] - lo[d], cell)?;
                     step[d] = cell;
                 }
             }
@@ -121,22 +145,30 @@ impl StaticField {
             Some(c) if (0..3).all(|d| c[d] < dims[d]) => grid.cell(c),
             Some(c) => return Err(FieldError::Start { start: c, dims }),
         };
+        // Cells are independent, so the ground truth is computed in parallel: each cell's
+        // value is the same arithmetic as one after another (bit for bit), only sooner.
+        use rayon::prelude::*;
         let truth = match how {
             Interpolation::Knn { k } => {
                 if k == 0 {
                     return Err(FieldError::ZeroK);
                 }
+                crate::limits::truth_cost(cells, samples.len() as u64, false, max_truth_cost)?;
                 (0..grid.num_cells() as u32)
+                    .into_par_iter()
                     .map(|c| knn_mean(samples, &grid.point(c), k))
                     .collect()
             }
             Interpolation::Gp(h) => {
-                let mut gp = Gp::new(h)?;
                 let stride = samples.len().div_ceil(MAX_GP_SAMPLES).max(1);
+                let used = samples.len().div_ceil(stride) as u64;
+                crate::limits::truth_cost(cells, used, true, max_truth_cost)?;
+                let mut gp = Gp::new(h)?;
                 for i in (0..samples.len()).step_by(stride) {
                     gp.push(samples.points[i], samples.values[i])?;
                 }
                 (0..grid.num_cells() as u32)
+                    .into_par_iter()
                     .map(|c| gp.mean(&grid.point(c)))
                     .collect()
             }

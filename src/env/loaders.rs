@@ -608,6 +608,9 @@ pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
 /// A CSV matrix's (rows, columns, values).
 fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadError> {
     let text = std::fs::read_to_string(path).map_err(LoadError::read(path))?;
+    // A byte-order mark (spreadsheet exports write one) is not part of the first value;
+    // the scattered loader's csv reader skips it too.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let mut values = Vec::new();
     let mut cols = None;
     let mut rows = 0;

@@ -136,6 +136,29 @@ impl GridSearch {
                 "must list at least one seed".into(),
             ));
         }
+        // A repeated value would make two jobs of one key, which no results file can hold.
+        for (key, vals) in [
+            ("grid_search.alpha", &spec.alpha),
+            ("grid_search.beta", &spec.beta),
+        ] {
+            if let Some(v) = super::sweep::first_repeat(vals.iter().map(|v| format!("{v}"))) {
+                return Err(err(key, format!("the value {v} appears twice")));
+            }
+        }
+        if let Some(s) = super::sweep::first_repeat(spec.seeds.iter().map(u64::to_string)) {
+            return Err(err("grid_search.seeds", format!("seed {s} appears twice")));
+        }
+        crate::limits::product_at_most(
+            "grid_search",
+            &[
+                spec.alpha.len() as u64,
+                spec.beta.len() as u64,
+                spec.seeds.len() as u64,
+            ],
+            crate::limits::MAX_SWEEP_JOBS,
+            "jobs (alpha × beta × seeds)",
+        )
+        .map_err(|l| err(&l.key, l.message))?;
         let base_path = path.parent().unwrap_or(Path::new(".")).join(&spec.base);
         let base = Config::from_path(&base_path)?;
         Ok(Self { spec, base })
@@ -199,6 +222,11 @@ impl GridSearch {
             config_hash: fingerprint(&config),
             config,
             shard: shard.to_string(),
+            backend: None,
+            precision: None,
+            jobs: Some(
+                (self.spec.alpha.len() * self.spec.beta.len() * self.spec.seeds.len()) as u64,
+            ),
         }
     }
 }

@@ -2,6 +2,7 @@
 //! crash-safe, resumable, shardable results, and the paper's comparison suites.
 
 pub mod grid;
+pub mod outdir;
 pub mod results;
 pub mod run;
 pub mod suite;

@@ -22,6 +22,35 @@ pub struct Header {
     pub config: String,
     /// Which part of the job list this file holds: "I/N", or "all".
     pub shard: String,
+    /// The rollout backend that computed the episodes ("cpu" or "gpu") and its arithmetic
+    /// ("f64" or "f32"): part of the file's identity, since a GPU's numbers differ from
+    /// the CPU's (absent in files written before they were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub backend: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub precision: Option<String>,
+    /// Jobs of the whole search (every shard together), so `merge` can tell a complete
+    /// union from a partial one (absent in older files).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jobs: Option<u64>,
+}
+
+impl Header {
+    /// "cpu (f64)", or "unrecorded" for older files.
+    pub fn backend_text(&self) -> String {
+        match (&self.backend, &self.precision) {
+            (Some(b), Some(p)) => format!("{b} ({p})"),
+            (Some(b), None) => b.clone(),
+            _ => "unrecorded".into(),
+        }
+    }
+
+    /// Whether both headers record a backend and they differ.
+    fn backend_differs(&self, other: &Header) -> bool {
+        self.backend.is_some()
+            && other.backend.is_some()
+            && (self.backend != other.backend || self.precision != other.precision)
+    }
 }
 
 /// One finished episode.
@@ -65,7 +94,13 @@ pub enum ResultsError {
         found: String,
         expected: String,
     },
-    #[error("{path}: line {line} is not a valid result ({message}); only a cut-short last line can be repaired")]
+    #[error("{path}: written by the {found} backend, this run is {expected}; use another --out directory (results of different backends differ)")]
+    BackendMismatch {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    #[error("{path}: line {line} is not a valid result ({message}); only one damaged line (a write cut short) can be repaired")]
     Corrupt {
         path: PathBuf,
         line: usize,
@@ -77,6 +112,27 @@ pub enum ResultsError {
         key: String,
         first: usize,
         second: usize,
+    },
+    #[error("{path}: cannot append ({message}); the file was truncated back to its last complete line ({episodes} episodes kept) and the run stopped: free space and rerun with --resume")]
+    Append {
+        path: PathBuf,
+        message: String,
+        episodes: usize,
+    },
+    #[error(
+        "{path}: episode {key} has a non-finite {field}; results files hold only finite numbers"
+    )]
+    NonFinite {
+        path: PathBuf,
+        key: String,
+        field: &'static str,
+    },
+    #[error("merge: incomplete: {present} of {jobs} jobs present, {missing} missing ({detail}); pass --partial to merge them anyway")]
+    Incomplete {
+        present: usize,
+        jobs: u64,
+        missing: u64,
+        detail: String,
     },
 }
 
@@ -97,12 +153,28 @@ pub struct Loaded {
     pub episodes: Vec<EpisodeLine>,
     /// Whether a cut-short last line was found (and must be dropped before appending).
     pub truncated_tail: bool,
+    /// The line number of a damaged line inside the file (a write cut short, then more
+    /// lines appended after it), dropped from `episodes`; its episode runs again.
+    pub damaged_line: Option<usize>,
     /// Byte length of the valid part of the file.
     valid_len: u64,
 }
 
+/// The episode a damaged line ends with, if any: a write cut short and followed by a
+/// complete line leaves `{"key":"a",..{"key":"b",...}` — the complete line `b` is the
+/// text from its last `{"key":`.
+fn trailing_episode(line: &[u8]) -> Option<EpisodeLine> {
+    const START: &[u8] = b"{\"key\":";
+    let at = (1..line.len())
+        .rev()
+        .find(|&i| line[i..].starts_with(START))?;
+    serde_json::from_slice(&line[at..]).ok()
+}
+
 /// Reads a results file: the header, every complete episode line, and whether the last
-/// line was cut short.
+/// line was cut short. One damaged line inside the file (a torn write followed by later
+/// appends) is tolerated and reported in [`Loaded::damaged_line`]; a complete line
+/// glued to its end is kept. More damage than that is an error.
 pub fn load(path: &Path) -> Result<Loaded, ResultsError> {
     let io = |e: std::io::Error| ResultsError::Io {
         path: path.to_path_buf(),
@@ -134,42 +206,98 @@ pub fn load(path: &Path) -> Result<Loaded, ResultsError> {
     let mut episodes = Vec::new();
     let mut valid_len = (first.len() + 1) as u64;
     let mut seen = std::collections::HashMap::new();
+    let mut damaged_line = None;
     for (k, &(offset, line)) in lines.iter().enumerate().skip(1) {
         let line_no = k + 1;
-        match serde_json::from_slice::<EpisodeLine>(line) {
-            Ok(ep) => {
-                if let Some(first) = seen.insert(ep.key.clone(), line_no) {
-                    return Err(ResultsError::Duplicate {
-                        path: path.to_path_buf(),
-                        key: ep.key,
-                        first,
-                        second: line_no,
-                    });
+        let ep = match serde_json::from_slice::<EpisodeLine>(line) {
+            Ok(ep) => ep,
+            Err(e) => {
+                if damaged_line.is_some() {
+                    return Err(corrupt(line_no, e.to_string()));
                 }
-                episodes.push(ep);
-                valid_len = (offset + line.len() + 1) as u64;
+                damaged_line = Some(line_no);
+                match trailing_episode(line) {
+                    Some(ep) => ep,
+                    None => continue,
+                }
             }
-            Err(e) => return Err(corrupt(line_no, e.to_string())),
+        };
+        if let Some(first) = seen.insert(ep.key.clone(), line_no) {
+            return Err(ResultsError::Duplicate {
+                path: path.to_path_buf(),
+                key: ep.key,
+                first,
+                second: line_no,
+            });
         }
+        episodes.push(ep);
+        valid_len = (offset + line.len() + 1) as u64;
     }
     Ok(Loaded {
         header,
         episodes,
         truncated_tail: tail_cut,
+        damaged_line,
         valid_len,
     })
+}
+
+/// The whole text of a results file: the header, then one line per episode.
+fn file_text(header: &Header, episodes: &[EpisodeLine]) -> Vec<u8> {
+    let mut text = serde_json::to_vec(header).expect("headers serialise");
+    text.push(b'\n');
+    for e in episodes {
+        text.extend(serde_json::to_vec(e).expect("episode lines serialise"));
+        text.push(b'\n');
+    }
+    text
+}
+
+/// Refuses a line holding a number JSON cannot (serde_json would write `null`, which no
+/// reader takes back).
+fn check_finite(path: &Path, ep: &EpisodeLine) -> Result<(), ResultsError> {
+    let bad = |field: &'static str| ResultsError::NonFinite {
+        path: path.to_path_buf(),
+        key: ep.key.clone(),
+        field,
+    };
+    let scalars = [
+        ("accumulated_reward", Some(ep.accumulated_reward)),
+        ("wall_seconds", Some(ep.wall_seconds)),
+        ("map_rmse", ep.map_rmse),
+        ("map_mae", ep.map_mae),
+        ("alpha", ep.alpha),
+        ("beta", ep.beta),
+    ];
+    for (field, v) in scalars {
+        if v.is_some_and(|v| !v.is_finite()) {
+            return Err(bad(field));
+        }
+    }
+    if ep.reward_curve.iter().any(|v| !v.is_finite()) {
+        return Err(bad("reward_curve"));
+    }
+    Ok(())
 }
 
 /// An open results file that episodes are appended to.
 pub struct ResultsWriter {
     path: PathBuf,
     file: File,
+    /// Length of the file's complete lines (what a failed append truncates back to).
+    len: u64,
+    /// Episodes in the file.
+    episodes: usize,
+    /// Set by a failed append: the writer refuses further lines.
+    failed: bool,
 }
 
 impl ResultsWriter {
     /// Creates `path` with `header`, or — with `resume` — reopens it after checking that
-    /// its header matches and dropping a cut-short last line. Returns the writer and the
-    /// episodes already finished.
+    /// its header matches (configuration and backend) and dropping a cut-short last line
+    /// or repairing one damaged interior line (rewritten without it). Returns the writer
+    /// and the episodes already finished. The caller holds the directory's lock
+    /// ([`super::outdir::lock`]).
     pub fn open(
         path: &Path,
         header: &Header,
@@ -189,25 +317,31 @@ impl ResultsWriter {
                 });
             }
             let loaded = load(path)?;
-            if loaded.header.config_hash != header.config_hash {
-                return Err(ResultsError::ConfigMismatch {
-                    path: path.to_path_buf(),
-                    found: loaded.header.config_hash,
-                    expected: header.config_hash.clone(),
-                });
+            check_identity(path, &loaded.header, header)?;
+            if let Some(line) = loaded.damaged_line {
+                // Rewrite the file without the damaged line (atomically: a crash now
+                // leaves either the old file or the repaired one).
+                eprintln!(
+                    "{}: line {line} was damaged (a write cut short); dropped, its episode runs again",
+                    path.display()
+                );
+                crate::results::write_atomic(path, &file_text(&loaded.header, &loaded.episodes))
+                    .map_err(|e| ResultsError::Io {
+                        path: e.path,
+                        message: e.message,
+                    })?;
+                let len = std::fs::metadata(path).map_err(io)?.len();
+                let file = OpenOptions::new().append(true).open(path).map_err(io)?;
+                let n = loaded.episodes.len();
+                return Ok((Self::at(path, file, len, n), loaded.episodes));
             }
             let file = OpenOptions::new().write(true).open(path).map_err(io)?;
             // Drop a cut-short last line; its episode runs again.
             file.set_len(loaded.valid_len).map_err(io)?;
             drop(file);
             let file = OpenOptions::new().append(true).open(path).map_err(io)?;
-            return Ok((
-                Self {
-                    path: path.to_path_buf(),
-                    file,
-                },
-                loaded.episodes,
-            ));
+            let n = loaded.episodes.len();
+            return Ok((Self::at(path, file, loaded.valid_len, n), loaded.episodes));
         }
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(io)?;
@@ -219,57 +353,128 @@ impl ResultsWriter {
             .map_err(io)?;
         let mut line = serde_json::to_vec(header).expect("headers serialise");
         line.push(b'\n');
-        file.write_all(&line).map_err(io)?;
-        file.sync_data().map_err(io)?;
-        Ok((
-            Self {
-                path: path.to_path_buf(),
-                file,
-            },
-            Vec::new(),
-        ))
+        if let Err(e) = file.write_all(&line).and_then(|()| file.sync_data()) {
+            // No header, no file: a later run starts afresh instead of finding a torn one.
+            drop(file);
+            let _ = std::fs::remove_file(path);
+            return Err(io(e));
+        }
+        Ok((Self::at(path, file, line.len() as u64, 0), Vec::new()))
     }
 
-    /// Appends one episode as a single write, then syncs it to disk.
+    fn at(path: &Path, file: File, len: u64, episodes: usize) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            file,
+            len,
+            episodes,
+            failed: false,
+        }
+    }
+
+    /// Appends one episode as a single write of the whole line, then syncs it to disk.
+    /// On a failure (a full disk) the file is truncated back to its last complete line
+    /// and the writer refuses further lines, so the file never holds a torn line.
     pub fn append(&mut self, ep: &EpisodeLine) -> Result<(), ResultsError> {
-        let io = |e: std::io::Error| ResultsError::Io {
-            path: self.path.clone(),
-            message: e.to_string(),
-        };
+        check_finite(&self.path, ep)?;
         let mut line = serde_json::to_vec(ep).expect("episode lines serialise");
         line.push(b'\n');
-        self.file.write_all(&line).map_err(io)?;
-        self.file.sync_data().map_err(io)
+        let fail = |w: &mut Self, e: std::io::Error| {
+            w.failed = true;
+            let undo = w.file.set_len(w.len).and_then(|()| w.file.sync_data());
+            ResultsError::Append {
+                path: w.path.clone(),
+                message: match undo {
+                    Ok(()) => e.to_string(),
+                    Err(u) => format!("{e}; truncating it back failed too: {u}"),
+                },
+                episodes: w.episodes,
+            }
+        };
+        if self.failed {
+            return Err(ResultsError::Append {
+                path: self.path.clone(),
+                message: "an earlier append failed".into(),
+                episodes: self.episodes,
+            });
+        }
+        if let Err(e) = self.file.write_all(&line) {
+            return Err(fail(self, e));
+        }
+        if let Err(e) = self.file.sync_data() {
+            return Err(fail(self, e));
+        }
+        self.len += line.len() as u64;
+        self.episodes += 1;
+        Ok(())
+    }
+
+    /// Whether an append failed (the run should stop).
+    pub fn failed(&self) -> bool {
+        self.failed
+    }
+}
+
+/// Refuses a results file whose header is of another configuration or backend.
+fn check_identity(path: &Path, found: &Header, expected: &Header) -> Result<(), ResultsError> {
+    if found.config_hash != expected.config_hash {
+        return Err(ResultsError::ConfigMismatch {
+            path: path.to_path_buf(),
+            found: found.config_hash.clone(),
+            expected: expected.config_hash.clone(),
+        });
+    }
+    if found.backend_differs(expected) {
+        return Err(ResultsError::BackendMismatch {
+            path: path.to_path_buf(),
+            found: found.backend_text(),
+            expected: expected.backend_text(),
+        });
+    }
+    Ok(())
+}
+
+/// The part of the job list a header's `shard` names ("all" and "merged" = every job;
+/// "partial" or unknown = not known).
+fn coverage(shard: &str) -> Option<super::grid::Shard> {
+    match shard {
+        "all" | "merged" => Some(super::grid::Shard::ALL),
+        s => super::grid::Shard::parse(s).ok(),
     }
 }
 
 /// Combines the results files `inputs` (shards of one search) into `out`, refusing files
-/// of different configurations and episodes that appear in more than one file. Returns
+/// of different configurations or backends and episodes that appear in more than one
+/// file, and — unless `partial` — a union that misses some of the search's jobs. Returns
 /// the merged episodes, sorted by key.
-pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<Vec<EpisodeLine>, ResultsError> {
+pub fn merge(
+    inputs: &[PathBuf],
+    out: &Path,
+    partial: bool,
+) -> Result<Vec<EpisodeLine>, ResultsError> {
     let mut header: Option<(PathBuf, Header)> = None;
     let mut episodes: Vec<EpisodeLine> = Vec::new();
     let mut origin: std::collections::HashMap<String, PathBuf> = std::collections::HashMap::new();
+    // (shard, episodes found) per input, for the completeness report.
+    let mut parts: Vec<(PathBuf, String, usize)> = Vec::new();
     for path in inputs {
         let loaded = load(path)?;
-        if loaded.truncated_tail {
+        if loaded.truncated_tail || loaded.damaged_line.is_some() {
             return Err(ResultsError::Corrupt {
                 path: path.clone(),
-                line: loaded.episodes.len() + 2,
-                message: "the last line is cut short; finish that shard with --resume first".into(),
+                line: loaded.damaged_line.unwrap_or(loaded.episodes.len() + 2),
+                message: "a line was cut short; finish that shard with --resume first".into(),
             });
         }
         match &header {
             None => header = Some((path.clone(), loaded.header.clone())),
-            Some((_, h)) if h.config_hash != loaded.header.config_hash => {
-                return Err(ResultsError::ConfigMismatch {
-                    path: path.clone(),
-                    found: loaded.header.config_hash,
-                    expected: h.config_hash.clone(),
-                })
-            }
-            Some(_) => {}
+            Some((_, h)) => check_identity(path, &loaded.header, h)?,
         }
+        parts.push((
+            path.clone(),
+            loaded.header.shard.clone(),
+            loaded.episodes.len(),
+        ));
         for e in loaded.episodes {
             if let Some(prev) = origin.insert(e.key.clone(), path.clone()) {
                 return Err(ResultsError::Io {
@@ -288,17 +493,72 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<Vec<EpisodeLine>, Results
         path: out.to_path_buf(),
         message: "no input results files".into(),
     })?;
-    h.shard = "merged".into();
+    let complete = match h.jobs {
+        Some(jobs) => {
+            let present = episodes.len();
+            if (present as u64) < jobs {
+                let detail = missing_detail(jobs, &parts);
+                if !partial {
+                    return Err(ResultsError::Incomplete {
+                        present,
+                        jobs,
+                        missing: jobs - present as u64,
+                        detail,
+                    });
+                }
+                eprintln!("merge: partial: {present} of {jobs} jobs present ({detail})");
+                false
+            } else {
+                true
+            }
+        }
+        None => {
+            eprintln!("merge: the inputs do not record their job count (written by an older gpomcp): completeness not checked");
+            true
+        }
+    };
+    h.shard = if complete { "merged" } else { "partial" }.into();
     episodes.sort_by(|a, b| a.key.cmp(&b.key));
-    let mut text = serde_json::to_vec(&h).expect("headers serialise");
-    text.push(b'\n');
-    for e in &episodes {
-        text.extend(serde_json::to_vec(e).expect("episode lines serialise"));
-        text.push(b'\n');
-    }
-    crate::results::write_atomic(out, &text).map_err(|e| ResultsError::Io {
+    crate::results::write_atomic(out, &file_text(&h, &episodes)).map_err(|e| ResultsError::Io {
         path: e.path,
         message: e.message,
     })?;
     Ok(episodes)
+}
+
+/// Which jobs a union of shards misses: the residues no shard covers and the shards that
+/// are themselves unfinished.
+fn missing_detail(jobs: u64, parts: &[(PathBuf, String, usize)]) -> String {
+    let shards: Vec<Option<super::grid::Shard>> =
+        parts.iter().map(|(_, s, _)| coverage(s)).collect();
+    let mut notes = Vec::new();
+    if shards.iter().all(Option::is_some) {
+        let covered = |i: u64| shards.iter().flatten().any(|s| s.contains(i as usize));
+        let uncovered: Vec<u64> = (0..jobs).filter(|&i| !covered(i)).collect();
+        if !uncovered.is_empty() {
+            let shown: Vec<String> = uncovered.iter().take(8).map(u64::to_string).collect();
+            notes.push(format!(
+                "{} jobs in no shard given, job indices {}{}",
+                uncovered.len(),
+                shown.join(", "),
+                if uncovered.len() > 8 { ", ..." } else { "" }
+            ));
+        }
+    }
+    for ((path, shard, found), s) in parts.iter().zip(&shards) {
+        if let Some(s) = s {
+            let expected = (0..jobs).filter(|&i| s.contains(i as usize)).count();
+            if *found < expected {
+                notes.push(format!(
+                    "shard {shard} ({}) has {found} of its {expected}",
+                    path.display()
+                ));
+            }
+        }
+    }
+    if notes.is_empty() {
+        "see the shards' headers".into()
+    } else {
+        notes.join("; ")
+    }
 }

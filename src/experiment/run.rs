@@ -25,6 +25,10 @@ pub enum RunError {
     Episode(#[from] EpisodeError),
     #[error(transparent)]
     Gpu(#[from] GpuError),
+    #[error(transparent)]
+    OutDir(#[from] super::outdir::OutDirError),
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// What a run did.
@@ -71,15 +75,27 @@ pub fn run_sweep(
     threads: usize,
     on_episode: impl Fn() + Sync,
 ) -> Result<RunOutcome, RunError> {
+    crate::limits::threads(threads)?;
+    // One writer per directory: a second process is refused here, before any work.
+    let _lock = super::outdir::lock(dir)?;
     let path = dir.join("results.jsonl");
-    let (writer, done) = ResultsWriter::open(&path, &search.header(shard), resume)?;
-    let finished: std::collections::HashSet<String> = done.iter().map(|e| e.key.clone()).collect();
+    let mut header = search.header(shard);
+    // The finished jobs first (read only), so the backend is sized for what is left and
+    // the file's backend can be checked against the one this run uses.
+    let finished: std::collections::HashSet<String> = if resume && path.exists() {
+        super::results::load(&path)?
+            .episodes
+            .into_iter()
+            .map(|e| e.key)
+            .collect()
+    } else {
+        Default::default()
+    };
     let todo: Vec<Job> = search
         .jobs()
         .into_iter()
         .filter(|j| shard.contains(j.index) && !finished.contains(&j.key))
         .collect();
-    let configs: Vec<&Config> = todo.iter().map(|j| search.config_for(j)).collect();
     let made = make_backend(
         backend,
         threads,
@@ -99,6 +115,18 @@ pub fn run_sweep(
         search.base.gpu_precision,
         &crate::rollout::select::Workload::of(&search.base, todo.len()),
     )?;
+    let (kind, precision) = identity(&made);
+    header.backend = Some(kind.into());
+    header.precision = Some(precision.into());
+    let (writer, done) = ResultsWriter::open(&path, &header, resume)?;
+    // Jobs whose line was dropped by the repair run again too.
+    let done_keys: std::collections::HashSet<&str> = done.iter().map(|e| e.key.as_str()).collect();
+    let todo: Vec<Job> = search
+        .jobs()
+        .into_iter()
+        .filter(|j| shard.contains(j.index) && !done_keys.contains(j.key.as_str()))
+        .collect();
+    let configs: Vec<&Config> = todo.iter().map(|j| search.config_for(j)).collect();
     let writer = Mutex::new(writer);
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);
     let mut new_lines: Vec<EpisodeLine> = Vec::new();
@@ -113,6 +141,8 @@ pub fn run_sweep(
         on_episode();
         line
     };
+    // After a failed append the run stops: episodes not yet started are skipped.
+    let stopped = || writer.lock().expect("no writer panicked").failed();
     let backend_line = made.message.clone();
     if made.kind == BackendKind::Cpu {
         drop(made.backend);
@@ -120,18 +150,21 @@ pub fn run_sweep(
             .num_threads(threads)
             .build()
             .expect("a thread pool builds");
-        let lines: Vec<Result<EpisodeLine, EpisodeError>> = pool.install(|| {
+        let lines: Vec<Result<Option<EpisodeLine>, EpisodeError>> = pool.install(|| {
             todo.par_iter()
                 .zip(configs.par_iter())
                 .map(|(job, cfg)| {
+                    if stopped() {
+                        return Ok(None);
+                    }
                     let mut be = CpuBackend::new(1);
                     let r = run_episode_with(cfg, job.seed, &mut be, |_| {})?;
-                    Ok(record(job, &r))
+                    Ok(Some(record(job, &r)))
                 })
                 .collect()
         });
         for l in lines {
-            new_lines.push(l?);
+            new_lines.extend(l?);
         }
     } else {
         let mut be = made.backend;
@@ -169,4 +202,13 @@ pub fn run_sweep(
         ran,
         backend: backend_line,
     })
+}
+
+/// The backend and arithmetic a made backend computes in, as results headers name them.
+pub fn identity(made: &crate::rollout::MadeBackend) -> (&'static str, &'static str) {
+    match made.kind {
+        BackendKind::Gpu if made.backend.label() == "gpu-f32" => ("gpu", "f32"),
+        BackendKind::Gpu => ("gpu", "f64"),
+        _ => ("cpu", "f64"),
+    }
 }

@@ -120,6 +120,28 @@ impl Sweep {
             };
             axes.push((key.clone(), values));
         }
+        // A repeated value or seed would make two jobs of one key (1 and 1.0 print alike),
+        // which no results file can hold.
+        for (key, values) in &axes {
+            if let Some(v) = first_repeat(values.iter().map(value_text)) {
+                return Err(err(
+                    &format!("grid.\"{key}\""),
+                    format!("the value {v} appears twice"),
+                ));
+            }
+        }
+        if let Some(s) = first_repeat(file.seeds.iter().map(u64::to_string)) {
+            return Err(err("seeds", format!("seed {s} appears twice")));
+        }
+        let mut sizes: Vec<u64> = axes.iter().map(|(_, v)| v.len() as u64).collect();
+        sizes.push(file.seeds.len() as u64);
+        crate::limits::product_at_most(
+            "grid",
+            &sizes,
+            crate::limits::MAX_SWEEP_JOBS,
+            "jobs (the values of every key × seeds)",
+        )
+        .map_err(|l| err(&l.key, l.message))?;
         let base_path = path.parent().unwrap_or(Path::new(".")).join(&file.base);
         let base = Config::from_path(&base_path)?;
         let mut combos = Vec::new();
@@ -196,6 +218,9 @@ impl Sweep {
             config_hash: fingerprint(&self.canonical),
             config: self.canonical.clone(),
             shard: shard.to_string(),
+            backend: None,
+            precision: None,
+            jobs: Some((self.combos.len() * self.seeds.len()) as u64),
         }
     }
 
@@ -243,6 +268,12 @@ impl Sweep {
             rollout_curve: r.records.iter().map(|s| s.total_simulations).collect(),
         }
     }
+}
+
+/// The first item that appears twice in `items`.
+pub fn first_repeat(items: impl Iterator<Item = String>) -> Option<String> {
+    let mut seen = std::collections::HashSet::new();
+    items.into_iter().find(|i| !seen.insert(i.clone()))
 }
 
 /// Every combination of the axes' values, the first axis varying slowest.

@@ -70,10 +70,25 @@ pub enum FitError {
 ///
 /// argmin asks for the cost and the gradient of one θ in separate calls; both come from
 /// one factorisation, so the last θ's result is cached and the second call is free.
+///
+/// Identical inputs are merged into one point holding their mean value, its noise
+/// variance divided by the number of copies: the likelihood of m copies y_1..y_m of one
+/// input is that of their mean ȳ under noise σ²/m times a factor that does not involve the
+/// kernel, (2πσ²)^(−(m−1)/2) m^(−1/2) exp(−S/(2σ²)) with S = Σ (y_j − ȳ)², added to the NLL
+/// and its noise gradient. So the fit is exact and its cost grows with the distinct
+/// inputs, not the copies. Data without repeats is computed exactly as before (bit for bit).
 #[derive(Debug)]
 pub struct MarginalLikelihood {
+    /// Distinct inputs, in the order they first appear.
     x: Vec<[f64; 3]>,
+    /// The mean value at each distinct input.
     y: Vec<f64>,
+    /// Copies of each distinct input (all 1 without repeats).
+    copies: Vec<f64>,
+    /// Σ (y_j − ȳ)² over each input's copies.
+    spread: Vec<f64>,
+    /// Whether any input repeats (else `copies` and `spread` change nothing).
+    repeats: bool,
     per_dimension: bool,
     noise_floor: f64,
     last: Mutex<Option<CachedEval>>,
@@ -90,6 +105,9 @@ impl Clone for MarginalLikelihood {
         Self {
             x: self.x.clone(),
             y: self.y.clone(),
+            copies: self.copies.clone(),
+            spread: self.spread.clone(),
+            repeats: self.repeats,
             per_dimension: self.per_dimension,
             noise_floor: self.noise_floor,
             last: Mutex::new(None),
@@ -102,9 +120,48 @@ impl MarginalLikelihood {
         let n = y.len().max(1) as f64;
         let mean = y.iter().sum::<f64>() / n;
         let var = y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+        // Group identical inputs (bit for bit: -0.0 and 0.0 are the same place, so
+        // compare the values, keyed by their bits after adding 0.0).
+        let key = |p: &[f64; 3]| p.map(|c| (c + 0.0).to_bits());
+        let mut index: std::collections::HashMap<[u64; 3], usize> =
+            std::collections::HashMap::with_capacity(x.len());
+        let mut groups: Vec<([f64; 3], Vec<f64>)> = Vec::new();
+        for (p, &v) in x.iter().zip(&y) {
+            match index.entry(key(p)) {
+                std::collections::hash_map::Entry::Occupied(e) => {
+                    groups[*e.get()].1.push(v);
+                }
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert(groups.len());
+                    groups.push((*p, vec![v]));
+                }
+            }
+        }
+        let repeats = groups.len() < x.len();
+        let (x, y, copies, spread) = if repeats {
+            let mut gx = Vec::with_capacity(groups.len());
+            let mut gy = Vec::with_capacity(groups.len());
+            let mut gm = Vec::with_capacity(groups.len());
+            let mut gs = Vec::with_capacity(groups.len());
+            for (p, vs) in groups {
+                let m = vs.len() as f64;
+                let mean = vs.iter().sum::<f64>() / m;
+                gx.push(p);
+                gy.push(mean);
+                gm.push(m);
+                gs.push(vs.iter().map(|v| (v - mean).powi(2)).sum::<f64>());
+            }
+            (gx, gy, gm, gs)
+        } else {
+            let n = y.len();
+            (x, y, vec![1.0; n], vec![0.0; n])
+        };
         Self {
             x,
             y,
+            copies,
+            spread,
+            repeats,
             per_dimension,
             noise_floor: (1e-6 * var).max(f64::MIN_POSITIVE),
             last: Mutex::new(None),
@@ -173,7 +230,8 @@ impl MarginalLikelihood {
         }
         let kf_diag = kern.diag();
         for i in 0..n {
-            k[(i, i)] = kf_diag + h.noise;
+            // A point of m copies is their mean, with 1/m of the noise variance.
+            k[(i, i)] = kf_diag + h.noise / self.copies[i];
         }
         let llt = k.llt(Side::Lower).ok()?;
         let mut alpha = Mat::<f64>::from_fn(n, 1, |i, _| self.y[i] - h.mean);
@@ -183,7 +241,18 @@ impl MarginalLikelihood {
         let l = llt.L();
         let logdet: f64 = (0..n).map(|i| l[(i, i)].ln()).sum::<f64>() * 2.0;
         let quad: f64 = r.iter().zip(&alpha).map(|(a, b)| a * b).sum();
-        let nll = 0.5 * quad + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        let mut nll =
+            0.5 * quad + 0.5 * logdet + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        // The copies' own factor: Σ ((m − 1)/2 ln 2πσ² + ½ ln m + S/(2σ²)), and its
+        // derivative in σ², Σ ((m − 1)/(2σ²) − S/(2σ⁴)).
+        let mut copies_dnoise = 0.0;
+        if self.repeats {
+            let ln2pis2 = (2.0 * std::f64::consts::PI * h.noise).ln();
+            for (&m, &ss) in self.copies.iter().zip(&self.spread) {
+                nll += 0.5 * (m - 1.0) * ln2pis2 + 0.5 * m.ln() + ss / (2.0 * h.noise);
+                copies_dnoise += 0.5 * (m - 1.0) / h.noise - ss / (2.0 * h.noise * h.noise);
+            }
+        }
         if !nll.is_finite() {
             return None;
         }
@@ -207,7 +276,8 @@ impl MarginalLikelihood {
             let xj = self.x[j];
             let aj = alpha[j];
             let wjj = kc[j] - aj * aj;
-            trace_w += wjj;
+            // ∂K_jj/∂σ² = 1/m_j.
+            trace_w += wjj / self.copies[j];
             s_out += 0.5 * wjj * kf_diag;
             for i in j + 1..n {
                 let wk = (kc[i] - alpha[i] * aj) * fc[i];
@@ -227,7 +297,11 @@ impl MarginalLikelihood {
         } else {
             grad[2] = (0..3).map(|d| s_len[d] * inv_l2[d]).sum();
         }
-        grad[np - 1] = 0.5 * trace_w * theta[np - 1].exp();
+        grad[np - 1] = if self.repeats {
+            (0.5 * trace_w + copies_dnoise) * theta[np - 1].exp()
+        } else {
+            0.5 * trace_w * theta[np - 1].exp()
+        };
         Some((nll, grad))
     }
 }
@@ -337,7 +411,7 @@ pub fn fit(x: &[[f64; 3]], y: &[f64], opts: FitOptions) -> Result<FitResult, Fit
     Ok(FitResult {
         hyperparams: problem.decode(&theta),
         log_marginal_likelihood: -nll,
-        points_used: problem.y.len(),
+        points_used: problem.copies.iter().sum::<f64>() as usize,
     })
 }
 
@@ -418,6 +492,88 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The NLL of (x, y) from its definition over every point, copies included.
+    fn dense_nll_of(x: &[[f64; 3]], y: &[f64], h: &Hyperparams) -> f64 {
+        let n = y.len();
+        let k = super::super::Kernel::new(h);
+        let kk = DMatrix::from_fn(n, n, |i, j| {
+            k.eval(&x[i], &x[j]) + if i == j { h.noise } else { 0.0 }
+        });
+        let r = DVector::from_fn(n, |i, _| y[i] - h.mean);
+        let quad = (r.transpose() * kk.clone().try_inverse().unwrap() * &r)[0];
+        0.5 * quad
+            + 0.5 * kk.determinant().ln()
+            + 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln()
+    }
+
+    #[test]
+    fn repeated_inputs_merge_without_changing_the_likelihood() {
+        // 12 distinct points, three of them repeated (2, 3 and 4 copies, different values).
+        let (mut x, mut y) = data(12);
+        for (i, copies) in [(0, 2), (5, 3), (9, 4)] {
+            for c in 1..copies {
+                x.push(x[i]);
+                y.push(y[i] + 0.05 * c as f64);
+            }
+        }
+        let ml = MarginalLikelihood::new(x.clone(), y.clone(), false);
+        assert_eq!(ml.y.len(), 12);
+        assert!(ml.repeats);
+        let theta = vec![0.1, -0.2, 1.3, -3.0];
+        let (v, g) = ml.nll_and_grad(&theta).unwrap();
+        let d = dense_nll_of(&x, &y, &ml.decode(&theta));
+        assert!((v - d).abs() < 1e-9 * d.abs().max(1.0), "{v} vs dense {d}");
+        for i in 0..theta.len() {
+            let eps = 1e-5;
+            let f = |e: f64| {
+                let mut t = theta.clone();
+                t[i] += e;
+                ml.nll_and_grad(&t).unwrap().0
+            };
+            let fd = (f(eps) - f(-eps)) / (2.0 * eps);
+            assert!(
+                (fd - g[i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "θ[{i}]: {} vs {fd}",
+                g[i]
+            );
+        }
+        // Without repeats nothing changes: the same bits as the per-point computation.
+        let (x, y) = data(30);
+        let ml = MarginalLikelihood::new(x, y, false);
+        assert!(!ml.repeats);
+    }
+
+    #[test]
+    fn a_thousand_copies_of_a_point_fit_as_fast_as_one() {
+        // Two places, each measured 1,000 times with noise: 2 distinct inputs, not 2,000.
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..2000 {
+            let p = [(i % 2) as f64 * 5.0, 0.0, 0.0];
+            x.push(p);
+            y.push(p[0] * 0.2 + rng.gen_range(-0.1..0.1));
+        }
+        let ml = MarginalLikelihood::new(x.clone(), y.clone(), false);
+        assert_eq!(ml.y.len(), 2);
+        let r = fit(
+            &x,
+            &y,
+            FitOptions {
+                max_points: 5000,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(r.points_used, 2000);
+        // Uniform noise on ±0.1 has variance 0.01 / 3 = 0.00333: the copies pin it.
+        assert!(
+            (r.hyperparams.noise - 0.0033).abs() < 0.0006,
+            "{:?}",
+            r.hyperparams
+        );
     }
 
     #[test]

@@ -33,6 +33,8 @@ pub enum GpuError {
     Device { adapter: String, message: String },
     #[error("gpu_precision = \"f64\" but adapter {adapter} has no 64-bit float shaders (SHADER_F64); use gpu_precision = \"f32\" or \"auto\", or the CPU backend")]
     NoF64 { adapter: String },
+    #[error("adapter {adapter}: {message}")]
+    Capacity { adapter: String, message: String },
     #[error("the {precision:?} rollout shader does not compile on adapter {adapter}: {message}")]
     Shader {
         adapter: String,

@@ -106,6 +106,20 @@ fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
     })
 }
 
+/// Whether one belief of `max_samples` samples (and the smallest cell table) fits in
+/// `max_binding` bytes per buffer; the error says how far off it is.
+pub fn belief_fits(max_samples: u32, max_binding: u64, p: Precision) -> Result<(), String> {
+    if PageDims::fit(max_samples, 1, max_binding, p).is_some() {
+        return Ok(());
+    }
+    let n = max_samples as u64;
+    Err(format!(
+        "episode.steps = {max_samples}: one belief's GP factor needs {} bytes ({n}·({n} + 1)/2 values of {} bytes), more than the adapter's {max_binding} bytes per buffer; use fewer steps or --backend cpu",
+        n * (n + 1) / 2 * p.bytes(),
+        p.bytes()
+    ))
+}
+
 fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     wgpu::BindGroupEntry {
         binding,
@@ -128,6 +142,16 @@ impl GpuBackend {
         max_depth: u32,
     ) -> Result<Self, GpuError> {
         let dev = device::open(choice, precision)?;
+        // Refuse up front a belief no buffer of this adapter can hold (wgpu would panic
+        // creating it): the factor alone is n(n+1)/2 values of `max_samples` samples.
+        let l = &dev.limits;
+        let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+        if let Err(message) = belief_fits(max_samples, binding, dev.precision) {
+            return Err(GpuError::Capacity {
+                adapter: format!("{} ({:?})", dev.info.name, dev.info.device_type),
+                message,
+            });
+        }
         Ok(Self {
             dev,
             pages: Vec::new(),
@@ -723,5 +747,21 @@ impl RolloutBackend for GpuBackend {
 
     fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {
         GpuBackend::walk(self, request).expect("the GPU walks a request")
+    }
+}
+
+#[cfg(test)]
+mod capacity_tests {
+    use super::*;
+
+    #[test]
+    fn a_belief_too_large_for_any_buffer_is_refused_with_its_size() {
+        // steps = 100,000: 100000 · 100001 / 2 = 5,000,050,000 values of 8 bytes.
+        let e = belief_fits(100_000, 1 << 31, Precision::F64).unwrap_err();
+        assert!(e.contains("40000400000 bytes"), "{e}");
+        assert!(e.contains("episode.steps = 100000"), "{e}");
+        // The paper's 200 steps fit a 128 MiB binding in either precision.
+        belief_fits(200, 1 << 27, Precision::F64).unwrap();
+        belief_fits(200, 1 << 27, Precision::F32).unwrap();
     }
 }
