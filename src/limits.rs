@@ -22,12 +22,12 @@ pub const MAX_SWEEP_JOBS: u64 = 1_000_000;
 
 /// Default bound on an episode's budget, `episode.steps × episode.total_rollouts`
 /// (every rollout of every step is a GP rollout; the paper's 200 × 30,000 = 6·10^6 runs
-/// in about half a second). Raised by `episode.max_budget`.
+/// in about half a second). Raised by `limits.max_episode_budget`.
 pub const MAX_EPISODE_BUDGET: u64 = 100_000_000_000;
 
 /// Default bound on a field's ground-truth cost: cells × samples² for GP interpolation
 /// (a triangular solve per cell), cells × samples for kNN. About 10^11 is minutes on
-/// one core. Raised by `environment.max_truth_cost`.
+/// one core. Raised by `limits.max_truth_cost`.
 pub const MAX_TRUTH_COST: f64 = 2e11;
 
 /// The config's `[limits]` table: cost limits raised above their defaults (absent keys
@@ -188,14 +188,14 @@ pub fn seed_range(flag: &str, a: u64, b: u64) -> Result<std::ops::Range<u64>, Li
 }
 
 /// `steps × total_rollouts` against `limit` (the default [`MAX_EPISODE_BUDGET`] or the
-/// config's `episode.max_budget`).
+/// config's `limits.max_episode_budget`).
 pub fn episode_budget(steps: u32, total_rollouts: u32, limit: u64) -> Result<u64, LimitError> {
     let budget = steps as u64 * total_rollouts as u64;
     if budget > limit {
         return Err(LimitError::new(
             "episode.total_rollouts",
             format!(
-                "steps × total_rollouts = {steps} × {total_rollouts} = {budget} exceeds the budget limit of {limit}; set episode.max_budget to raise it"
+                "steps × total_rollouts = {steps} × {total_rollouts} = {budget} exceeds the budget limit of {limit}; set limits.max_episode_budget to raise it"
             ),
         ));
     }
@@ -203,7 +203,7 @@ pub fn episode_budget(steps: u32, total_rollouts: u32, limit: u64) -> Result<u64
 }
 
 /// A field's ground-truth cost (cells × samples² for GP, cells × samples for kNN)
-/// against `limit` (the default [`MAX_TRUTH_COST`] or `environment.max_truth_cost`).
+/// against `limit` (the default [`MAX_TRUTH_COST`] or `limits.max_truth_cost`).
 pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64, LimitError> {
     let n = samples as f64;
     let cost = cells as f64 * if gp { n * n } else { n };
@@ -216,7 +216,7 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
         return Err(LimitError::new(
             "environment",
             format!(
-                "the ground truth's cost {formula} = {cells} × {samples}{} = {cost:.3e} exceeds the limit of {limit:.3e}; use fewer cells (cell_size, cells), kNN interpolation, or set environment.max_truth_cost to raise it",
+                "the ground truth's cost {formula} = {cells} × {samples}{} = {cost:.3e} exceeds the limit of {limit:.3e}; use fewer cells (cell_size, cells), kNN interpolation, or set limits.max_truth_cost to raise it",
                 if gp { "²" } else { "" }
             ),
         ));
