@@ -660,7 +660,10 @@ fn gpomcp(args: &[&str]) -> (bool, String) {
         .args(args)
         .output()
         .unwrap();
-    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 #[test]
@@ -671,7 +674,10 @@ fn cli_seed_ranges_and_threads_are_bounded() {
     for seeds in ["0..10000000000", "0..18446744073709551615"] {
         let (ok, err) = gpomcp(&["run", "--seeds", seeds, "--out", o]);
         assert!(!ok);
-        assert!(err.contains("--seeds") && err.contains("limit of 100000"), "{err}");
+        assert!(
+            err.contains("--seeds") && err.contains("limit of 100000"),
+            "{err}"
+        );
     }
     let (ok, err) = gpomcp(&["run", "--threads", "100000", "--out", o]);
     assert!(!ok);
@@ -697,15 +703,22 @@ fn cli_run_into_earlier_results_needs_resume_or_force() {
     assert!(!ok);
     assert!(err.contains("--resume") && err.contains("--force"), "{err}");
     // --resume keeps seeds 0 and 1 (their files untouched) and runs seed 2.
-    let (ok, err) = gpomcp(&["run", "--config", c, "--seeds", "0..3", "--out", o, "--resume"]);
+    let (ok, err) = gpomcp(&[
+        "run", "--config", c, "--seeds", "0..3", "--out", o, "--resume",
+    ]);
     assert!(ok, "{err}");
     assert!(err.contains("2 finished seed(s) kept, 1 to run"), "{err}");
-    assert_eq!(std::fs::read_to_string(out.join("seed-1/summary.json")).unwrap(), first);
+    assert_eq!(
+        std::fs::read_to_string(out.join("seed-1/summary.json")).unwrap(),
+        first
+    );
     let agg: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(agg["seeds"], serde_json::json!([0, 1, 2]));
     // --force starts afresh: seed 2 is gone after a run of seeds 0..2.
-    let (ok, err) = gpomcp(&["run", "--config", c, "--seeds", "0..2", "--out", o, "--force"]);
+    let (ok, err) = gpomcp(&[
+        "run", "--config", c, "--seeds", "0..2", "--out", o, "--force",
+    ]);
     assert!(ok, "{err}");
     assert!(!out.join("seed-2").exists());
     let (ok, _) = gpomcp(&["run", "--config", c, "--out", o, "--resume", "--force"]);
