@@ -7,11 +7,11 @@ use std::process::Command;
 
 use gpomcp::config::Config;
 use gpomcp::episode::{EpisodeError, EpisodeResult};
-use gpomcp::rollout::RolloutBackend;
-use gpomcp::runner::Job;
 use gpomcp::planner::adaptive::AdaptiveAllocation;
 use gpomcp::planner::allocation::RolloutAllocation;
 use gpomcp::rollout::cpu::CpuBackend;
+use gpomcp::rollout::RolloutBackend;
+use gpomcp::runner::Job;
 
 fn run_episode(cfg: &Config, seed: u64) -> Result<EpisodeResult, EpisodeError> {
     gpomcp::runner::run_episode(&cfg.build().unwrap(), seed)

@@ -4,6 +4,7 @@
 pub mod adaptive;
 pub mod figures;
 pub mod grid;
+pub mod outdir;
 pub mod plot;
 pub mod results;
 pub mod run;

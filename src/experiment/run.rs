@@ -8,7 +8,7 @@ use super::grid::{GridSearch, Shard};
 use super::results::{EpisodeLine, ResultsError, ResultsWriter};
 use super::sweep::{Job, Sweep};
 use crate::config::ConfigError;
-use crate::runner::{run_episodes, Execution, RunnerError};
+use crate::runner::{Execution, Runner, RunnerError};
 
 /// Errors of a grid search.
 #[derive(Debug, thiserror::Error)]
@@ -19,6 +19,10 @@ pub enum RunError {
     Runner(#[from] RunnerError),
     #[error(transparent)]
     Config(#[from] ConfigError),
+    #[error(transparent)]
+    OutDir(#[from] super::outdir::OutDirError),
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// What a run did.
@@ -55,13 +59,40 @@ pub fn run_sweep(
     exec: Execution,
     on_episode: impl Fn() + Sync,
 ) -> Result<RunOutcome, RunError> {
+    crate::limits::threads(exec.threads)?;
+    // One writer per directory: a second process is refused here, before any work.
+    let _lock = super::outdir::lock(dir)?;
     let path = dir.join("results.jsonl");
-    let (writer, done) = ResultsWriter::open(&path, &search.header(shard), resume)?;
-    let finished: std::collections::HashSet<String> = done.iter().map(|e| e.key.clone()).collect();
+    let mut header = search.header(shard);
+    // The finished jobs first (read only), so the backend is sized for what is left and
+    // the file's backend can be checked against the one this run uses.
+    let finished: std::collections::HashSet<String> = if resume && path.exists() {
+        super::results::load(&path)?
+            .episodes
+            .into_iter()
+            .map(|e| e.key)
+            .collect()
+    } else {
+        Default::default()
+    };
     let todo: Vec<Job> = search
         .jobs()
         .into_iter()
         .filter(|j| shard.contains(j.index) && !finished.contains(&j.key))
+        .collect();
+    let scenarios: Vec<&crate::scenario::Scenario> =
+        search.combos.iter().map(|c| &c.scenario).collect();
+    let runner = Runner::new(exec, &scenarios, todo.len())?;
+    let (kind, precision) = runner.identity();
+    header.backend = Some(kind.into());
+    header.precision = Some(precision.into());
+    let (writer, done) = ResultsWriter::open(&path, &header, resume)?;
+    // Jobs whose line was dropped by the repair run again too.
+    let done_keys: std::collections::HashSet<&str> = done.iter().map(|e| e.key.as_str()).collect();
+    let todo: Vec<Job> = search
+        .jobs()
+        .into_iter()
+        .filter(|j| shard.contains(j.index) && !done_keys.contains(j.key.as_str()))
         .collect();
     let jobs: Vec<crate::runner::Job> = todo
         .iter()
@@ -74,9 +105,8 @@ pub fn run_sweep(
     let write_error: Mutex<Option<ResultsError>> = Mutex::new(None);
     // Lines in the order their episodes finished (as they were appended).
     let lines = Mutex::new(Vec::new());
-    let ran = run_episodes(
+    let ran = runner.run(
         &jobs,
-        exec,
         |_, _| {},
         |i, r| {
             let line = search.episode_line(&todo[i], r);
@@ -89,6 +119,8 @@ pub fn run_sweep(
             on_episode();
             lines.lock().expect("no writer panicked").push(line);
         },
+        // After a failed append the run stops: episodes not yet started are skipped.
+        || writer.lock().expect("no writer panicked").failed(),
     )?;
     if let Some(e) = write_error.into_inner().expect("no writer panicked") {
         return Err(e.into());

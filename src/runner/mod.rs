@@ -16,6 +16,7 @@ use crate::episode::{EpisodeError, EpisodeResult, StepRecord};
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::gpu::{GpuError, PrecisionChoice};
 use crate::rollout::{make_backend, BackendKind, RolloutBackend};
+
 use crate::scenario::Scenario;
 
 /// How to execute a batch of episodes.
@@ -81,6 +82,127 @@ pub struct Ran {
     pub kind: BackendKind,
 }
 
+/// A backend chosen for a batch of episodes, before they run: a caller can record which
+/// backend it is (a results file's header) before the first episode ends.
+pub struct Runner {
+    made: crate::rollout::MadeBackend,
+    threads: usize,
+}
+
+impl Runner {
+    /// Makes the backend `exec` names, sized for the largest budget and horizon of
+    /// `scenarios` (a sweep's combinations may differ), for `episodes` episodes of the
+    /// first scenario's shape (what `auto` decides on).
+    pub fn new(
+        exec: Execution,
+        scenarios: &[&Scenario],
+        episodes: usize,
+    ) -> Result<Self, RunnerError> {
+        let max_steps = scenarios.iter().map(|s| s.steps).max().unwrap_or(2);
+        let max_depth = scenarios
+            .iter()
+            .map(|s| s.settings.horizon)
+            .max()
+            .unwrap_or(1);
+        let workload = match scenarios.first() {
+            Some(s) => s.workload(episodes),
+            None => crate::rollout::select::Workload {
+                episodes: 0,
+                simulations_per_episode: 0,
+                planning_calls: 1,
+                simulations_per_wave: 1,
+                rollouts_per_leaf: 1,
+                noise_ratio: 1.0,
+            },
+        };
+        let made = make_backend(
+            exec.backend,
+            exec.threads,
+            max_steps,
+            max_depth,
+            exec.precision,
+            &workload,
+        )?;
+        Ok(Self {
+            made,
+            threads: exec.threads,
+        })
+    }
+
+    /// What `auto` resolved to ([`BackendKind::Cpu`] or [`BackendKind::Gpu`]).
+    pub fn kind(&self) -> BackendKind {
+        self.made.kind
+    }
+
+    /// The backend and arithmetic the episodes compute in, as results headers name them:
+    /// ("cpu", "f64"), ("gpu", "f64") or ("gpu", "f32").
+    pub fn identity(&self) -> (&'static str, &'static str) {
+        match self.made.kind {
+            BackendKind::Gpu if self.made.backend.label() == "gpu-f32" => ("gpu", "f32"),
+            BackendKind::Gpu => ("gpu", "f64"),
+            _ => ("cpu", "f64"),
+        }
+    }
+
+    /// Runs every job and returns the results in job order (see [`run_episodes`]).
+    /// `stop()` is asked before each CPU episode starts: once it says so, the episodes
+    /// not yet started are skipped (their results are missing from the returned list,
+    /// which then holds the finished ones in job order). A lockstep batch runs whole.
+    pub fn run(
+        self,
+        jobs: &[Job<'_>],
+        on_step: impl Fn(usize, &StepRecord) + Sync,
+        on_finish: impl Fn(usize, &EpisodeResult) + Sync,
+        stop: impl Fn() -> bool + Sync,
+    ) -> Result<Ran, RunnerError> {
+        let made = self.made;
+        let mut message = made.message;
+        let results = if made.kind == BackendKind::Cpu {
+            drop(made.backend);
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(self.threads)
+                .build()
+                .map_err(|e| RunnerError::ThreadPool {
+                    threads: self.threads,
+                    message: e.to_string(),
+                })?;
+            message = format!(
+                "{message}; episodes in parallel on {} thread(s)",
+                pool.current_num_threads()
+            );
+            let results: Vec<Result<Option<EpisodeResult>, EpisodeError>> = pool.install(|| {
+                jobs.par_iter()
+                    .enumerate()
+                    .map(|(i, job)| {
+                        if stop() {
+                            return Ok(None);
+                        }
+                        let mut be = CpuBackend::new(1);
+                        let r = run_episode_with(job.scenario, job.seed, &mut be, |rec| {
+                            on_step(i, rec)
+                        })?;
+                        on_finish(i, &r);
+                        Ok(Some(r))
+                    })
+                    .collect()
+            });
+            let mut done = Vec::with_capacity(results.len());
+            for r in results {
+                done.extend(r?);
+            }
+            done
+        } else {
+            let mut be = made.backend;
+            lockstep::run_lockstep_with(jobs, be.as_mut(), on_step, on_finish)?
+        };
+        Ok(Ran {
+            results,
+            backend: message,
+            kind: made.kind,
+        })
+    }
+}
+
 /// Runs every job on the backend `exec` names and returns the results in job order.
 /// `on_step(i, record)` reports job i's executed steps as they happen; `on_finish(i,
 /// result)` is called the moment job i ends, so a caller writes finished results before
@@ -91,64 +213,15 @@ pub fn run_episodes(
     on_step: impl Fn(usize, &StepRecord) + Sync,
     on_finish: impl Fn(usize, &EpisodeResult) + Sync,
 ) -> Result<Ran, RunnerError> {
-    let Some(first) = jobs.first() else {
+    if jobs.is_empty() {
         return Ok(Ran {
             results: Vec::new(),
             backend: "backend: none (no episodes to run)".into(),
             kind: exec.backend,
         });
-    };
-    // Jobs may differ in budget or horizon (a sweep): size the backend for the largest.
-    let max_steps = jobs.iter().map(|j| j.scenario.steps).max().unwrap_or(2);
-    let max_depth = jobs
-        .iter()
-        .map(|j| j.scenario.settings.horizon)
-        .max()
-        .unwrap_or(1);
-    let made = make_backend(
-        exec.backend,
-        exec.threads,
-        max_steps,
-        max_depth,
-        exec.precision,
-        &first.scenario.workload(jobs.len()),
-    )?;
-    let mut message = made.message;
-    let results = if made.kind == BackendKind::Cpu {
-        drop(made.backend);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(exec.threads)
-            .build()
-            .map_err(|e| RunnerError::ThreadPool {
-                threads: exec.threads,
-                message: e.to_string(),
-            })?;
-        message = format!(
-            "{message}; episodes in parallel on {} thread(s)",
-            pool.current_num_threads()
-        );
-        let results: Vec<Result<EpisodeResult, EpisodeError>> = pool.install(|| {
-            jobs.par_iter()
-                .enumerate()
-                .map(|(i, job)| {
-                    let mut be = CpuBackend::new(1);
-                    let r =
-                        run_episode_with(job.scenario, job.seed, &mut be, |rec| on_step(i, rec))?;
-                    on_finish(i, &r);
-                    Ok(r)
-                })
-                .collect()
-        });
-        results.into_iter().collect::<Result<Vec<_>, _>>()?
-    } else {
-        let mut be = made.backend;
-        lockstep::run_lockstep_with(jobs, be.as_mut(), on_step, on_finish)?
-    };
-    Ok(Ran {
-        results,
-        backend: message,
-        kind: made.kind,
-    })
+    }
+    let scenarios: Vec<&Scenario> = jobs.iter().map(|j| j.scenario).collect();
+    Runner::new(exec, &scenarios, jobs.len())?.run(jobs, on_step, on_finish, || false)
 }
 
 /// Runs one episode on a single-threaded CPU backend.
