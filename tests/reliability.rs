@@ -87,7 +87,7 @@ fn tiny_cells_and_far_samples_are_errors_naming_the_key() {
 /// A .npy file of `header` (padded to a multiple of 64 bytes) and `data`.
 fn npy(header: &str, data: &[u8]) -> Vec<u8> {
     let mut h = header.to_string();
-    while (10 + h.len() + 1) % 64 != 0 {
+    while !(10 + h.len() + 1).is_multiple_of(64) {
         h.push(' ');
     }
     h.push('\n');
@@ -355,7 +355,12 @@ fn a_torn_interior_line_is_repaired_on_resume() {
     let keys: Vec<&str> = loaded.episodes.iter().map(|e| e.key.as_str()).collect();
     assert_eq!(keys, ["seed=0", "seed=2"]);
     // merge refuses a damaged file; resume repairs it and the lost episode can be re-run.
-    let e = results::merge(&[path.clone()], &dir.path().join("m.jsonl"), true).unwrap_err();
+    let e = results::merge(
+        std::slice::from_ref(&path),
+        &dir.path().join("m.jsonl"),
+        true,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("--resume"), "{e}");
     let (mut w, done) = ResultsWriter::open(&path, &h, true).unwrap();
     assert_eq!(done.len(), 2);
@@ -430,7 +435,7 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
         &[k(1), k(5)],
     );
     let out = dir.path().join("m.jsonl");
-    let e = results::merge(&[s0.clone()], &out, false).unwrap_err();
+    let e = results::merge(std::slice::from_ref(&s0), &out, false).unwrap_err();
     assert!(
         e.to_string().contains("4 of 8 jobs present, 4 missing"),
         "{e}"

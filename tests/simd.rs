@@ -61,7 +61,16 @@ fn run(cfg: &Path, out: &Path, simd: &str) {
     let o = gpomcp()
         .args(["run", "--config"])
         .arg(cfg)
-        .args(["--seed", "4", "--backend", "cpu", "--threads", "1", "--force", "--out"])
+        .args([
+            "--seed",
+            "4",
+            "--backend",
+            "cpu",
+            "--threads",
+            "1",
+            "--force",
+            "--out",
+        ])
         .arg(out)
         .env("GPOMCP_SIMD", simd)
         .output()
