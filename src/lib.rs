@@ -27,7 +27,6 @@
 
 pub mod bench;
 pub mod config;
-pub mod config_adaptive;
 pub mod env;
 pub mod episode;
 pub mod experiment;

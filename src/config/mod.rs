@@ -1,6 +1,8 @@
 //! TOML configuration: every key known (an unknown key is an error that names it), every
 //! value validated, errors naming the file and the key.
 
+pub mod adaptive;
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -610,7 +612,7 @@ impl Config {
         })?;
         cfg.validate(path)?;
         cfg.load_field(path)?;
-        crate::config_adaptive::check_budget(&cfg, path)?;
+        crate::config::adaptive::check_budget(&cfg, path)?;
         Ok(cfg)
     }
 
@@ -751,7 +753,7 @@ impl Config {
             }
         }
         if let AllocationConfig::Adaptive { .. } = e.allocation {
-            crate::config_adaptive::validate(&e.allocation, &err)?;
+            crate::config::adaptive::validate(&e.allocation, &err)?;
         }
         if e.steps < 2 {
             return Err(err(
@@ -1003,7 +1005,7 @@ impl Config {
                 RolloutAllocation::Beta { alpha, beta, mode }
             }
             ref a @ AllocationConfig::Adaptive { .. } => {
-                RolloutAllocation::Adaptive(crate::config_adaptive::resolve(a).expect("validated"))
+                RolloutAllocation::Adaptive(crate::config::adaptive::resolve(a).expect("validated"))
             }
         }
     }
@@ -1072,7 +1074,7 @@ impl Config {
         } else {
             cfg.field = self.field.clone();
         }
-        crate::config_adaptive::check_budget(&cfg, &path)?;
+        crate::config::adaptive::check_budget(&cfg, &path)?;
         Ok(cfg)
     }
 
