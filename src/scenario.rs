@@ -127,11 +127,9 @@ total_rollouts = 60
         assert_eq!(s.env.name(), "dynamic");
         assert_eq!((s.steps, s.total_rollouts), (7, 60));
         assert_eq!(s.hyperparams.lengthscales, [2.0; 3]);
-        // The horizon the paper's rule gives for gamma 0.9 (the default), threshold 0.1.
-        assert_eq!(
-            s.settings.horizon,
-            crate::planner::horizon_for(cfg.planner.gamma, cfg.planner.horizon_threshold)
-        );
+        // The defaults gamma 0.8, threshold 0.005: 0.8^23 = 0.0059 >= 0.005 > 0.8^24 =
+        // 0.0047, so 24 rewarded steps.
+        assert_eq!(s.settings.horizon, 24);
         assert!(s.config_toml.contains("total_rollouts = 60"));
     }
 
