@@ -8,7 +8,7 @@
 #   scripts/device-check.sh --quick   # reduced sizes: under 10 minutes on lavapipe
 #
 # Where cargo exists it builds (release) first; elsewhere it uses the binaries already in
-# target/release (the gpomcp binary and the `gpu` / `lockstep` test binaries from
+# target/release (the gpomcp binary and the integration-test binary `it` from
 # `cargo test --release --no-run`), so a machine without a toolchain can run it on a
 # carried build. Set OUT to keep the logs (default: a temporary directory).
 set -uo pipefail
@@ -55,7 +55,7 @@ bin=target/release/gpomcp
 if command -v cargo >/dev/null 2>&1; then
   log "building (release)"
   cargo build --release >"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the release build failed" >&2; exit 1; }
-  cargo test --release --no-run --test gpu --test lockstep >>"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the test build failed" >&2; exit 1; }
+  cargo test --release --no-run --test it >>"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the test build failed" >&2; exit 1; }
 fi
 [ -x "$bin" ] || { echo "error: $bin not found (no cargo to build it)" >&2; exit 1; }
 testbin() { ls -t target/release/deps/"$1"-* 2>/dev/null | grep -v '\.d$' | head -1; }
@@ -70,10 +70,10 @@ add "f64 shaders" "$(grep -q 'chosen.*SHADER_F64: yes' "$out/adapters.txt" && ec
 # --- parity and lockstep tests -------------------------------------------------------
 log "GPU parity and lockstep tests"
 export GPOMCP_REQUIRE_GPU=1
+tb=$(testbin it)
 for t in gpu lockstep; do
-  tb=$(testbin "$t")
   if [ -n "$tb" ]; then
-    if "$tb" >"$out/test-$t.txt" 2>&1; then res="pass"; else res="FAIL"; fi
+    if "$tb" "$t::" >"$out/test-$t.txt" 2>&1; then res="pass"; else res="FAIL"; fi
     add "tests/$t.rs" "$res ($(grep -m1 '^test result' "$out/test-$t.txt" | sed 's/test result: //'))"
   else
     add "tests/$t.rs" "not run (no test binary; cargo test --release --no-run)"

@@ -222,6 +222,10 @@ enum Command {
         /// .npz: the array to fit.
         #[arg(long)]
         npz_array: Option<String>,
+        /// NetCDF: the variable to fit (default: the only data variable). A variable with a
+        /// time axis is fitted on its (x, y, t) samples.
+        #[arg(long)]
+        variable: Option<String>,
         /// Fit a time-varying field: --data is a 3-D array (t, y, x) of frames this far
         /// apart in time; the samples are (x, y, t) (use --per-dimension).
         #[arg(long)]
@@ -672,6 +676,7 @@ fn fit_data(
     max_points: usize,
     nodata: Option<f64>,
     npz_array: Option<String>,
+    variable: Option<String>,
     frame_interval: Option<f64>,
 ) -> Result<()> {
     if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
@@ -697,9 +702,16 @@ fn fit_data(
             nodata,
             npz_array,
         },
-        variable: None,
+        variable,
     };
     let (s, detected) = match frame_interval {
+        #[cfg(feature = "netcdf")]
+        None if netcdf_time_axis(data, format, load.variable.as_deref())? => {
+            // The file gives the frame interval (its time coordinate).
+            let f =
+                gpomcp::env::loaders::netcdf::load_netcdf_frames(data, load.variable.as_deref())?;
+            (f.samples(), gpomcp::env::loaders::FileFormat::Netcdf)
+        }
         None => gpomcp::config::load_samples_with(data, format, &load)?,
         Some(dt) => {
             if !(dt.is_finite() && dt > 0.0) {
@@ -713,6 +725,12 @@ fn fit_data(
             (frames.samples(), f)
         }
     };
+    if load.variable.is_some() && detected != gpomcp::env::loaders::FileFormat::Netcdf {
+        bail!(
+            "--variable names a NetCDF variable; {} is {detected}",
+            data.display()
+        );
+    }
     if format == gpomcp::config::DataFormat::Auto {
         eprintln!("{}: detected format {detected}", data.display());
     }
@@ -737,6 +755,21 @@ fn fit_data(
         per_dimension,
     );
     Ok(())
+}
+
+/// Whether `data` is a NetCDF file whose variable has a time axis.
+#[cfg(feature = "netcdf")]
+fn netcdf_time_axis(
+    data: &Path,
+    format: gpomcp::config::DataFormat,
+    variable: Option<&str>,
+) -> Result<bool> {
+    use gpomcp::env::loaders::{detect_format, netcdf::has_time_axis, FileFormat};
+    let f = match format.file_format() {
+        Some(f) => f,
+        None => detect_format(data)?,
+    };
+    Ok(f == FileFormat::Netcdf && has_time_axis(data, variable)?)
 }
 
 fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) -> Result<()> {
@@ -954,6 +987,7 @@ fn main() -> ExitCode {
             max_points,
             nodata,
             npz_array,
+            variable,
             frame_interval,
             ..
         } => fit_data(
@@ -966,6 +1000,7 @@ fn main() -> ExitCode {
             max_points as usize,
             nodata,
             npz_array,
+            variable,
             frame_interval,
         ),
         Command::Fit {

@@ -6,7 +6,7 @@
 //! the next action of a committed plan without replanning, as episodes do), and
 //! [`Planner::observe`] conditions the belief on a measurement. Fed the environment's own
 //! ground truth at the cells it plans, a `plan`/`observe` loop is `gpomcp run`'s episode
-//! step for step (`tests/online.rs` checks it bit for bit).
+//! step for step (`tests/it/online.rs` checks it bit for bit).
 //!
 //! Rules of the live loop:
 //! - The first observation is the start sample (step 0); planning before it is an error.

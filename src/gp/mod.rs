@@ -114,6 +114,24 @@ impl Kernel {
         e
     }
 
+    /// [`Self::exponent`] of every point `(xs[0][a], xs[1][a], xs[2][a])` (a < `out.len()`)
+    /// with `b`, bit for bit: the same operations per point, over coordinate arrays so the
+    /// compiler runs several points per register.
+    #[inline]
+    pub fn exponents(&self, xs: [&[f64]; 3], b: &[f64; 3], out: &mut [f64]) {
+        let n = out.len();
+        let (x0, x1, x2) = (&xs[0][..n], &xs[1][..n], &xs[2][..n]);
+        let [c0, c1, c2] = self.neg_half_inv_l2;
+        for a in 0..n {
+            let (d0, d1, d2) = (x0[a] - b[0], x1[a] - b[1], x2[a] - b[2]);
+            let mut e = 0.0;
+            e += c0 * d0 * d0;
+            e += c1 * d1 * d1;
+            e += c2 * d2 * d2;
+            out[a] = e;
+        }
+    }
+
     /// k from exp(e) of [`Self::exponent`].
     #[inline]
     pub fn from_exponent(&self, exp_e: f64) -> f64 {
@@ -283,5 +301,41 @@ impl Gp {
     /// Predictive variance: latent variance plus the noise variance.
     pub fn predictive_var(&self, x: &[f64; 3]) -> f64 {
         self.latent_var(x) + self.hyp.noise
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn exponents_over_arrays_equal_the_one_pair_exponent_bit_for_bit() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let kernel = Kernel::new(&Hyperparams {
+            mean: 0.0,
+            outputscale: 0.7,
+            lengthscales: [1.3, 0.37, 11.0],
+            noise: 0.01,
+        });
+        for n in [0usize, 1, 2, 7, 8, 9, 31] {
+            // Points on and off a lattice, including exact repeats of b (zero differences).
+            let b = [1.5, -2.25, 7.0];
+            let pts: Vec<[f64; 3]> = (0..n)
+                .map(|i| {
+                    if i % 4 == 0 {
+                        b
+                    } else {
+                        [0; 3].map(|_| rng.gen_range(-30.0..30.0))
+                    }
+                })
+                .collect();
+            let cols: [Vec<f64>; 3] = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).collect());
+            let mut out = vec![f64::NAN; n];
+            kernel.exponents([&cols[0], &cols[1], &cols[2]], &b, &mut out);
+            for (p, e) in pts.iter().zip(&out) {
+                assert_eq!(e.to_bits(), kernel.exponent(p, &b).to_bits());
+            }
+        }
     }
 }

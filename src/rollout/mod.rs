@@ -175,10 +175,6 @@ pub trait RolloutBackend {
         requests: &[SimRequest],
         out: &mut [Vec<f64>],
     ) -> Result<(), BackendError>;
-
-    /// The cells a request visits after its root (tree steps, then rollout steps), as this
-    /// backend walks them. Used to check that backends walk identically.
-    fn walk(&mut self, request: &SimRequest) -> Vec<CellId>;
 }
 
 /// The cells a request visits after its root: its tree path, then the keyed random walk.

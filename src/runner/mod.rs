@@ -6,7 +6,7 @@
 //! The decision: on the CPU, whole episodes are the right grain of parallelism — one
 //! single-thread backend per episode, episodes spread over a thread pool. On the GPU, the
 //! episodes run in lockstep ([`lockstep`]): one submission per wave for all of them. An
-//! episode's numbers are the same either way (tests/lockstep.rs checks it).
+//! episode's numbers are the same either way (tests/it/lockstep.rs checks it).
 
 pub mod lockstep;
 

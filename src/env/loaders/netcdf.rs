@@ -1,8 +1,15 @@
 //! NetCDF (the `netcdf` crate over the system libnetcdf; cargo feature `netcdf`): one
 //! variable by name, its CF coordinate variables (the variable of the same name as each
-//! dimension; the last two dimensions are y and x), `_FillValue` / `missing_value` as no
-//! data, and an optional leading time axis (a dimension named `time` or `t`, or whose
-//! coordinate has `axis = "T"` or `units = "... since ..."`).
+//! dimension; the last two dimensions are y and x), and an optional leading time axis (a
+//! dimension named `time` or `t`, or whose coordinate has `axis = "T"` or
+//! `units = "... since ..."`).
+//!
+//! Values are decoded as the CF conventions say (and as xarray's `mask_and_scale` does): a
+//! stored value equal to `_FillValue` or to one of `missing_value`'s, or outside
+//! `valid_range` / `valid_min` / `valid_max`, is no data; the others are unpacked to
+//! `stored × scale_factor + add_offset`. Fill values and valid ranges are compared with
+//! the stored (packed) numbers, as CF defines them; a user's `nodata` with the unpacked
+//! ones (the numbers the field means).
 
 use std::path::Path;
 
@@ -13,14 +20,84 @@ struct NcVar {
     dims: Vec<String>,
     shape: Vec<usize>,
     coords: Vec<Vec<f64>>,
+    /// Decoded values; no data is NaN.
     values: Vec<f64>,
-    fill: Vec<f64>,
     time_axis: bool,
 }
 
-fn attr_f64(a: Option<netcdf::Attribute<'_>>) -> Option<f64> {
-    a.and_then(|a| a.value().ok())
-        .and_then(|v| f64::try_from(v).ok())
+/// Every number of a numeric attribute (a scalar or a list).
+fn attr_f64s(a: Option<netcdf::Attribute<'_>>) -> Vec<f64> {
+    use netcdf::AttributeValue as V;
+    fn all<T: Copy + Into<f64>>(v: &[T]) -> Vec<f64> {
+        v.iter().map(|&x| x.into()).collect()
+    }
+    match a.and_then(|a| a.value().ok()) {
+        Some(V::Uchars(v)) => all(&v),
+        Some(V::Schars(v)) => all(&v),
+        Some(V::Ushorts(v)) => all(&v),
+        Some(V::Shorts(v)) => all(&v),
+        Some(V::Uints(v)) => all(&v),
+        Some(V::Ints(v)) => all(&v),
+        Some(V::Ulonglongs(v)) => v.iter().map(|&x| x as f64).collect(),
+        Some(V::Longlongs(v)) => v.iter().map(|&x| x as f64).collect(),
+        Some(V::Floats(v)) => all(&v),
+        Some(V::Doubles(v)) => v,
+        Some(v) => f64::try_from(v).ok().into_iter().collect(),
+        None => Vec::new(),
+    }
+}
+
+/// The CF decoding of one variable's stored values (see the module's notes): no data
+/// becomes NaN, the rest is unpacked. Errors name the attribute that cannot be used.
+fn decode(name: &str, var: &netcdf::Variable<'_>, raw: Vec<f64>) -> Result<Vec<f64>, String> {
+    let one = |attr: &str| -> Result<Option<f64>, String> {
+        let v = attr_f64s(var.attribute(attr));
+        match v[..] {
+            [] => Ok(None),
+            [x] if x.is_finite() => Ok(Some(x)),
+            _ => Err(format!(
+                "variable {name:?}: attribute {attr} = {v:?} is not one finite number"
+            )),
+        }
+    };
+    let scale = one("scale_factor")?;
+    if scale == Some(0.0) {
+        return Err(format!("variable {name:?}: scale_factor is 0"));
+    }
+    let offset = one("add_offset")?;
+    let mut fill = attr_f64s(var.attribute("_FillValue"));
+    fill.extend(attr_f64s(var.attribute("missing_value")));
+    let range = attr_f64s(var.attribute("valid_range"));
+    let (mut lo, mut hi) = match range[..] {
+        [] => (None, None),
+        [a, b] if a <= b => (Some(a), Some(b)),
+        _ => {
+            return Err(format!(
+                "variable {name:?}: valid_range = {range:?} is not two increasing numbers"
+            ))
+        }
+    };
+    if let Some(m) = one("valid_min")? {
+        lo = Some(m);
+    }
+    if let Some(m) = one("valid_max")? {
+        hi = Some(m);
+    }
+    Ok(raw
+        .into_iter()
+        .map(|x| {
+            let missing = x.is_nan()
+                || fill.contains(&x)
+                || lo.is_some_and(|lo| x < lo)
+                || hi.is_some_and(|hi| x > hi);
+            if missing {
+                f64::NAN
+            } else {
+                // Packed data: stored × scale_factor + add_offset (either may be absent).
+                x * scale.unwrap_or(1.0) + offset.unwrap_or(0.0)
+            }
+        })
+        .collect())
 }
 
 fn attr_str(a: Option<netcdf::Attribute<'_>>) -> Option<String> {
@@ -65,16 +142,10 @@ fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
             "variable {name:?} has dimensions {dims:?}: need (y, x), (time, y, x) or (z, y, x)"
         )));
     }
-    let values: Vec<f64> = var
+    let raw: Vec<f64> = var
         .get_values::<f64, _>(..)
         .map_err(|e| bad(format!("variable {name:?}: cannot read: {e}")))?;
-    let fill: Vec<f64> = [
-        attr_f64(var.attribute("_FillValue")),
-        attr_f64(var.attribute("missing_value")),
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
+    let values = decode(&name, &var, raw).map_err(bad)?;
     let mut coords = Vec::new();
     let mut time_axis = false;
     for (k, (d, &n)) in dims.iter().zip(&shape).enumerate() {
@@ -85,9 +156,10 @@ fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
                     let axis = attr_str(cv.attribute("axis")).unwrap_or_default();
                     time_axis = units.contains(" since ") || axis.eq_ignore_ascii_case("T");
                 }
-                let c: Vec<f64> = cv
+                let raw: Vec<f64> = cv
                     .get_values::<f64, _>(..)
                     .map_err(|e| bad(format!("coordinate {d:?}: cannot read: {e}")))?;
+                let c = decode(d, &cv, raw).map_err(bad)?;
                 if c.len() != n || c.iter().any(|v| !v.is_finite()) {
                     return Err(bad(format!("coordinate {d:?} is not {n} finite values")));
                 }
@@ -105,7 +177,6 @@ fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
         shape,
         coords,
         values,
-        fill,
         time_axis,
     })
 }
@@ -125,8 +196,14 @@ fn spacing(path: &Path, what: &str, c: &[f64]) -> Result<f64, LoadError> {
     Ok(d)
 }
 
-/// A (y, x) or (z, y, x) variable as samples at its coordinates; fill values and NaN are
-/// no data. A variable with a time axis is an error here (it needs `time_step`).
+/// Whether `variable` (default: the only data variable) has a time axis: such a variable
+/// is a time-varying field ([`load_netcdf_frames`]), not samples.
+pub fn has_time_axis(path: &Path, variable: Option<&str>) -> Result<bool, LoadError> {
+    Ok(read(path, variable)?.time_axis)
+}
+
+/// A (y, x) or (z, y, x) variable as samples at its coordinates; fill values, values
+/// outside the valid range, NaN and `nodata` (unpacked units) are no data. A variable with a time axis is an error here (it needs `time_step`).
 pub fn load_netcdf(
     path: &Path,
     variable: Option<&str>,
@@ -163,7 +240,7 @@ pub fn load_netcdf(
         for &y in cy.iter().take(ny) {
             for &x in cx.iter().take(nx) {
                 let val = *values.next().expect("the shape's count of values");
-                if val.is_nan() || v.fill.contains(&val) || Some(val) == nodata {
+                if val.is_nan() || Some(val) == nodata {
                     continue;
                 }
                 if !val.is_finite() {
@@ -210,14 +287,10 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
             "x and y spacings differ ({dx} vs {dy}): time-varying fields need square cells"
         )));
     }
-    if let Some(k) = v
-        .values
-        .iter()
-        .position(|x| !x.is_finite() || v.fill.contains(x))
-    {
+    if let Some(k) = v.values.iter().position(|x| !x.is_finite()) {
         return Err(bad(format!(
-            "value {} at index {k} is no data (time-varying fields need data in every cell)",
-            v.values[k]
+            "the value at index {k} is no data (a fill value, outside the valid range, or \
+             not finite): time-varying fields need data in every cell"
         )));
     }
     Ok(Frames {

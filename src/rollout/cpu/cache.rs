@@ -15,7 +15,7 @@
 use foldhash::HashMap;
 
 use super::expmemo::ExpMemo;
-use super::kernel::{dot1, dots, Simd};
+use super::kernel::{dot1, dots, Operands, Simd};
 use crate::env::{CellId, Grid};
 use crate::gp::Gp;
 
@@ -135,11 +135,11 @@ impl PosteriorCache {
             let li = gp.factor_row(i);
             let xi = &gp.inputs()[i];
             self.row_dots.resize(active, 0.0);
-            let vs: Vec<&[f64]> = stale[..active]
-                .iter()
-                .map(|&s| self.slots[s as usize].v.as_slice())
-                .collect();
-            dots(simd, &li[..i], &vs[..], &mut self.row_dots);
+            let vs = SlotVectors {
+                slots: &self.slots,
+                ids: &stale[..active],
+            };
+            dots(simd, &li[..i], &vs, &mut self.row_dots);
             for (&s, &d) in stale[..active].iter().zip(&self.row_dots) {
                 let p = &mut self.slots[s as usize];
                 // The operations of `Gp::extend_v`, in its order.
@@ -150,11 +150,11 @@ impl PosteriorCache {
         }
         // μ = m + v · β and var = k(x, x) − v · v, as `Gp`'s formulas compute them.
         self.row_dots.resize(stale.len(), 0.0);
-        let vs: Vec<&[f64]> = stale
-            .iter()
-            .map(|&s| self.slots[s as usize].v.as_slice())
-            .collect();
-        dots(simd, &gp.beta()[..n], &vs[..], &mut self.row_dots);
+        let vs = SlotVectors {
+            slots: &self.slots,
+            ids: stale,
+        };
+        dots(simd, &gp.beta()[..n], &vs, &mut self.row_dots);
         for (&s, &vb) in stale.iter().zip(&self.row_dots) {
             let p = &mut self.slots[s as usize];
             p.mean = gp.hyperparams().mean + vb;
@@ -166,6 +166,35 @@ impl PosteriorCache {
     /// The posterior of a slot returned by [`Self::lookup`].
     pub fn get(&self, slot: u32) -> &CellPosterior {
         &self.slots[slot as usize]
+    }
+
+    /// The v vectors of `slots`, as the operands of one [`dots`] call (no list of slices
+    /// built per call: that allocation was a few per cent of an episode).
+    pub fn vectors<'a>(&'a self, slots: &'a [u32]) -> SlotVectors<'a> {
+        SlotVectors {
+            slots: &self.slots,
+            ids: slots,
+        }
+    }
+}
+
+/// The v vectors of some cached cells, by slot: [`Operands`] for [`dots`].
+#[derive(Debug, Clone, Copy)]
+pub struct SlotVectors<'a> {
+    slots: &'a [CellPosterior],
+    ids: &'a [u32],
+}
+
+impl Operands for SlotVectors<'_> {
+    #[inline(always)]
+    fn count(&self) -> usize {
+        self.ids.len()
+    }
+    #[inline(always)]
+    fn get(&self, k: usize, n: usize) -> &[f64] {
+        let v = &self.slots[self.ids[k] as usize].v;
+        assert!(v.len() >= n, "operand {k} has {} < {n} elements", v.len());
+        v
     }
 }
 

@@ -237,6 +237,111 @@ pub fn dot1(simd: Simd, x: &[f64], y: &[f64]) -> f64 {
     out[0]
 }
 
+/// One column of the path solve ([`super::path::PathSolver`]), lanes over the later steps:
+/// for every j in `j0..j1`, `out[j] = (kn_row[j] − dot(row, w_j)) / pivot`, where w_j[i] =
+/// `rows[i * stride + j]` for i < `row.len()` and dot is [`crate::gp::dot`]'s arithmetic
+/// bit for bit — here each SIMD lane is one j and does the scalar code's every operation in
+/// its order (eight accumulators by index mod 8, the tail from −0.0 as `Iterator::sum`
+/// starts, the same combine), so no horizontal sums and no per-dot set-up remain.
+///
+/// The vector levels compute whole registers: entries from `j1` up to the next multiple of
+/// the lane count past `j0` are written too, by the same formula from the same buffers
+/// (the path solver keeps those pad entries zero, so they stay zero).
+///
+/// # Panics
+/// If a buffer is shorter than the entries the widest level would touch: `rows` needs
+/// `row.len() * stride`, `kn_row` and `out` need `j0 + 8⌈(j1 − j0)/8⌉`, which must be
+/// ≤ `stride`.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_column(
+    simd: Simd,
+    row: &[f64],
+    rows: &[f64],
+    stride: usize,
+    kn_row: &[f64],
+    pivot: f64,
+    out: &mut [f64],
+    (j0, j1): (usize, usize),
+) {
+    if j1 <= j0 {
+        return;
+    }
+    let end = j0 + (j1 - j0).div_ceil(8) * 8;
+    assert!(
+        end <= stride && kn_row.len() >= end && out.len() >= end,
+        "solve_column: lanes {j0}..{end} exceed stride {stride} or the buffers"
+    );
+    assert!(
+        rows.len() >= row.len() * stride,
+        "solve_column: rows too short"
+    );
+    match simd.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` holds only levels this CPU runs; the bounds are checked above
+        // for the widest register (8 lanes), which covers every level's overrun.
+        Level::Avx512 => unsafe {
+            x86::avx512::solve_column(
+                row,
+                rows.as_ptr(),
+                stride,
+                kn_row.as_ptr(),
+                pivot,
+                out.as_mut_ptr(),
+                j0,
+                j1,
+            )
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Avx => unsafe {
+            x86::avx::solve_column(
+                row,
+                rows.as_ptr(),
+                stride,
+                kn_row.as_ptr(),
+                pivot,
+                out.as_mut_ptr(),
+                j0,
+                j1,
+            )
+        },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Sse2 => unsafe {
+            x86::sse2::solve_column(
+                row,
+                rows.as_ptr(),
+                stride,
+                kn_row.as_ptr(),
+                pivot,
+                out.as_mut_ptr(),
+                j0,
+                j1,
+            )
+        },
+        _ => {
+            let a = row.len();
+            let body = a - a % 8;
+            for j in j0..j1 {
+                let mut acc = [0.0f64; 8];
+                for c in (0..body).step_by(8) {
+                    for (r, acc_r) in acc.iter_mut().enumerate() {
+                        *acc_r += row[c + r] * rows[(c + r) * stride + j];
+                    }
+                }
+                let mut tail = -0.0f64;
+                for (i, &x) in row.iter().enumerate().skip(body) {
+                    tail += x * rows[i * stride + j];
+                }
+                let dot = ((acc[0] + acc[1]) + (acc[2] + acc[3]))
+                    + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+                    + tail;
+                out[j] = (kn_row[j] - dot) / pivot;
+            }
+        }
+    }
+}
+
 /// The tail and the final combine of [`crate::gp::dot`], written as it writes them.
 #[inline(always)]
 fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
@@ -251,7 +356,8 @@ mod x86 {
     /// independent add chains to cover the add latency without spilling registers).
     macro_rules! kernels {
         ($name:ident, $feature:literal, $vec:ty, $lanes:expr, $block:expr,
-         $zero:ident, $load:ident, $mul:ident, $add:ident, $store:ident) => {
+         $zero:ident, $load:ident, $mul:ident, $add:ident, $store:ident,
+         $set1:ident, $sub:ident, $div:ident) => {
             pub mod $name {
                 use std::arch::x86_64::*;
 
@@ -321,6 +427,60 @@ mod x86 {
                     }
                 }
 
+                /// [`super::super::solve_column`] on this instruction set: one lane per j,
+                /// `LANES` j's per register.
+                ///
+                /// # Safety
+                /// The CPU runs `$feature`; `rows` holds `row.len() * stride` f64, `kn_row`
+                /// and `out` hold every lane j0..j0 + LANES⌈(j1 − j0)/LANES⌉ ≤ `stride`.
+                #[target_feature(enable = $feature)]
+                #[allow(clippy::too_many_arguments)]
+                pub unsafe fn solve_column(
+                    row: &[f64],
+                    rows: *const f64,
+                    stride: usize,
+                    kn_row: *const f64,
+                    pivot: f64,
+                    out: *mut f64,
+                    j0: usize,
+                    j1: usize,
+                ) {
+                    let a = row.len();
+                    let body = a - a % 8;
+                    let pv = $set1(pivot);
+                    let mut j = j0;
+                    while j < j1 {
+                        // SAFETY (every pointer below): i < a and j + LANES ≤ the bound the
+                        // caller guarantees.
+                        let col = unsafe { rows.add(j) };
+                        let mut acc = [$zero(); 8];
+                        for c in (0..body).step_by(8) {
+                            for (r, acc_r) in acc.iter_mut().enumerate() {
+                                let i = c + r;
+                                let xv = $set1(row[i]);
+                                let yv = unsafe { $load(col.add(i * stride)) };
+                                *acc_r = $add(*acc_r, $mul(xv, yv));
+                            }
+                        }
+                        // `Iterator::sum` starts from −0.0.
+                        let mut tail = $set1(-0.0);
+                        for (i, &x) in row.iter().enumerate().skip(body) {
+                            let yv = unsafe { $load(col.add(i * stride)) };
+                            tail = $add(tail, $mul($set1(x), yv));
+                        }
+                        let dot = $add(
+                            $add(
+                                $add($add(acc[0], acc[1]), $add(acc[2], acc[3])),
+                                $add($add(acc[4], acc[5]), $add(acc[6], acc[7])),
+                            ),
+                            tail,
+                        );
+                        let knv = unsafe { $load(kn_row.add(j)) };
+                        unsafe { $store(out.add(j), $div($sub(knv, dot), pv)) };
+                        j += LANES;
+                    }
+                }
+
                 /// [`super::super::dots`] on this instruction set.
                 ///
                 /// # Safety
@@ -367,7 +527,10 @@ mod x86 {
         _mm512_loadu_pd,
         _mm512_mul_pd,
         _mm512_add_pd,
-        _mm512_storeu_pd
+        _mm512_storeu_pd,
+        _mm512_set1_pd,
+        _mm512_sub_pd,
+        _mm512_div_pd
     );
     kernels!(
         avx,
@@ -379,7 +542,10 @@ mod x86 {
         _mm256_loadu_pd,
         _mm256_mul_pd,
         _mm256_add_pd,
-        _mm256_storeu_pd
+        _mm256_storeu_pd,
+        _mm256_set1_pd,
+        _mm256_sub_pd,
+        _mm256_div_pd
     );
     kernels!(
         sse2,
@@ -391,7 +557,10 @@ mod x86 {
         _mm_loadu_pd,
         _mm_mul_pd,
         _mm_add_pd,
-        _mm_storeu_pd
+        _mm_storeu_pd,
+        _mm_set1_pd,
+        _mm_sub_pd,
+        _mm_div_pd
     );
 }
 

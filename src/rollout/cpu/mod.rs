@@ -37,11 +37,14 @@ struct Scratch {
     cells: Vec<CellId>,
     slots: Vec<u32>,
     stale: Vec<u32>,
-    /// The path's posterior covariances, kn[a * d + j] for a < j.
-    kn: Vec<f64>,
+    /// kn(x_j, x_j) of the path's steps (the rest of kn lives in `path`).
     kn_self: Vec<f64>,
     /// v_a · v_j of one step j with every earlier step a.
     gram: Vec<f64>,
+    /// The path's cell coordinates, one array per dimension.
+    coords: [Vec<f64>; 3],
+    /// The kernel exponents of one step j with every earlier step a.
+    exps: Vec<f64>,
     var: Vec<f64>,
     path: PathSolver,
 }
@@ -56,44 +59,57 @@ impl CpuBelief {
     /// then the fantasy variances column by column ([`PathSolver`]).
     fn simulate(&mut self, req: &SimRequest, out: &mut Vec<f64>) {
         out.clear();
-        let s = &mut self.scratch;
-        walk_cells(&self.grid, req, &mut s.cells);
-        s.slots.clear();
-        s.stale.clear();
-        for &c in &s.cells {
+        let Scratch {
+            cells,
+            slots,
+            stale,
+            kn_self,
+            gram,
+            coords,
+            exps,
+            var,
+            path,
+        } = &mut self.scratch;
+        walk_cells(&self.grid, req, cells);
+        slots.clear();
+        stale.clear();
+        for &c in cells.iter() {
             let slot = self.cache.lookup(&self.grid, c);
-            s.slots.push(slot);
-            if !self.cache.is_current(slot, &self.gp) && !s.stale.contains(&slot) {
-                s.stale.push(slot);
+            slots.push(slot);
+            if !self.cache.is_current(slot, &self.gp) && !stale.contains(&slot) {
+                stale.push(slot);
             }
         }
         self.cache
-            .update(&self.gp, self.simd, &mut self.memo, &mut s.stale);
-        let d = s.slots.len();
+            .update(&self.gp, self.simd, &mut self.memo, stale);
+        let d = slots.len();
         let kernel = *self.gp.kernel();
         let noise = self.gp.hyperparams().noise;
-        s.kn.clear();
-        s.kn.resize(d * d, 0.0);
-        s.kn_self.clear();
-        let path_v: Vec<&[f64]> = s
-            .slots
-            .iter()
-            .map(|&slot| self.cache.get(slot).v.as_slice())
-            .collect();
-        for j in 0..d {
-            let pj = self.cache.get(s.slots[j]);
-            s.kn_self.push(pj.var);
-            s.gram.resize(j, 0.0);
-            dots(self.simd, &pj.v, &path_v[..j], &mut s.gram);
-            for (a, &g) in s.gram.iter().enumerate() {
-                let pa = self.cache.get(s.slots[a]);
-                let k = kernel.from_exponent(self.memo.exp(kernel.exponent(&pa.point, &pj.point)));
-                s.kn[a * d + j] = k - g;
+        kn_self.clear();
+        for c in coords.iter_mut() {
+            c.clear();
+        }
+        for &slot in slots.iter() {
+            let p = self.cache.get(slot).point;
+            for (c, x) in coords.iter_mut().zip(p) {
+                c.push(x);
             }
         }
-        s.path
-            .solve(self.simd, d, &s.kn, &s.kn_self, noise, &mut s.var);
-        for (&slot, &var) in s.slots.iter().zip(&s.var) {
+        let (kn, stride) = path.begin(d);
+        for j in 0..d {
+            let pj = self.cache.get(slots[j]);
+            kn_self.push(pj.var);
+            gram.resize(j, 0.0);
+            dots(self.simd, &pj.v, &self.cache.vectors(&slots[..j]), gram);
+            exps.resize(j, 0.0);
+            kernel.exponents([&coords[0], &coords[1], &coords[2]], &pj.point, exps);
+            for (a, (&g, &e)) in gram.iter().zip(exps.iter()).enumerate() {
+                let k = kernel.from_exponent(self.memo.exp(e));
+                kn[a * stride + j] = k - g;
+            }
+        }
+        path.solve(self.simd, kn_self, noise, var);
+        for (&slot, &var) in slots.iter().zip(var.iter()) {
             let p = self.cache.get(slot);
             out.push(self.reward.reward(p.mean, var + noise));
         }
@@ -147,6 +163,18 @@ impl CpuBackend {
             threads,
             simd,
         }
+    }
+
+    /// The cells a request visits after its root (tree steps, then rollout steps), as
+    /// this backend walks them: the check that backends walk identically compares it with
+    /// [`super::gpu::GpuBackend::walk`]. (Not on [`RolloutBackend`]: only tests need it.)
+    pub fn walk(&self, request: &SimRequest) -> Vec<CellId> {
+        let b = self.beliefs[request.belief as usize]
+            .as_ref()
+            .expect("requests name open beliefs");
+        let mut cells = Vec::new();
+        walk_cells(&b.grid, request, &mut cells);
+        cells
     }
 
     fn belief_mut(&mut self, id: BeliefId) -> Result<&mut CpuBelief, BackendError> {
@@ -252,14 +280,5 @@ impl RolloutBackend for CpuBackend {
                 });
         });
         Ok(())
-    }
-
-    fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {
-        let b = self.beliefs[request.belief as usize]
-            .as_ref()
-            .expect("requests name open beliefs");
-        let mut cells = Vec::new();
-        walk_cells(&b.grid, request, &mut cells);
-        cells
     }
 }

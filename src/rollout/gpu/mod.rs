@@ -744,10 +744,6 @@ impl RolloutBackend for GpuBackend {
         }
         Ok(())
     }
-
-    fn walk(&mut self, request: &SimRequest) -> Vec<CellId> {
-        GpuBackend::walk(self, request).expect("the GPU walks a request")
-    }
 }
 
 #[cfg(test)]

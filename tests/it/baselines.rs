@@ -5,7 +5,7 @@ use gpomcp::config::Config;
 use gpomcp::gp::Gp;
 use gpomcp::planner::baselines::{in_workspace_actions, lawnmower_actions};
 
-mod common;
+use crate::common;
 
 /// The small config (noise 0.01) with `planner.kind` and `reward.c`.
 fn config(kind: &str, c: f64) -> Config {

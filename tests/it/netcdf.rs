@@ -103,3 +103,90 @@ fn netcdf_variable_coordinates_fill_values_and_time_axis() {
     std::fs::write(&p, &bytes).unwrap();
     assert!(load_netcdf(&p, Some("depth"), None).is_err());
 }
+
+/// CF packing: an i16 variable stored as round((f − 20) / 0.01) with `scale_factor` 0.01,
+/// `add_offset` 20, a `_FillValue`, a `missing_value` list and a `valid_min`; read back as
+/// stored × 0.01 + 20 (within half a step of the field), the masked cells left out.
+#[test]
+fn netcdf_packed_values_are_unpacked_and_masked_as_cf_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("packed.nc");
+    let sst = |i: usize, j: usize| 20.0 + 3.0 * ((i as f64) / 4.0).sin() + 0.5 * j as f64;
+    let (ny, nx) = (5, 6);
+    let mut stored: Vec<i16> = Vec::new();
+    for i in 0..ny {
+        for j in 0..nx {
+            stored.push(((sst(i, j) - 20.0) / 0.01).round() as i16);
+        }
+    }
+    stored[3] = -32767; // _FillValue
+    stored[10] = -32000; // one of missing_value's
+    stored[11] = -5000; // below valid_min
+    {
+        let mut f = netcdf::create(&p).unwrap();
+        f.add_dimension("y", ny).unwrap();
+        f.add_dimension("x", nx).unwrap();
+        let mut v = f.add_variable::<i16>("sst", &["y", "x"]).unwrap();
+        v.put_attribute("_FillValue", -32767i16).unwrap();
+        v.put_attribute("missing_value", vec![-32000i16, -31000])
+            .unwrap();
+        v.put_attribute("valid_min", -4000i16).unwrap();
+        v.put_attribute("scale_factor", 0.01f64).unwrap();
+        v.put_attribute("add_offset", 20.0f64).unwrap();
+        v.put_values(&stored, ..).unwrap();
+    }
+    let s = load_netcdf(&p, Some("sst"), None).unwrap();
+    assert_eq!(s.len(), ny * nx - 3);
+    let mut k = 0;
+    for i in 0..ny {
+        for j in 0..nx {
+            let idx = i * nx + j;
+            if [3, 10, 11].contains(&idx) {
+                continue;
+            }
+            assert_eq!(s.points[k], [j as f64, i as f64, 0.0]);
+            assert_eq!(s.values[k], stored[idx] as f64 * 0.01 + 20.0);
+            assert!((s.values[k] - sst(i, j)).abs() <= 0.005 + 1e-12);
+            k += 1;
+        }
+    }
+    // A user's nodata is in unpacked units.
+    let first = s.values[0];
+    assert_eq!(
+        load_netcdf(&p, Some("sst"), Some(first)).unwrap().len(),
+        s.len() - 1
+    );
+    // `gpomcp fit --variable` reads the same decoded values; a wrong name is an error.
+    let out = crate::common::gpomcp()
+        .args(["fit", "--data"])
+        .arg(&p)
+        .args(["--variable", "sst"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && stdout.contains("[gp]"), "{stdout}");
+    assert!(
+        stdout.contains(&format!("{} samples", ny * nx - 3)),
+        "{stdout}"
+    );
+    let out = crate::common::gpomcp()
+        .args(["fit", "--data"])
+        .arg(&p)
+        .args(["--variable", "nope"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("\"nope\""),
+        "{stderr}"
+    );
+    // A packing attribute that is not one number is refused by name.
+    {
+        let mut f = netcdf::append(&p).unwrap();
+        let mut v = f.variable_mut("sst").unwrap();
+        v.put_attribute("scale_factor", vec![0.01f64, 0.02])
+            .unwrap();
+    }
+    let e = load_netcdf(&p, Some("sst"), None).unwrap_err().to_string();
+    assert!(e.contains("scale_factor") && e.contains("packed.nc"), "{e}");
+}

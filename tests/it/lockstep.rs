@@ -8,7 +8,7 @@ use gpomcp::runner::lockstep::run_lockstep;
 use gpomcp::runner::{run_episode_with, Job};
 use gpomcp::scenario::Scenario;
 
-mod common;
+use crate::common;
 
 /// The small config with these `[planner]` lines and `episode.allocation`.
 fn config(planner: &[(&str, &str)], allocation: &str) -> Scenario {

@@ -106,9 +106,6 @@ impl RolloutBackend for Recording {
         self.seen.extend_from_slice(r);
         self.inner.simulate(r, out)
     }
-    fn walk(&mut self, r: &SimRequest) -> Vec<u32> {
-        self.inner.walk(r)
-    }
 }
 
 #[test]

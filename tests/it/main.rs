@@ -1,0 +1,29 @@
+//! The integration tests: one test binary (one link instead of one per file), one module
+//! per theme. Unit tests of pure code live next to it in `src/`; these are the properties
+//! that cross layers (the CLI, the GPU backend against the CPU's, lockstep batches, crash-safe
+//! runs). Run one theme with `cargo test --test it gpu::`.
+
+mod common;
+
+mod adaptive;
+mod baselines;
+mod cli;
+mod commitment;
+mod env_planner;
+mod faults;
+mod field;
+mod formats;
+mod fuzz;
+mod gp;
+mod gpu;
+mod grid_search;
+mod improvements;
+mod lake;
+mod lockstep;
+mod netcdf;
+mod online;
+mod raster;
+mod reliability;
+mod serve;
+mod simd;
+mod time_field;
