@@ -170,3 +170,211 @@ mod tests {
         assert_eq!(s.iter().map(|&n| u64::from(n)).sum::<u64>(), want);
     }
 }
+
+#[cfg(test)]
+mod reference_tests {
+    // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
+    // written out beside each check.
+    // The Beta(6, 1) and Beta(4, 4) CDFs are polynomials, so the allocation checks use
+    // closed forms rather than the crate's `beta_cdf`.
+    use super::*;
+
+    fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= tol,
+            "{what}: got {got}, want {want} (tolerance {tol})"
+        );
+    }
+
+    #[test]
+    fn beta_cdf_matches_scipy() {
+        // (α, β, x, F) from REFERENCE.md. (6, 1): F = x⁶, so 0.1⁶ = 1e-6, 0.5⁶ = 0.015625,
+        // 0.9⁶ = 0.531441. (4, 4): F = Σ_{j=4..7} C(7,j) x^j (1−x)^{7−j}, e.g. at 0.1:
+        // 35·1e-4·0.729 + 21·1e-5·0.81 + 7·1e-6·0.9 + 1e-7 = 0.002728.
+        let table = [
+            (6.0, 1.0, [1e-6, 0.015625, 0.531441]),
+            (4.0, 4.0, [0.002728, 0.5, 0.997272]),
+            (0.75, 0.75, [0.1414940964, 0.5, 0.8585059036]),
+        ];
+        for (a, b, want) in table {
+            for (x, f) in [0.1, 0.5, 0.9].into_iter().zip(want) {
+                assert_close(
+                    beta_cdf(a, b, x),
+                    f,
+                    1e-8,
+                    &format!("Beta({a}, {b}) at {x}"),
+                );
+            }
+        }
+    }
+
+    const R: u32 = 30_000;
+    const T: u32 = 200;
+    const K: usize = 5;
+    /// The reference episode: calls after u = 0..198 executed actions.
+    const CALLS: u32 = 199;
+
+    fn beta61(x: f64) -> f64 {
+        x.powi(6)
+    }
+
+    /// I_x(4, 4) = 35x⁴ − 84x⁵ + 70x⁶ − 20x⁷ (the binomial sum expanded).
+    fn beta44(x: f64) -> f64 {
+        35.0 * x.powi(4) - 84.0 * x.powi(5) + 70.0 * x.powi(6) - 20.0 * x.powi(7)
+    }
+
+    fn curve(alpha: f64, beta: f64, mode: AllocationMode) -> RolloutAllocation {
+        RolloutAllocation::Beta { alpha, beta, mode }
+    }
+
+    /// Runs calls at the given u's, feeding back the simulations spent; returns allocations.
+    fn run_episode(alloc: RolloutAllocation, calls: impl IntoIterator<Item = u32>) -> Vec<u32> {
+        let mut used = 0u64;
+        calls
+            .into_iter()
+            .map(|u| {
+                let a = alloc.allocate(u, T, R, used, K);
+                used += u64::from(a);
+                a
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fixed_allocation_is_an_even_split() {
+        // 30000 / 200 = 150 at every call, whatever has been used.
+        for (u, used) in [(0, 0), (57, 12_345), (198, 40_000)] {
+            assert_eq!(RolloutAllocation::Fixed.allocate(u, T, R, used, K), 150);
+        }
+        // 199 calls × 150 = 29,850.
+        let total: u32 = run_episode(RolloutAllocation::Fixed, 0..CALLS).iter().sum();
+        assert_eq!(total, 29_850);
+        // A budget below K + 2 per step is raised to the floor: 1000 / 200 = 5 < 7.
+        assert_eq!(RolloutAllocation::Fixed.allocate(0, T, 1000, 0, K), 7);
+    }
+
+    #[test]
+    fn beta_allocation_per_step_by_hand() {
+        let slice61 = curve(6.0, 1.0, AllocationMode::Slice);
+        let carry61 = curve(6.0, 1.0, AllocationMode::CarryOver);
+        let slice44 = curve(4.0, 4.0, AllocationMode::Slice);
+        let carry44 = curve(4.0, 4.0, AllocationMode::CarryOver);
+
+        // Beta(6, 1), F(x) = x⁶.
+        // u = 0: F(1/200)·30000 = 0.005⁶·30000 = 1.5625e-14·30000 = 4.69e-10 → 0 → floor 7.
+        assert_eq!(slice61.allocate(0, T, R, 0, K), 7);
+        assert_eq!(carry61.allocate(0, T, R, 0, K), 7);
+        // u = 100: 0.505² = 0.255025, 0.505³ = 0.128787625, 0.505⁶ = 0.016586252353140625;
+        // 0.5⁶ = 0.015625. Slice: (0.016586252353 − 0.015625)·30000 = 28.8376 → 28.
+        assert_eq!(slice61.allocate(100, T, R, 0, K), 28);
+        // Carry-over: F(101/200)·30000 = 497.5876; with 400 used → 97.58 → 97; with 707 used
+        // (101 floored calls of 7) it is negative → 0 → floor 7.
+        assert_eq!(carry61.allocate(100, T, R, 400, K), 97);
+        assert_eq!(carry61.allocate(100, T, R, 707, K), 7);
+        // u = 198: 0.995² = 0.990025, 0.995³ = 0.985074875, 0.995⁶ = 0.970372509356265625;
+        // 0.99⁶ = 0.970299² = 0.941480149401. Slice: 0.028892359955·30000 = 866.77 → 866.
+        // Carry-over with 28000 used: 29111.175 − 28000 → 1111.
+        assert_eq!(slice61.allocate(198, T, R, 0, K), 866);
+        assert_eq!(carry61.allocate(198, T, R, 28_000, K), 1111);
+
+        // Beta(4, 4), F(x) = 35x⁴ − 84x⁵ + 70x⁶ − 20x⁷.
+        // u = 0: F(0.005) = 2.1875e-8 − 2.625e-10 + 1.09e-12 − 1.6e-15 = 2.16136e-8;
+        // ·30000 = 6.5e-4 → 0 → 7.
+        assert_eq!(slice44.allocate(0, T, R, 0, K), 7);
+        assert_eq!(carry44.allocate(0, T, R, 0, K), 7);
+        // u = 100: x = 0.505, x⁴ = 0.065037750625, x⁵ = 0.032844064065625,
+        // x⁶ = 0.016586252353140625, x⁷ = 0.008376057438336015625;
+        // F = 2.276321271875 − 2.7589013815125 + 1.16103766471984 − 0.16752114876672
+        //   = 0.51093640631562; F(0.5) = 0.5 (symmetry). Slice: 0.01093640631562·30000
+        //   = 328.09 → 328; carry-over with 15000 used: 15328.09 − 15000 → 328.
+        assert_eq!(slice44.allocate(100, T, R, 0, K), 328);
+        assert_eq!(carry44.allocate(100, T, R, 15_000, K), 328);
+        // u = 198: the curve is flat at the end; by symmetry F(0.995) − F(0.99) equals
+        // F(0.01) − F(0.005) = 3.4167e-7 − 2.1614e-8 = 3.2006e-7; ·30000 = 0.0096 → 0 → 7.
+        assert_eq!(slice44.allocate(198, T, R, 0, K), 7);
+    }
+
+    #[test]
+    fn slice_episode_total_is_curve_plus_floor_excess() {
+        // Documented: slice spends F(m/T)·R + Σ_{floored} (K + 2 − s_u) − (fractions dropped on
+        // unfloored calls, < 1 each), with s_u = (F((u+1)/T) − F(u/T))·R and m = 199.
+        for (alpha, beta, f) in [(6.0, 1.0, beta61 as fn(f64) -> f64), (4.0, 4.0, beta44)] {
+            let total: u32 = run_episode(curve(alpha, beta, AllocationMode::Slice), 0..CALLS)
+                .iter()
+                .sum();
+            let slice = |u: u32| (f(f64::from(u + 1) / 200.0) - f(f64::from(u) / 200.0)) * 30_000.0;
+            let floored = (0..CALLS).filter(|&u| slice(u) < 7.0);
+            let excess: f64 = floored.clone().map(|u| 7.0 - slice(u)).sum();
+            let unfloored = CALLS as usize - floored.count();
+            let ideal = f(199.0 / 200.0) * 30_000.0 + excess;
+            let shortfall = ideal - f64::from(total);
+            assert!(
+                (0.0..unfloored as f64).contains(&shortfall),
+                "Beta({alpha}, {beta}): total {total}, curve + floor excess {ideal}"
+            );
+        }
+        // Exact rational arithmetic gives 29,494 (76 floored calls) and 30,061 (29).
+        let total = |a, b| -> u32 {
+            run_episode(curve(a, b, AllocationMode::Slice), 0..CALLS)
+                .iter()
+                .sum()
+        };
+        assert_eq!(total(6.0, 1.0), 29_494);
+        assert_eq!(total(4.0, 4.0), 30_061);
+    }
+
+    #[test]
+    fn carry_over_episode_total_repays_the_floor() {
+        // Documented: carry-over spends max_{j = −1..m−1} ⌊F((j+1)/T)·R⌋ + (m−1−j)(K+2).
+        for (alpha, beta, f) in [(6.0, 1.0, beta61 as fn(f64) -> f64), (4.0, 4.0, beta44)] {
+            let total: u32 = run_episode(curve(alpha, beta, AllocationMode::CarryOver), 0..CALLS)
+                .iter()
+                .sum();
+            let expected = (-1..CALLS as i64)
+                .map(|j| {
+                    let curve = (f((j + 1) as f64 / 200.0) * 30_000.0).floor() as i64;
+                    curve + (CALLS as i64 - 1 - j) * 7
+                })
+                .max()
+                .unwrap();
+            assert_eq!(i64::from(total), expected, "Beta({alpha}, {beta})");
+        }
+        // Beta(6, 1): the floored early calls (u ≲ 77) are repaid and the last call is not
+        // floored, so the episode spends exactly ⌊0.995⁶·30000⌋ = ⌊29111.175⌋ = 29,111.
+        let total: u32 = run_episode(curve(6.0, 1.0, AllocationMode::CarryOver), 0..CALLS)
+            .iter()
+            .sum();
+        assert_eq!(total, 29_111);
+    }
+
+    #[test]
+    fn skipped_steps_carry_over_versus_slice() {
+        // Plan commitment executes 3 actions after the call at u = 100: the calls at u = 101
+        // and 102 never happen. Beta(4, 4), whose early floor excess is long repaid by u = 100.
+        let skipping: Vec<u32> = (0..=100).chain(103..CALLS).collect();
+        for mode in [AllocationMode::CarryOver, AllocationMode::Slice] {
+            let alloc = curve(4.0, 4.0, mode);
+            let full = run_episode(alloc, 0..CALLS);
+            let skip = run_episode(alloc, skipping.iter().copied());
+            let at_103 = skip[101];
+            let full_total: u32 = full.iter().sum();
+            let skip_total: u32 = skip.iter().sum();
+            match mode {
+                AllocationMode::CarryOver => {
+                    // The next call gets the skipped slices back: what calls 101, 102, 103
+                    // would have had together (327 + 328 + 327 = 982 in exact arithmetic),
+                    // and the episode's total is unchanged.
+                    assert_eq!(at_103, full[101] + full[102] + full[103]);
+                    assert_eq!(at_103, 982);
+                    assert_eq!(skip_total, full_total);
+                }
+                AllocationMode::Slice => {
+                    // The next call gets only its own slice; the two skipped slices are lost.
+                    assert_eq!(at_103, full[103]);
+                    assert_eq!(skip_total, full_total - full[101] - full[102]);
+                    assert_eq!(full_total - skip_total, 327 + 327);
+                }
+            }
+        }
+    }
+}

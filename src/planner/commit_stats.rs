@@ -70,3 +70,128 @@ pub fn ugapec_check(pulls: &[u32], means: &[f64], b: f64, delta: f64, epsilon: f
     let b_j = gap_round(means, &betas).b_j;
     (b_j, b_j < epsilon)
 }
+
+#[cfg(test)]
+mod tests {
+    // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
+    // written out beside each check.
+    use super::*;
+
+    fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= tol,
+            "{what}: got {got}, want {want} (tolerance {tol})"
+        );
+    }
+
+    /// Mean and unbiased sample variance of a raw sample.
+    fn summary(xs: &[f64]) -> (f64, f64, u32) {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        (mean, var, xs.len() as u32)
+    }
+
+    #[test]
+    fn welch_ttest_matches_scipy() {
+        // (a, b, t, df, p) from REFERENCE.md (scipy.stats.ttest_ind(a, b, equal_var=False)).
+        type Case<'a> = (&'a [f64], &'a [f64], f64, f64, f64);
+        let cases: [Case; 2] = [
+            (
+                &[12.1, 14.3, 13.8, 15.2, 12.9, 14.7],
+                &[11.0, 12.2, 11.7, 13.1, 10.9, 12.5, 11.8, 12.0],
+                3.5844248166,
+                7.9399810963,
+                0.0072316409,
+            ),
+            (
+                &[5.0, 5.1, 4.9],
+                &[5.05, 4.95, 5.0, 5.1],
+                -0.3779644730,
+                3.2347188265,
+                0.7289110484,
+            ),
+        ];
+        for (a, b, t, df, p) in cases {
+            let (m1, v1, n1) = summary(a);
+            let (m2, v2, n2) = summary(b);
+            let w = welch_ttest(m1, v1, n1, m2, v2, n2);
+            assert_close(w.t, t, 1e-8, "t");
+            assert_close(w.df, df, 1e-8, "df");
+            assert_close(w.p, p, 1e-8, "p");
+            // The test is symmetric: swapping the samples flips t only.
+            let s = welch_ttest(m2, v2, n2, m1, v1, n1);
+            assert_close(s.t, -t, 1e-8, "swapped t");
+            assert_close(s.p, p, 1e-8, "swapped p");
+        }
+    }
+
+    #[test]
+    fn welch_ttest_degenerate_inputs_give_nan_p() {
+        // Both variances zero: t = ±inf / NaN and df = 0/0.
+        assert!(welch_ttest(1.0, 0.0, 5, 0.0, 0.0, 5).p.is_nan());
+        // A single sample on one side: N − 1 = 0 in the df denominator.
+        assert!(welch_ttest(1.0, 0.0, 1, 0.0, 1.0, 5).p.is_nan());
+        // NaN statistics (what ReturnStats::sample_var gives below two returns).
+        assert!(welch_ttest(1.0, f64::NAN, 1, 0.0, 1.0, 5).p.is_nan());
+        assert!(welch_ttest(f64::NAN, 1.0, 5, 0.0, 1.0, 5).p.is_nan());
+        // One variance zero is fine: df = N₂ − 1 = 4 exactly, since s₁ = 0 drops out.
+        let w = welch_ttest(1.0, 0.0, 5, 0.0, 1.0, 5);
+        assert_close(w.df, 4.0, 1e-12, "df with one zero variance");
+        assert!(w.p > 0.0 && w.p < 1.0);
+    }
+
+    #[test]
+    fn welch_ttest_p_has_no_cancellation_for_large_t() {
+        // t = 100 / √(2/10) = 223.6 with df = 18: 1 − cdf would round to exactly 0; the
+        // survival function keeps a tiny positive p.
+        let w = welch_ttest(100.0, 1.0, 10, 0.0, 1.0, 10);
+        assert_close(w.df, 18.0, 1e-9, "df of equal samples = 2(N − 1)");
+        assert!(w.p > 0.0 && w.p < 1e-30, "p = {}", w.p);
+    }
+
+    #[test]
+    fn ugapec_beta_by_hand() {
+        // b = 2, K = 5, t = 100, δ = 0.1, T_k = 20:
+        // ln(4·5·100³/0.1) = ln(2e8) = 19.1138279245; ½·19.1138279245/20 = 0.4778456981;
+        // √ = 0.6912638412; ×2 = 1.3825276823.
+        assert_close(
+            ugapec_beta(2.0, 5, 100, 0.1, 20),
+            1.3825276823,
+            1e-9,
+            "beta",
+        );
+        assert_eq!(ugapec_beta(2.0, 5, 100, 0.1, 0), f64::INFINITY);
+    }
+
+    #[test]
+    fn ugapec_check_by_hand() {
+        // Three arms, pulls [40, 30, 30] (t = 100), means [1.0, 0.2, 0.0], b = 1, δ = 0.1:
+        // ln(4·3·100³/0.1) = ln(1.2e8) = 18.6030023007;
+        // β₀ = √(½·18.6030023/40) = √0.2325375288 = 0.4822214520,
+        // β₁ = β₂ = √(½·18.6030023/30) = √0.3100500383 = 0.5568213702.
+        // U = [1.4822214520, 0.7568213702, 0.5568213702], L = [0.5177785480, −0.3568213702,
+        // −0.5568213702]; B₀ = U₁ − L₀ = 0.2390428222, B₁ = U₀ − L₁ = 1.8390428222,
+        // B₂ = U₀ − L₂ = 2.0390428222; J = 0.
+        let pulls = [40, 30, 30];
+        let means = [1.0, 0.2, 0.0];
+        let (b_j, confident) = ugapec_check(&pulls, &means, 1.0, 0.1, 0.25);
+        assert_close(b_j, 0.2390428222, 1e-9, "B_J");
+        assert!(confident, "B_J = 0.239 < ε = 0.25");
+        let (_, confident) = ugapec_check(&pulls, &means, 1.0, 0.1, 0.2);
+        assert!(!confident, "B_J = 0.239 ≥ ε = 0.2");
+
+        // Two arms, 50 pulls each (t = 100), means [0.0, 0.5], b = 1:
+        // ln(4·2·100³/0.1) = ln(8e7) = 18.1975371926; β = √(½·18.1975371926/50) = 0.4265857146;
+        // B₀ = (0.5 + β) − (0 − β) = 0.5 + 2β, B₁ = (0 + β) − (0.5 − β) = 2β − 0.5 = 0.3531714293.
+        let (b_j, confident) = ugapec_check(&[50, 50], &[0.0, 0.5], 1.0, 0.1, 0.5);
+        assert_close(b_j, 0.3531714293, 1e-9, "B_J two arms");
+        assert!(confident);
+
+        // An unpulled arm: not confident whatever the means.
+        assert_eq!(
+            ugapec_check(&[50, 0], &[10.0, 0.0], 1.0, 0.1, 100.0),
+            (f64::INFINITY, false)
+        );
+    }
+}

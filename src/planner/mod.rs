@@ -6,6 +6,7 @@
 
 pub mod adaptive;
 pub mod allocation;
+pub mod arms;
 pub mod baselines;
 pub mod commit;
 pub mod commit_stats;
@@ -88,14 +89,6 @@ pub enum Recommend {
     Algorithm,
 }
 
-/// The state of the root algorithm during one call.
-#[derive(Debug)]
-enum RootState {
-    Uct,
-    UGapEb { state: ugapeb::UGapEb, epsilon: f64 },
-    SuccessiveRejects(successive_rejects::SuccessiveRejects),
-}
-
 /// Settings of the tree search.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchSettings {
@@ -142,7 +135,8 @@ pub struct Search {
     done: u32,
     max_depth: u32,
     observed: ObservedRange,
-    root: RootState,
+    /// The root's arm-selection algorithm (UCB1 below the root).
+    root: Box<dyn arms::ArmSelector>,
     /// Nodes of each simulation in flight (root first), in the order handed out.
     in_flight: Vec<Vec<u32>>,
     /// Per node: simulations in flight through it (the virtual loss's count).
@@ -171,19 +165,9 @@ impl Search {
         // The root is expanded up front, so every one of the `budget` simulations is a
         // pull of a root arm: the fixed-budget algorithms get exactly their budget.
         tree.expand(0, |a| grid.transition(root, a));
-        let root_state = match settings.root {
-            RootExploration::Uct => RootState::Uct,
-            RootExploration::UGapEb { epsilon } => RootState::UGapEb {
-                state: ugapeb::UGapEb::new(),
-                epsilon,
-            },
-            RootExploration::SuccessiveRejects => {
-                RootState::SuccessiveRejects(successive_rejects::SuccessiveRejects::new(k, budget))
-            }
-        };
         Self {
             tree,
-            root: root_state,
+            root: arms::selector(settings.root, k, budget),
             settings,
             belief,
             seed,
@@ -244,15 +228,12 @@ impl Search {
 
     /// Whether the root algorithm's next choice depends on results still in flight.
     fn root_waits_for_results(&self) -> bool {
-        let RootState::SuccessiveRejects(sr) = &self.root else {
-            return false;
-        };
         let pulls: Vec<u32> = self
             .tree
             .children(0)
             .map(|c| self.tree.stats[c as usize].visits + self.pending_of(c))
             .collect();
-        sr.would_reject(&pulls)
+        self.root.waits_for_results(&pulls)
     }
 
     fn pending_of(&self, node: u32) -> u32 {
@@ -305,45 +286,35 @@ impl Search {
     fn select_root(&mut self, b: f64) -> u32 {
         let kids = self.tree.children(0);
         let first = kids.start;
-        if self.pending_of(0) > 0 {
-            return first + self.select_root_virtual(b) as u32;
-        }
-        let pulls: Vec<u32> = kids
-            .clone()
-            .map(|c| self.tree.stats[c as usize].visits)
-            .collect();
-        let means: Vec<f64> = kids
-            .clone()
-            .map(|c| self.tree.stats[c as usize].mean)
-            .collect();
-        let arm = match &mut self.root {
-            RootState::Uct => return uct::ucb1_select(&self.tree, 0, b),
-            RootState::UGapEb { state, epsilon } => {
-                let a = ugapeb::exploration_a(self.budget, pulls.len(), b, *epsilon);
-                state.select(&pulls, &means, b, a)
-            }
-            RootState::SuccessiveRejects(sr) => sr.select(&pulls, &means),
+        let in_flight = self.pending_of(0);
+        let arm = if in_flight > 0 {
+            // In-flight pulls count as pulls with the virtual loss's return
+            // ([`uct::virtual_means`]); UGapEb does not record this round for its
+            // recommendation (its rounds are the waves' first choices).
+            let (pulls, means) = uct::virtual_means(&self.tree, &self.pending, 0);
+            let arms = arms::RootArms {
+                pulls: &pulls,
+                means: &means,
+                total: self.tree.stats[0].visits + in_flight,
+            };
+            self.root.select_in_flight(&arms, b)
+        } else {
+            let pulls: Vec<u32> = kids
+                .clone()
+                .map(|c| self.tree.stats[c as usize].visits)
+                .collect();
+            let means: Vec<f64> = kids
+                .clone()
+                .map(|c| self.tree.stats[c as usize].mean)
+                .collect();
+            let arms = arms::RootArms {
+                pulls: &pulls,
+                means: &means,
+                total: self.tree.stats[0].visits,
+            };
+            self.root.select(&arms, b)
         };
         first + arm as u32
-    }
-
-    /// The root arm while simulations are in flight: in-flight pulls count as pulls with
-    /// the virtual loss's return ([`uct::virtual_means`]); UGapEb does not record this
-    /// round for its recommendation (its rounds are the waves' first choices).
-    fn select_root_virtual(&mut self, b: f64) -> usize {
-        if let RootState::Uct = self.root {
-            let c = uct::ucb1_select_virtual(&self.tree, &self.pending, 0, b);
-            return (c - self.tree.children(0).start) as usize;
-        }
-        let (pulls, means) = uct::virtual_means(&self.tree, &self.pending, 0);
-        match &mut self.root {
-            RootState::Uct => unreachable!("handled above"),
-            RootState::UGapEb { state, epsilon } => {
-                let a = ugapeb::exploration_a(self.budget, pulls.len(), b, *epsilon);
-                state.peek(&pulls, &means, b, a)
-            }
-            RootState::SuccessiveRejects(sr) => sr.select(&pulls, &means),
-        }
     }
 
     /// Backs up a wave: `rewards` holds the per-step rewards of the requests
@@ -415,18 +386,15 @@ impl Search {
                 .best_child_by_mean(0)
                 .map_or(0, |c| self.tree.action[c as usize] as usize)
         };
-        match (self.settings.recommend, &self.root) {
-            (Recommend::Mean, _) | (_, RootState::Uct) => by_mean(),
-            (Recommend::Algorithm, RootState::UGapEb { state, .. }) => {
-                state.recommend().unwrap_or_else(by_mean)
-            }
-            (Recommend::Algorithm, RootState::SuccessiveRejects(sr)) => {
+        match self.settings.recommend {
+            Recommend::Mean => by_mean(),
+            Recommend::Algorithm => {
                 let means: Vec<f64> = self
                     .tree
                     .children(0)
                     .map(|c| self.tree.stats[c as usize].mean)
                     .collect();
-                sr.recommend(&means)
+                self.root.recommend(&means).unwrap_or_else(by_mean)
             }
         }
     }
@@ -499,5 +467,17 @@ pub fn plan(
         out.resize_with(reqs.len(), Vec::new);
         backend.simulate(&reqs, &mut out[..reqs.len()])?;
         search.backup_wave(&out[..reqs.len()]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn horizon_is_24_for_the_paper_discount() {
+        // 0.8^23 = 0.00590 >= 0.005, 0.8^24 = 0.00472 < 0.005.
+        assert_eq!(horizon_for(0.8, 0.005), 24);
+        assert_eq!(horizon_for(0.5, 0.2), 3); // 0.5^2 = 0.25, 0.5^3 = 0.125
     }
 }

@@ -115,3 +115,118 @@ impl SuccessiveRejects {
         &self.rejected
     }
 }
+
+#[cfg(test)]
+mod tests {
+    // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
+    // written out beside each check.
+    use super::*;
+
+    /// Per-arm pull counts and running means, as the tree keeps them for the root's children.
+    struct Arms {
+        pulls: Vec<u32>,
+        sums: Vec<f64>,
+    }
+
+    impl Arms {
+        fn new(k: usize) -> Self {
+            Self {
+                pulls: vec![0; k],
+                sums: vec![0.0; k],
+            }
+        }
+
+        fn means(&self) -> Vec<f64> {
+            self.pulls
+                .iter()
+                .zip(&self.sums)
+                .map(|(&n, &s)| if n == 0 { 0.0 } else { s / f64::from(n) })
+                .collect()
+        }
+
+        fn push(&mut self, k: usize, reward: f64) {
+            self.pulls[k] += 1;
+            self.sums[k] += reward;
+        }
+    }
+
+    #[test]
+    fn sr_phase_lengths_by_hand() {
+        // logbar(5) = 1/2 + 1/2 + 1/3 + 1/4 + 1/5 = 107/60 = 1.78333…; n − K = 145.
+        // n_1 = ⌈145 / (1.78333·5)⌉ = ⌈145 / 8.91667⌉ = ⌈16.262⌉ = 17
+        // n_2 = ⌈145 / (1.78333·4)⌉ = ⌈145 / 7.13333⌉ = ⌈20.327⌉ = 21
+        // n_3 = ⌈145 / (1.78333·3)⌉ = ⌈145 / 5.35⌉    = ⌈27.103⌉ = 28
+        // n_4 = ⌈145 / (1.78333·2)⌉ = ⌈145 / 3.56667⌉ = ⌈40.654⌉ = 41
+        assert_eq!(phase_lengths(5, 150), vec![17, 21, 28, 41]);
+        // Schedule cost n_1 + n_2 + n_3 + n_4 + n_4 = 17 + 21 + 28 + 41 + 41 = 148 ≤ 150.
+        // logbar(3) = 1/2 + 1/2 + 1/3 = 4/3; n = 30: ⌈27/4⌉ = 7, ⌈27/(8/3)⌉ = ⌈10.125⌉ = 11.
+        assert_eq!(phase_lengths(3, 30), vec![7, 11]);
+        // No spare pulls: zero-length phases.
+        assert_eq!(phase_lengths(5, 5), vec![0, 0, 0, 0]);
+    }
+
+    #[test]
+    fn sr_full_run_rejects_worst_first_and_keeps_best() {
+        // Deterministic arms with means [0.5, 0.1, 0.9, 0.3, 0.7], each reward jittered by
+        // ±0.05 (alternating), so running means stay within 0.05 of the truth and the order
+        // (gaps 0.2) never changes: rejection order must be 1, 3, 0, 4; survivor 2.
+        let truth = [0.5, 0.1, 0.9, 0.3, 0.7];
+        let n = 150;
+        let mut sr = SuccessiveRejects::new(5, n);
+        let mut arms = Arms::new(5);
+        let mut last_rejection_after = None;
+        for pulled in 0..n {
+            let k = sr.select(&arms.pulls, &arms.means());
+            if sr.rejected().len() == 4 && last_rejection_after.is_none() {
+                last_rejection_after = Some(pulled);
+            }
+            let jitter = if arms.pulls[k].is_multiple_of(2) {
+                0.05
+            } else {
+                -0.05
+            };
+            arms.push(k, truth[k] + jitter);
+        }
+        assert_eq!(sr.rejected(), &[1, 3, 0, 4]);
+        assert_eq!(sr.recommend(&arms.means()), 2);
+        // Each rejected arm stopped at its phase's length; the survivor got n_4 = 41 plus the
+        // 150 − 148 = 2 pulls left after the schedule.
+        assert_eq!(arms.pulls, vec![28, 17, 43, 21, 41]);
+        // The schedule's pulls (all phases, up to the last rejection) are 148 ≤ n.
+        assert_eq!(last_rejection_after, Some(148));
+        // A budget that outlasts the schedule keeps pulling the survivor.
+        assert_eq!(sr.select(&arms.pulls, &arms.means()), 2);
+    }
+
+    #[test]
+    fn sr_ties_reject_the_highest_index() {
+        // K = 3, n = 30: phases [7, 11] (see sr_phase_lengths_by_hand), equal constant rewards:
+        // every rejection is a tie, so arm 2 goes first, then arm 1.
+        let mut sr = SuccessiveRejects::new(3, 30);
+        let mut arms = Arms::new(3);
+        for _ in 0..30 {
+            let k = sr.select(&arms.pulls, &arms.means());
+            arms.push(k, 1.0);
+        }
+        assert_eq!(sr.rejected(), &[2, 1]);
+        // 7 + 11 + 11 = 29 schedule pulls, one extra to the survivor.
+        assert_eq!(arms.pulls, vec![12, 11, 7]);
+    }
+
+    #[test]
+    fn sr_small_budget_pulls_each_once_then_the_best() {
+        // n = K + 2 = 7: each arm once (in order), then the best by mean twice.
+        let truth = [0.3, 0.8, 0.1, 0.5, 0.2];
+        let mut sr = SuccessiveRejects::new(5, 7);
+        let mut arms = Arms::new(5);
+        let mut order = Vec::new();
+        for _ in 0..7 {
+            let k = sr.select(&arms.pulls, &arms.means());
+            order.push(k);
+            arms.push(k, truth[k]);
+        }
+        assert_eq!(order, vec![0, 1, 2, 3, 4, 1, 1]);
+        assert!(sr.rejected().is_empty());
+        assert_eq!(sr.recommend(&arms.means()), 1);
+    }
+}

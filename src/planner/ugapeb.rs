@@ -124,3 +124,138 @@ impl UGapEb {
         self.best_round.map(|(_, j)| j)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
+    // written out beside each check.
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= tol,
+            "{what}: got {got}, want {want} (tolerance {tol})"
+        );
+    }
+
+    /// Per-arm pull counts and running means, as the tree keeps them for the root's children.
+    struct Arms {
+        pulls: Vec<u32>,
+        sums: Vec<f64>,
+    }
+
+    impl Arms {
+        fn new(k: usize) -> Self {
+            Self {
+                pulls: vec![0; k],
+                sums: vec![0.0; k],
+            }
+        }
+
+        fn means(&self) -> Vec<f64> {
+            self.pulls
+                .iter()
+                .zip(&self.sums)
+                .map(|(&n, &s)| if n == 0 { 0.0 } else { s / f64::from(n) })
+                .collect()
+        }
+
+        fn push(&mut self, k: usize, reward: f64) {
+            self.pulls[k] += 1;
+            self.sums[k] += reward;
+        }
+    }
+
+    #[test]
+    fn ugapeb_exploration_a_by_hand() {
+        // n = 150, K = 5, b = 4, ε = 0.5: H_ε = 5·16/0.25 = 320, a = 145/(4·320) = 0.11328125.
+        assert_close(exploration_a(150, 5, 4.0, 0.5), 0.11328125, 1e-15, "a");
+        assert_eq!(exploration_a(5, 5, 4.0, 0.5), 0.0);
+        assert_eq!(exploration_a(3, 5, 4.0, 0.5), 0.0);
+    }
+
+    #[test]
+    fn ugapeb_select_one_round_by_hand() {
+        let mut g = UGapEb::new();
+        // Unpulled arms first; no full round yet, so no recommendation.
+        assert_eq!(g.select(&[3, 0, 0], &[1.0, 0.0, 0.0], 1.0, 0.4), 1);
+        assert_eq!(g.recommend(), None);
+
+        // pulls [10, 10, 40], means [0.0, 0.5, 0.6], b = 1, a = 0.4:
+        // β = [√0.04, √0.04, √0.01] = [0.2, 0.2, 0.1]; U = [0.2, 0.7, 0.7]; L = [−0.2, 0.3, 0.5];
+        // B₀ = 0.7 + 0.2 = 0.9, B₁ = 0.7 − 0.3 = 0.4, B₂ = 0.7 − 0.5 = 0.2 → J = 2;
+        // u = argmax_{j≠2} U = 1; β₁ = 0.2 > β₂ = 0.1 → pull u = 1.
+        assert_eq!(g.select(&[10, 10, 40], &[0.0, 0.5, 0.6], 1.0, 0.4), 1);
+        assert_eq!(g.recommend(), Some(2));
+
+        // pulls [10, 40], means [0.6, 0.0]: β = [0.2, 0.1]; U = [0.8, 0.1]; L = [0.4, −0.1];
+        // B₀ = 0.1 − 0.4 = −0.3, B₁ = 0.8 + 0.1 = 0.9 → J = 0, u = 1; β₀ > β₁ → pull J = 0.
+        // B_J = −0.3 < 0.2: the recommendation moves to this round's J = 0.
+        assert_eq!(g.select(&[10, 40], &[0.6, 0.0], 1.0, 0.4), 0);
+        assert_eq!(g.recommend(), Some(0));
+
+        // A later round with a larger B_J (J = 2, B = 0.2 as above) leaves it at 0.
+        g.select(&[10, 10, 40], &[0.0, 0.5, 0.6], 1.0, 0.4);
+        assert_eq!(g.recommend(), Some(0));
+    }
+
+    #[test]
+    fn ugapeb_identifies_the_best_gaussian_arm() {
+        // Means [0, 0.2, 1.0, 0.1, 0.3], sd 0.5, n = 150. b = 4: rewards fall in about
+        // [−1.5, 2.5] (mean ± 3 sd). ε = 0.5, below the best gap 0.7, so a = 0.11328125
+        // (β_k ≈ 1.35/√T_k: wide at first, ≈ 0.25 at 30 pulls).
+        let truth = [0.0, 0.2, 1.0, 0.1, 0.3];
+        let (n, b, eps) = (150, 4.0, 0.5);
+        let a = exploration_a(n, truth.len(), b, eps);
+        let mut by_mean = 0;
+        let mut by_recommend = 0;
+        for seed in 0..100 {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let mut g = UGapEb::new();
+            let mut arms = Arms::new(truth.len());
+            for _ in 0..n {
+                let k = g.select(&arms.pulls, &arms.means(), b, a);
+                let reward = Normal::new(truth[k], 0.5).unwrap().sample(&mut rng);
+                arms.push(k, reward);
+            }
+            assert_eq!(arms.pulls.iter().sum::<u32>(), n);
+            let means = arms.means();
+            let argmax = (0..truth.len())
+                .max_by(|&i, &j| means[i].total_cmp(&means[j]))
+                .unwrap();
+            by_mean += usize::from(argmax == 2);
+            by_recommend += usize::from(g.recommend() == Some(2));
+        }
+        assert!(by_mean >= 95, "argmax of means right in {by_mean}/100");
+        assert!(by_recommend >= 95, "recommend right in {by_recommend}/100");
+    }
+
+    #[test]
+    fn ugapeb_equal_arms_are_pulled_evenly() {
+        // All arms return 0.5 exactly (sd 0; sums of 0.5 are exact, so equal pull counts give
+        // bitwise-equal means). Claim: max − min pulls ≤ 1 at every step. Induction: after the
+        // K initial pulls all counts are equal. If all are equal, everything ties, J = 0 and
+        // u = 1 with equal β → pull J. Otherwise the counts are T (β_lo) and T + 1 (β_hi < β_lo):
+        // a most-pulled arm has B = β_hi + β_lo, a least-pulled arm has B = β_lo + max of the
+        // others ≥ β_lo + β_hi, with equality only when it is the only least-pulled arm. So J
+        // is a most-pulled arm — then u is a least-pulled arm with β_u > β_J and u is pulled —
+        // or J is the only least-pulled arm, whose β beats u's, and J is pulled. Either way a
+        // least-pulled arm is pulled. Lowest indices win ties, so this is round robin
+        // 0, 1, 2, 3, 4, 0, …: n = 152 ends at [31, 31, 30, 30, 30].
+        let n = 152;
+        let a = exploration_a(n, 5, 1.0, 0.5);
+        let mut g = UGapEb::new();
+        let mut arms = Arms::new(5);
+        for i in 0..n {
+            let k = g.select(&arms.pulls, &arms.means(), 1.0, a);
+            assert_eq!(k, i as usize % 5, "round robin at pull {i}");
+            arms.push(k, 0.5);
+            let spread = arms.pulls.iter().max().unwrap() - arms.pulls.iter().min().unwrap();
+            assert!(spread <= 1, "pulls {:?}", arms.pulls);
+        }
+        assert_eq!(arms.pulls, vec![31, 31, 30, 30, 30]);
+    }
+}

@@ -1,70 +1,14 @@
-//! The dynamic-function environment (values by hand from eq. 2) and the tree's bookkeeping.
+//! The tree's bookkeeping over a real backend (the environment's hand values are unit tests
+//! in `src/env/dynamic.rs`).
 
 use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
 use gpomcp::planner::{
-    horizon_for, plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search,
-    SearchSettings,
+    plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings,
 };
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
-
-#[test]
-fn dynamic_function_matches_eq2_by_hand() {
-    // (15, 15, 0): normalised (0.5, 0.5, 0); sin 0 = 0, cos 0 = 1:
-    // exp(-((2.5-2)/0.7)^2) * exp(-((2.5-2-1.5)/0.7)^2) = exp(-(0.25 + 1)/0.49).
-    let v = DynamicFunction::value(15.0, 15.0, 0.0);
-    assert!((v - (-(0.25 + 1.0) / 0.49f64).exp()).abs() < 1e-15);
-    // t = 30/48 → 24π t_n = π/2... t_n = 1/48: sin = 1, cos = 0. At x_n = 0.7 (5x−2 = 1.5),
-    // y_n = 0.4 (5y−2 = 0): the bump's centre, value 1.
-    let v = DynamicFunction::value(21.0, 12.0, 30.0 / 48.0);
-    assert!((v - 1.0).abs() < 1e-12, "{v}");
-    // (0, 0, 0): (−2/0.7)^2 + (−3.5/0.7)^2 = 8.1633 + 25.
-    let v = DynamicFunction::value(0.0, 0.0, 0.0);
-    assert!((v - (-(4.0 + 12.25) / 0.49f64).exp()).abs() < 1e-20);
-}
-
-#[test]
-fn grid_and_start_as_reference_gives() {
-    let env = DynamicFunction::new();
-    let g = env.grid();
-    assert_eq!(g.dims, [50, 50, 200]);
-    assert_eq!(g.point(env.start()), [15.0, 15.0, 0.0]);
-    let last = g.cell([49, 49, 199]);
-    let p = g.point(last);
-    assert!((p[0] - 29.4).abs() < 1e-12 && (p[2] - 29.85).abs() < 1e-12);
-    assert_eq!(
-        env.truth(env.start()),
-        DynamicFunction::value(15.0, 15.0, 0.0)
-    );
-}
-
-#[test]
-fn transitions_at_the_edges_become_stay() {
-    let env = DynamicFunction::new();
-    let g = env.grid();
-    // Actions: 0 stay, 1 +x, 2 −x, 3 +y, 4 −y; each advances t by one.
-    let corner = g.cell([0, 0, 5]);
-    assert_eq!(g.coords(g.transition(corner, 2)), [0, 0, 6]);
-    assert_eq!(g.coords(g.transition(corner, 4)), [0, 0, 6]);
-    assert_eq!(g.coords(g.transition(corner, 1)), [1, 0, 6]);
-    assert_eq!(g.coords(g.transition(corner, 3)), [0, 1, 6]);
-    let far = g.cell([49, 49, 7]);
-    assert_eq!(g.coords(g.transition(far, 1)), [49, 49, 8]);
-    assert_eq!(g.coords(g.transition(far, 3)), [49, 49, 8]);
-    assert_eq!(g.coords(g.transition(far, 2)), [48, 49, 8]);
-    // Past the last time slice nothing can move: the cell is kept.
-    let end = g.cell([10, 10, 199]);
-    assert_eq!(g.transition(end, 1), end);
-}
-
-#[test]
-fn horizon_is_24_for_the_paper_discount() {
-    // 0.8^23 = 0.00590 >= 0.005, 0.8^24 = 0.00472 < 0.005.
-    assert_eq!(horizon_for(0.8, 0.005), 24);
-    assert_eq!(horizon_for(0.5, 0.2), 3); // 0.5^2 = 0.25, 0.5^3 = 0.125
-}
 
 /// A backend wrapper that records every request it sees.
 struct Recording {

@@ -17,7 +17,6 @@ mod fuzz;
 mod gp;
 mod gpu;
 mod grid_search;
-mod improvements;
 mod lake;
 mod lockstep;
 mod netcdf;
