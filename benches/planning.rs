@@ -11,7 +11,7 @@ use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
 use gpomcp::planner::{
-    plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings,
+    plan, ExplorationConstant, ObservedRange, Recommend, RootAlgorithm, Search, SearchSettings,
 };
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{rng, BeliefId, RewardKind, RewardSpec, RolloutBackend};
@@ -55,7 +55,7 @@ fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) 
         gamma: 0.8,
         horizon: 24,
         exploration: ExplorationConstant::Observed,
-        root: RootExploration::Uct,
+        root: RootAlgorithm::Uct {},
         recommend: Recommend::Mean,
         rollouts_per_leaf: 1,
         simulations_per_wave: 1,

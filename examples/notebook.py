@@ -41,7 +41,7 @@ config = {
     "environment": {"kind": "dynamic"},  # replaced by field= below
     "gp": gp,
     "reward": {"c": 3.0},
-    "episode": {"steps": args.steps, "total_rollouts": 100 * args.steps},
+    "episode": {"steps": args.steps, "total_simulations": 100 * args.steps},
 }
 
 # 2a. POMCP through the live interface: the robot measures, asks where next, moves.

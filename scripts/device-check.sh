@@ -104,7 +104,7 @@ bd=$(grep '^| gpu' "$out/bench.md" | grep 'lockstep\| × ' | tail -1)
 grid=configs/grid-search-dynamic.toml
 if [ $quick = 1 ]; then
   # 2 × 2 curves × 2 seeds of a 30-step episode: the path, not the size.
-  sed 's/^steps = .*/steps = 30/; s/^total_rollouts = .*/total_rollouts = 4500/' \
+  sed 's/^steps = .*/steps = 30/; s/^total_simulations = .*/total_simulations = 4500/' \
     "$(dirname "$grid")/$(sed -n 's/^base = "\(.*\)"/\1/p' "$grid")" >"$out/base.toml"
   # Relative data paths in the base config do not matter for the dynamic function.
   printf '[grid_search]\nbase = "%s"\nalpha = [1.0, 6.0]\nbeta = [1.0, 6.0]\nseeds = [0, 1]\nmode = "carry_over"\n' \

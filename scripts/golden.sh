@@ -8,7 +8,7 @@
 #
 # One line per (config, seed): sha256 of steps.csv's result columns (everything but the
 # timing column, selected by name so new columns do not disturb it), then the summary's
-# accumulated_reward and total_rollouts as written (exact float round-trip). Seeds 0-4,
+# accumulated_reward and total_simulations as written (exact float round-trip). Seeds 0-4,
 # CPU backend, for every episode config under configs/ (grid-search files excluded).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -50,7 +50,7 @@ print(h.hexdigest())
 PY
 )"
     local s
-    s="$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(repr(d["accumulated_reward"]), d["total_rollouts"])' "$d/summary.json")"
+    s="$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(repr(d["accumulated_reward"]), d["total_simulations"])' "$d/summary.json")"
     printf '%s\t%s\t%s\t%s\n' "$cfg" "$seed" "$h" "$s"
   done
   rm -rf "$out"

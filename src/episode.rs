@@ -54,8 +54,11 @@ pub struct EpisodeSummary {
     /// Actions executed.
     pub steps: u32,
     pub planning_calls: u32,
-    pub total_rollouts: u64,
-    /// Random rollouts run: `rollouts_per_leaf` × simulations (= `total_rollouts` at K = 1).
+    /// Simulations run (tree descents, each with `rollouts_per_leaf` rollouts). Results
+    /// written before the rename spell it `total_rollouts`.
+    #[serde(alias = "total_rollouts")]
+    pub total_simulations: u64,
+    /// Random rollouts run: `rollouts_per_leaf` × simulations (= `total_simulations` at K = 1).
     pub leaf_rollouts: u64,
     /// How many planning calls committed to each number of steps.
     pub commitment_counts: BTreeMap<u32, u32>,
@@ -344,7 +347,7 @@ impl Episode {
         let n = self.allocation.allocate(
             self.step,
             self.scenario.steps,
-            self.scenario.total_rollouts,
+            self.scenario.total_simulations,
             self.total,
             k,
         );
@@ -365,7 +368,7 @@ impl Episode {
                 a.call_budget(
                     remaining_actions,
                     self.scenario.steps,
-                    self.scenario.total_rollouts,
+                    self.scenario.total_simulations,
                     self.total,
                     k,
                 ),
@@ -567,7 +570,7 @@ impl Episode {
             seed: self.seed,
             steps: self.step,
             planning_calls: self.calls,
-            total_rollouts: self.total,
+            total_simulations: self.total,
             leaf_rollouts: self.total * self.settings.rollouts_per_leaf.max(1) as u64,
             commitment_counts: self.commitment_counts,
             accumulated_reward: self.accumulated,
@@ -581,5 +584,39 @@ impl Episode {
             records: self.records,
             summary,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EpisodeSummary;
+
+    /// A summary.json as written before `total_rollouts` became `total_simulations`
+    /// (results directories being resumed or merged) still reads, into the new field; the
+    /// new spelling reads too, and is what is written.
+    #[test]
+    fn summaries_read_the_old_and_the_new_spelling() {
+        let text = |key: &str| {
+            format!(
+                r#"{{"environment":"dynamic","seed":3,"steps":9,"planning_calls":9,"{key}":1234,
+                "leaf_rollouts":1234,"commitment_counts":{{"1":9}},"accumulated_reward":1.5,
+                "map_rmse":null,"map_mae":null,"wall_seconds":0.1,"backend":"cpu","config":""}}"#
+            )
+        };
+        for key in ["total_rollouts", "total_simulations"] {
+            let s: EpisodeSummary = serde_json::from_str(&text(key)).unwrap();
+            assert_eq!(s.total_simulations, 1234, "{key}");
+            let written = serde_json::to_string(&s).unwrap();
+            assert!(written.contains("\"total_simulations\":1234"), "{written}");
+            assert!(!written.contains("total_rollouts"), "{written}");
+        }
+        let both = text("total_rollouts").replace(
+            "\"leaf_rollouts\"",
+            "\"total_simulations\":1,\"leaf_rollouts\"",
+        );
+        assert!(
+            serde_json::from_str::<EpisodeSummary>(&both).is_err(),
+            "a duplicate field is an error"
+        );
     }
 }

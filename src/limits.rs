@@ -20,7 +20,7 @@ pub const MAX_THREADS: usize = 1024;
 /// memory before anything runs.
 pub const MAX_SWEEP_JOBS: u64 = 1_000_000;
 
-/// Default bound on an episode's budget, `episode.steps × episode.total_rollouts`
+/// Default bound on an episode's budget, `episode.steps × episode.total_simulations`
 /// (every rollout of every step is a GP rollout; the paper's 200 × 30,000 = 6·10^6 runs
 /// in about half a second). Raised by `limits.max_episode_budget`.
 pub const MAX_EPISODE_BUDGET: u64 = 100_000_000_000;
@@ -36,7 +36,7 @@ pub const MAX_TRUTH_COST: f64 = 2e11;
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsConfig {
-    /// Bound on `episode.steps × episode.total_rollouts` (default [`MAX_EPISODE_BUDGET`]).
+    /// Bound on `episode.steps × episode.total_simulations` (default [`MAX_EPISODE_BUDGET`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_episode_budget: Option<u64>,
     /// Bound on a field's ground-truth cost (default [`MAX_TRUTH_COST`]).
@@ -187,15 +187,15 @@ pub fn seed_range(flag: &str, a: u64, b: u64) -> Result<std::ops::Range<u64>, Li
     Ok(a..b)
 }
 
-/// `steps × total_rollouts` against `limit` (the default [`MAX_EPISODE_BUDGET`] or the
+/// `steps × total_simulations` against `limit` (the default [`MAX_EPISODE_BUDGET`] or the
 /// config's `limits.max_episode_budget`).
-pub fn episode_budget(steps: u32, total_rollouts: u32, limit: u64) -> Result<u64, LimitError> {
-    let budget = steps as u64 * total_rollouts as u64;
+pub fn episode_budget(steps: u32, total_simulations: u32, limit: u64) -> Result<u64, LimitError> {
+    let budget = steps as u64 * total_simulations as u64;
     if budget > limit {
         return Err(LimitError::new(
-            "episode.total_rollouts",
+            "episode.total_simulations",
             format!(
-                "steps × total_rollouts = {steps} × {total_rollouts} = {budget} exceeds the budget limit of {limit}; set limits.max_episode_budget to raise it"
+                "steps × total_simulations = {steps} × {total_simulations} = {budget} exceeds the budget limit of {limit}; set limits.max_episode_budget to raise it"
             ),
         ));
     }

@@ -393,7 +393,7 @@ fn run(
             s.seed,
             s.accumulated_reward,
             s.steps,
-            s.total_rollouts,
+            s.total_simulations,
             s.wall_seconds,
             s.map_rmse.map_or("—".into(), |m| format!("{m:.4}"))
         );
@@ -408,11 +408,11 @@ fn run(
             &serde_json::to_vec_pretty(&agg).expect("aggregates serialise"),
         )?;
         println!(
-            "{} runs: accumulated reward {:.4} ± {:.4} (std), mean rollouts {:.0}",
+            "{} runs: accumulated reward {:.4} ± {:.4} (std), mean simulations {:.0}",
             agg.runs,
             agg.mean_accumulated_reward,
             agg.std_accumulated_reward,
-            agg.mean_total_rollouts
+            agg.mean_total_simulations
         );
     }
     println!("results in {}", out.display());
@@ -615,7 +615,7 @@ fn bench(
         if breakdown_episodes > 0 && be.wave_timings().is_some() {
             let mut cfg = Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in>"))?;
             cfg.episode.steps = breakdown_steps.max(2);
-            cfg.episode.total_rollouts = 150 * cfg.episode.steps;
+            cfg.episode.total_simulations = 150 * cfg.episode.steps;
             breakdowns.push((
                 label,
                 gpomcp::bench::wave_breakdown(be.as_mut(), &cfg.build()?, breakdown_episodes)?,

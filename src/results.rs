@@ -95,7 +95,7 @@ pub struct Aggregate {
     pub mean_accumulated_reward: f64,
     /// Sample standard deviation (n − 1); 0 for a single run.
     pub std_accumulated_reward: f64,
-    pub mean_total_rollouts: f64,
+    pub mean_total_simulations: f64,
     pub mean_wall_seconds: f64,
     /// Mean and sample standard deviation of the runs' `map_rmse` and `map_mae` (over the
     /// runs that have one; null if none does).
@@ -127,7 +127,7 @@ impl Aggregate {
             seeds: summaries.iter().map(|s| s.seed).collect(),
             mean_accumulated_reward: m,
             std_accumulated_reward: std,
-            mean_total_rollouts: mean(&|s| s.total_rollouts as f64),
+            mean_total_simulations: mean(&|s| s.total_simulations as f64),
             mean_wall_seconds: mean(&|s| s.wall_seconds),
             mean_map_rmse,
             std_map_rmse,

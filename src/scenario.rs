@@ -37,7 +37,7 @@ pub struct Scenario {
     /// Steps of the episode (samples, the first included).
     pub steps: u32,
     /// The episode's simulation budget.
-    pub total_rollouts: u32,
+    pub total_simulations: u32,
     /// The config's own seed (used when none is given).
     pub seed: u64,
     /// The config's backend choice and GPU precision (a command line may override them).
@@ -53,7 +53,7 @@ impl std::fmt::Debug for Scenario {
             .field("env", &self.env.name())
             .field("planner", &self.planner)
             .field("steps", &self.steps)
-            .field("total_rollouts", &self.total_rollouts)
+            .field("total_simulations", &self.total_simulations)
             .finish_non_exhaustive()
     }
 }
@@ -63,7 +63,7 @@ impl Scenario {
     pub fn workload(&self, episodes: usize) -> Workload {
         Workload {
             episodes,
-            simulations_per_episode: u64::from(self.total_rollouts),
+            simulations_per_episode: u64::from(self.total_simulations),
             planning_calls: u64::from(self.steps.max(2) - 1),
             simulations_per_wave: self.settings.simulations_per_wave.max(1),
             rollouts_per_leaf: self.settings.rollouts_per_leaf.max(1),
@@ -94,7 +94,7 @@ impl Config {
             allocation: self.rollout_allocation(),
             commitment: self.plan_commitment(),
             steps: self.episode.steps,
-            total_rollouts: self.episode.total_rollouts,
+            total_simulations: self.episode.total_simulations,
             seed: self.seed,
             backend: self.backend,
             gpu_precision: self.gpu_precision,
@@ -117,7 +117,7 @@ lengthscale = 2.0
 noise = 0.01
 [episode]
 steps = 7
-total_rollouts = 60
+total_simulations = 60
 "#;
 
     #[test]
@@ -125,12 +125,12 @@ total_rollouts = 60
         let cfg = Config::from_toml(SMALL, "small.toml".as_ref()).unwrap();
         let s = cfg.build().unwrap();
         assert_eq!(s.env.name(), "dynamic");
-        assert_eq!((s.steps, s.total_rollouts), (7, 60));
+        assert_eq!((s.steps, s.total_simulations), (7, 60));
         assert_eq!(s.hyperparams.lengthscales, [2.0; 3]);
         // The defaults gamma 0.8, threshold 0.005: 0.8^23 = 0.0059 >= 0.005 > 0.8^24 =
         // 0.0047, so 24 rewarded steps.
         assert_eq!(s.settings.horizon, 24);
-        assert!(s.config_toml.contains("total_rollouts = 60"));
+        assert!(s.config_toml.contains("total_simulations = 60"));
     }
 
     #[test]

@@ -32,7 +32,7 @@ noise = 0.69325
 commitment = { kind = "ttest", p = 0.1 }
 [episode]
 steps = 30
-total_rollouts = 1500
+total_simulations = 1500
 """
 
 
@@ -87,12 +87,12 @@ def test_run_takes_a_path_toml_text_or_a_dict(short_config):
         "environment": {"kind": "dynamic"},
         "gp": {"mean": 0.0215, "outputscale": 0.02838, "lengthscale": 14.134, "noise": 0.69325},
         "planner": {"commitment": {"kind": "ttest", "p": 0.1}},
-        "episode": {"steps": 30, "total_rollouts": 1500},
+        "episode": {"steps": 30, "total_simulations": 1500},
     }
     by_dict = gpomcp.run(as_dict, seeds=[0, 1], backend="cpu")
     for a, b, c in zip(by_path, by_text, by_dict):
         assert a["accumulated_reward"] == b["accumulated_reward"] == c["accumulated_reward"]
-        assert a["total_rollouts"] == b["total_rollouts"] == c["total_rollouts"]
+        assert a["total_simulations"] == b["total_simulations"] == c["total_simulations"]
     assert [r["seed"] for r in by_path] == [0, 1]
 
 
@@ -235,7 +235,7 @@ def test_planning_releases_the_gil(short_config):
     # While another thread runs an episode, this one keeps running Python: the longest
     # pause between two of its loop turns is far shorter than the episode (with the GIL
     # held it would be the whole episode).
-    cfg = SHORT.replace("steps = 30", "steps = 200").replace("total_rollouts = 1500", "total_rollouts = 30000")
+    cfg = SHORT.replace("steps = 30", "steps = 200").replace("total_simulations = 1500", "total_simulations = 30000")
     t0 = time.perf_counter()
     gpomcp.run(cfg, seeds=[0], backend="cpu", threads=1)
     alone = time.perf_counter() - t0
@@ -266,7 +266,7 @@ def test_planning_releases_the_gil(short_config):
 def test_gpu_run_equals_the_cli_gpu_run(tmp_path):
     # The GPU backend runs the seeds in lockstep, in the binding as in the CLI.
     cfg = tmp_path / "tiny.toml"
-    cfg.write_text(SHORT.replace("steps = 30", "steps = 8").replace("total_rollouts = 1500", "total_rollouts = 160"))
+    cfg.write_text(SHORT.replace("steps = 30", "steps = 8").replace("total_simulations = 1500", "total_simulations = 160"))
     out = tmp_path / "cli"
     r = subprocess.run(
         [cli(), "run", "--config", str(cfg), "--seeds", "0..2", "--out", str(out), "--backend", "gpu"],

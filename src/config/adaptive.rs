@@ -134,7 +134,7 @@ pub fn resolve(a: &AllocationConfig) -> Option<AdaptiveAllocation> {
 }
 
 /// An adaptive episode must fit every call's floor K + 2 into its budget:
-/// `total_rollouts ≥ (steps − 1) · (K + 2)` (K from the loaded environment).
+/// `total_simulations ≥ (steps − 1) · (K + 2)` (K from the loaded environment).
 pub fn check_budget(cfg: &Config, path: &Path) -> Result<(), ConfigError> {
     if resolve(&cfg.episode.allocation).is_none() {
         return Ok(());
@@ -146,13 +146,13 @@ pub fn check_budget(cfg: &Config, path: &Path) -> Result<(), ConfigError> {
     let k = env.grid().num_actions() as u64;
     let e = &cfg.episode;
     let need = u64::from(e.steps - 1) * (k + 2);
-    if u64::from(e.total_rollouts) < need {
+    if u64::from(e.total_simulations) < need {
         return Err(ConfigError::Value {
             path: path.to_path_buf(),
-            key: "episode.total_rollouts".into(),
+            key: "episode.total_simulations".into(),
             message: format!(
                 "must be at least (episode.steps - 1) * (actions + 2) = {need} for an adaptive allocation (every call's floor), got {}",
-                e.total_rollouts
+                e.total_simulations
             ),
         });
     }
@@ -173,7 +173,7 @@ lengthscale = 10.0
 noise = 0.1
 [episode]
 steps = 50
-total_rollouts = 3000
+total_simulations = 3000
 "#;
 
     fn parse(alloc: &str) -> Result<Config, ConfigError> {
@@ -270,13 +270,13 @@ total_rollouts = 3000
             assert!(e.contains(word), "{e}");
         }
         // 49 calls × (5 + 2) = 343 simulations are the least an adaptive episode needs.
-        let low = BASE.replace("total_rollouts = 3000", "total_rollouts = 342");
+        let low = BASE.replace("total_simulations = 3000", "total_simulations = 342");
         let r = Config::from_toml(
             &format!("{low}allocation = {{ kind = \"adaptive\", rule = \"voi\" }}\n"),
             Path::new("t.toml"),
         );
-        assert_eq!(key_of(r), "episode.total_rollouts");
-        let ok = BASE.replace("total_rollouts = 3000", "total_rollouts = 343");
+        assert_eq!(key_of(r), "episode.total_simulations");
+        let ok = BASE.replace("total_simulations = 3000", "total_simulations = 343");
         assert!(Config::from_toml(
             &format!("{ok}allocation = {{ kind = \"adaptive\", rule = \"voi\" }}\n"),
             Path::new("t.toml"),

@@ -16,9 +16,7 @@ use crate::gp::Hyperparams;
 use crate::planner::allocation::{AllocationMode, RolloutAllocation};
 use crate::planner::baselines::PlannerKind;
 use crate::planner::commit::PlanCommitment;
-use crate::planner::{
-    horizon_for, ExplorationConstant, Recommend, RootExploration, SearchSettings,
-};
+use crate::planner::{horizon_for, ExplorationConstant, Recommend, RootAlgorithm, SearchSettings};
 use crate::rollout::{RewardKind, RewardSpec};
 
 /// A configuration error, with the file it came from.
@@ -82,8 +80,10 @@ pub struct Config {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentConfig {
-    /// The paper's dynamic function (eq. 2).
-    Dynamic,
+    /// The paper's dynamic function (eq. 2). (Empty structs rather than unit variants
+    /// here and below, so that a key beside the tag is an error: serde ignores the rest of
+    /// an internally tagged unit variant's table even with deny_unknown_fields.)
+    Dynamic {},
     /// A static field from scattered survey samples (CSV), see [`crate::env::field`].
     Field {
         /// The samples' CSV file, relative to the config file.
@@ -395,15 +395,16 @@ pub struct PlannerConfig {
     /// b of UCB1: a number, or "observed".
     #[serde(default = "default_exploration")]
     pub exploration: ExplorationSpec,
-    /// The root's arm-selection algorithm.
+    /// The root's arm-selection algorithm (b above is UCB1's constant, used below the
+    /// root and at the root under `uct`).
     #[serde(default)]
-    pub root_exploration: RootExplorationConfig,
+    pub root_algorithm: RootAlgorithm,
     /// How the executed action is chosen: "mean" or "algorithm".
     #[serde(default)]
-    pub recommend: RecommendConfig,
+    pub recommend: Recommend,
     /// How many planned actions to execute before replanning.
     #[serde(default)]
-    pub commitment: CommitmentConfig,
+    pub commitment: PlanCommitment,
     /// K: random rollouts per new leaf, their mean backed up (1 = the paper). Omitted from
     /// written configs at 1, so results of the paper's setting read as before.
     #[serde(default = "one", skip_serializing_if = "is_one")]
@@ -429,50 +430,6 @@ fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {
     *p == crate::rollout::gpu::PrecisionChoice::default()
 }
 
-/// `root_exploration = { algorithm = "uct" | "ugapeb" | "successive_rejects", ... }`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
-#[serde(tag = "algorithm", rename_all = "snake_case", deny_unknown_fields)]
-pub enum RootExplorationConfig {
-    #[default]
-    Uct,
-    Ugapeb {
-        epsilon: f64,
-    },
-    SuccessiveRejects,
-}
-
-/// `recommend = "mean" | "algorithm"`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum RecommendConfig {
-    #[default]
-    Mean,
-    Algorithm,
-}
-
-/// `commitment = { kind = "first" | "fixed" | "ttest" | "ugapec", ... }`.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum CommitmentConfig {
-    #[default]
-    First,
-    Fixed {
-        k: u32,
-    },
-    Ttest {
-        p: f64,
-    },
-    Ugapec {
-        epsilon: f64,
-        #[serde(default = "default_delta")]
-        delta: f64,
-    },
-}
-
-fn default_delta() -> f64 {
-    0.1
-}
-
 fn default_gamma() -> f64 {
     0.8
 }
@@ -491,9 +448,9 @@ impl Default for PlannerConfig {
             horizon: None,
             horizon_threshold: default_threshold(),
             exploration: default_exploration(),
-            root_exploration: RootExplorationConfig::default(),
-            recommend: RecommendConfig::default(),
-            commitment: CommitmentConfig::default(),
+            root_algorithm: RootAlgorithm::default(),
+            recommend: Recommend::default(),
+            commitment: PlanCommitment::default(),
             rollouts_per_leaf: 1,
             simulations_per_wave: 1,
         }
@@ -505,8 +462,8 @@ impl Default for PlannerConfig {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum AllocationConfig {
-    /// total_rollouts / steps at every planning call.
-    Fixed,
+    /// total_simulations / steps at every planning call.
+    Fixed {},
     /// The cumulative Beta(alpha, beta) curve over episode progress.
     Beta {
         alpha: f64,
@@ -561,13 +518,16 @@ fn default_mode() -> AllocationMode {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EpisodeConfig {
-    /// Step budget; the loop runs while more than one step is left, so `steps − 1`
-    /// actions are executed and `steps` samples taken.
+    /// Samples of the episode (the paper's path budget B, in steps); the loop runs while
+    /// more than one step is left, so `steps − 1` actions are executed and `steps` samples
+    /// taken.
     #[serde(default = "default_steps")]
     pub steps: u32,
-    /// Total simulations of the episode.
+    /// The episode's simulation budget: tree descents over all planning calls, each
+    /// with `planner.rollouts_per_leaf` random rollouts (the paper's rollout budget at
+    /// K = 1).
     #[serde(default = "default_total")]
-    pub total_rollouts: u32,
+    pub total_simulations: u32,
     #[serde(default = "default_allocation")]
     pub allocation: AllocationConfig,
 }
@@ -579,14 +539,14 @@ fn default_total() -> u32 {
     30_000
 }
 fn default_allocation() -> AllocationConfig {
-    AllocationConfig::Fixed
+    AllocationConfig::Fixed {}
 }
 
 impl Default for EpisodeConfig {
     fn default() -> Self {
         Self {
             steps: default_steps(),
-            total_rollouts: default_total(),
+            total_simulations: default_total(),
             allocation: default_allocation(),
         }
     }
@@ -706,41 +666,10 @@ impl Config {
             }
             _ => {}
         }
-        match p.root_exploration {
-            RootExplorationConfig::Ugapeb { epsilon }
-                if !(epsilon.is_finite() && epsilon > 0.0) =>
-            {
-                return Err(err(
-                    "planner.root_exploration.epsilon",
-                    format!("must be finite and > 0, got {epsilon}"),
-                ))
-            }
-            _ => {}
-        }
-        match p.commitment {
-            CommitmentConfig::Fixed { k: 0 } => {
-                return Err(err("planner.commitment.k", "must be >= 1, got 0".into()))
-            }
-            CommitmentConfig::Ttest { p } if !(p > 0.0 && p < 1.0) => {
-                return Err(err(
-                    "planner.commitment.p",
-                    format!("must lie in (0, 1), got {p}"),
-                ))
-            }
-            CommitmentConfig::Ugapec { epsilon, .. } if !(epsilon.is_finite() && epsilon > 0.0) => {
-                return Err(err(
-                    "planner.commitment.epsilon",
-                    format!("must be finite and > 0, got {epsilon}"),
-                ))
-            }
-            CommitmentConfig::Ugapec { delta, .. } if !(delta > 0.0 && delta < 1.0) => {
-                return Err(err(
-                    "planner.commitment.delta",
-                    format!("must lie in (0, 1), got {delta}"),
-                ))
-            }
-            _ => {}
-        }
+        p.root_algorithm
+            .validate("planner.root_algorithm")
+            .and_then(|()| p.commitment.validate("planner.commitment"))
+            .map_err(|l| err(&l.key, l.message))?;
         let e = &self.episode;
         if let AllocationConfig::Beta { alpha, beta, .. } = e.allocation {
             for (key, v) in [
@@ -759,12 +688,12 @@ impl Config {
             return Err(err(
                 "episode.steps",
                 format!(
-                    "must be >= 2 (one action needs two steps of budget), got {}",
+                    "must be >= 2 (one action needs two samples), got {}",
                     e.steps
                 ),
             ));
         }
-        if matches!(self.environment, EnvironmentConfig::Dynamic) {
+        if matches!(self.environment, EnvironmentConfig::Dynamic {}) {
             // Every action advances the dynamic function's time axis by one slice, so a
             // budget past its last slice would sample the last slice over and over.
             let slices = DynamicFunction::new().grid().dims[2];
@@ -783,17 +712,17 @@ impl Config {
             .and_then(|()| {
                 crate::limits::episode_budget(
                     e.steps,
-                    e.total_rollouts,
+                    e.total_simulations,
                     self.limits.episode_budget(),
                 )
             })
             .map_err(|l| err(&l.key, l.message))?;
-        if e.total_rollouts < e.steps {
+        if e.total_simulations < e.steps {
             return Err(err(
-                "episode.total_rollouts",
+                "episode.total_simulations",
                 format!(
                     "must be at least episode.steps ({}) so every planning call gets a simulation, got {}",
-                    e.steps, e.total_rollouts
+                    e.steps, e.total_simulations
                 ),
             ));
         }
@@ -971,15 +900,8 @@ impl Config {
                 ExplorationSpec::Fixed(b) => ExplorationConstant::Fixed(b),
                 ExplorationSpec::Named(_) => ExplorationConstant::Observed,
             },
-            root: match p.root_exploration {
-                RootExplorationConfig::Uct => RootExploration::Uct,
-                RootExplorationConfig::Ugapeb { epsilon } => RootExploration::UGapEb { epsilon },
-                RootExplorationConfig::SuccessiveRejects => RootExploration::SuccessiveRejects,
-            },
-            recommend: match p.recommend {
-                RecommendConfig::Mean => Recommend::Mean,
-                RecommendConfig::Algorithm => Recommend::Algorithm,
-            },
+            root: p.root_algorithm,
+            recommend: p.recommend,
             rollouts_per_leaf: p.rollouts_per_leaf,
             simulations_per_wave: p.simulations_per_wave,
         }
@@ -987,20 +909,13 @@ impl Config {
 
     /// The plan-commitment policy.
     pub fn plan_commitment(&self) -> PlanCommitment {
-        match self.planner.commitment {
-            CommitmentConfig::First => PlanCommitment::First,
-            CommitmentConfig::Fixed { k } => PlanCommitment::Fixed { k },
-            CommitmentConfig::Ttest { p } => PlanCommitment::TTest { p },
-            CommitmentConfig::Ugapec { epsilon, delta } => {
-                PlanCommitment::UGapEc { epsilon, delta }
-            }
-        }
+        self.planner.commitment
     }
 
     /// The rollout allocation.
     pub fn rollout_allocation(&self) -> RolloutAllocation {
         match self.episode.allocation {
-            AllocationConfig::Fixed => RolloutAllocation::Fixed,
+            AllocationConfig::Fixed {} => RolloutAllocation::Fixed,
             AllocationConfig::Beta { alpha, beta, mode } => {
                 RolloutAllocation::Beta { alpha, beta, mode }
             }
@@ -1014,7 +929,7 @@ impl Config {
     /// config assembled by hand rather than parsed).
     pub fn environment(&self) -> Option<Arc<dyn Environment>> {
         match (&self.environment, &self.field) {
-            (EnvironmentConfig::Dynamic, _) => Some(Arc::new(DynamicFunction::new())),
+            (EnvironmentConfig::Dynamic {}, _) => Some(Arc::new(DynamicFunction::new())),
             (EnvironmentConfig::Field { .. }, Some(f)) => Some(f.0.clone()),
             (EnvironmentConfig::Field { .. }, None) => None,
         }
@@ -1149,6 +1064,112 @@ mod tests {
             "base.toml".as_ref(),
         )
         .unwrap()
+    }
+
+    /// The planner's strategy tables parse straight into the planner's own types, and a
+    /// bad parameter is an error naming its full key.
+    #[test]
+    fn planner_tables_parse_into_domain_types_and_bad_values_name_their_key() {
+        let with = |planner: &str| {
+            Config::from_toml(
+                &format!("[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n[planner]\n{planner}\n"),
+                "p.toml".as_ref(),
+            )
+        };
+        let c = with("root_algorithm = { algorithm = \"ugapeb\", epsilon = 2.5 }\nrecommend = \"algorithm\"\ncommitment = { kind = \"ugapec\", epsilon = 5.0 }").unwrap();
+        assert_eq!(
+            c.planner.root_algorithm,
+            RootAlgorithm::UGapEb { epsilon: 2.5 }
+        );
+        assert_eq!(
+            c.search_settings().root,
+            RootAlgorithm::UGapEb { epsilon: 2.5 }
+        );
+        assert_eq!(c.planner.recommend, Recommend::Algorithm);
+        // delta defaults to 0.1 (UGapEc's confidence 90 %).
+        assert_eq!(
+            c.plan_commitment(),
+            PlanCommitment::UGapEc {
+                epsilon: 5.0,
+                delta: 0.1
+            }
+        );
+        let c = with("root_algorithm = { algorithm = \"successive_rejects\" }\ncommitment = { kind = \"ttest\", p = 0.05 }").unwrap();
+        assert_eq!(
+            c.planner.root_algorithm,
+            RootAlgorithm::SuccessiveRejects {}
+        );
+        assert_eq!(c.plan_commitment(), PlanCommitment::TTest { p: 0.05 });
+        let d = base();
+        assert_eq!(
+            (d.planner.root_algorithm, d.plan_commitment()),
+            (RootAlgorithm::Uct {}, PlanCommitment::First {})
+        );
+        // A written config reads back as the same planner.
+        let again = Config::from_toml(&c.to_toml(), "again.toml".as_ref()).unwrap();
+        assert_eq!(again.planner, c.planner);
+        for (planner, key) in [
+            (
+                "root_algorithm = { algorithm = \"ugapeb\", epsilon = 0.0 }",
+                "planner.root_algorithm.epsilon",
+            ),
+            (
+                "commitment = { kind = \"fixed\", k = 0 }",
+                "planner.commitment.k",
+            ),
+            (
+                "commitment = { kind = \"ttest\", p = 1.0 }",
+                "planner.commitment.p",
+            ),
+            (
+                "commitment = { kind = \"ugapec\", epsilon = -1.0 }",
+                "planner.commitment.epsilon",
+            ),
+            (
+                "commitment = { kind = \"ugapec\", epsilon = 1.0, delta = 0.0 }",
+                "planner.commitment.delta",
+            ),
+        ] {
+            match with(planner) {
+                Err(ConfigError::Value { key: k, .. }) => assert_eq!(k, key, "{planner}"),
+                other => panic!("{planner}: {other:?}"),
+            }
+        }
+        for planner in [
+            "root_algorithm = { algorithm = \"ucb\" }",
+            "root_algorithm = { algorithm = \"uct\", epsilon = 1.0 }",
+            "root_exploration = { algorithm = \"uct\" }",
+            "commitment = { kind = \"ttest\" }",
+            "recommend = \"best\"",
+            "commitment = { kind = \"first\", k = 3 }",
+            "root_algorithm = { algorithm = \"successive_rejects\", epsilon = 1.0 }",
+        ] {
+            assert!(
+                matches!(with(planner), Err(ConfigError::Parse { .. })),
+                "{planner}"
+            );
+        }
+    }
+
+    /// A key beside a parameterless tag is an unknown key, not silently dropped.
+    #[test]
+    fn keys_beside_a_parameterless_tag_are_errors() {
+        let gp = "[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n";
+        for (text, ok) in [
+            (format!("[environment]\nkind = \"dynamic\"\n{gp}"), true),
+            (format!("[environment]\nkind = \"dynamic\"\ndata = \"x.csv\"\n{gp}"), false),
+            (format!("[environment]\nkind = \"dynamic\"\n{gp}[episode]\nallocation = {{ kind = \"fixed\" }}\n"), true),
+            (format!("[environment]\nkind = \"dynamic\"\n{gp}[episode]\nallocation = {{ kind = \"fixed\", alpha = 2.0 }}\n"), false),
+        ] {
+            let r = Config::from_toml(&text, "t.toml".as_ref());
+            match ok {
+                true => assert!(r.is_ok(), "{text}: {r:?}"),
+                false => assert!(
+                    matches!(&r, Err(ConfigError::Parse { message, .. }) if message.contains("unknown field")),
+                    "{text}: {r:?}"
+                ),
+            }
+        }
     }
 
     #[test]

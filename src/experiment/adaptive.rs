@@ -12,11 +12,11 @@ use super::suite::{paired, ConfigOutcome, SuiteError};
 pub const SMOOTHING: usize = 10;
 
 /// A markdown table: for each config whose name contains "adaptive", its mean difference
-/// in accumulated reward and in total rollouts to every non-adaptive config, with paired
+/// in accumulated reward and in total simulations to every non-adaptive config, with paired
 /// 95 % confidence intervals over the common seeds.
 pub fn comparisons(outcomes: &[ConfigOutcome]) -> String {
     let mut s = String::from(
-        "\nAdaptive vs each other config (method − other, paired 95 % CI over the same seeds):\n\n| adaptive config | vs | Δ reward | Δ total rollouts |\n|---|---|---|---|\n",
+        "\nAdaptive vs each other config (method − other, paired 95 % CI over the same seeds):\n\n| adaptive config | vs | Δ reward | Δ total simulations |\n|---|---|---|---|\n",
     );
     for a in outcomes.iter().filter(|o| o.name.contains("adaptive")) {
         for o in outcomes.iter().filter(|o| !std::ptr::eq(*o, a)) {
@@ -39,7 +39,7 @@ fn paired_rollouts(o: &ConfigOutcome, r: &ConfigOutcome) -> Option<crate::result
             r.summaries
                 .iter()
                 .find(|x| x.seed == s.seed)
-                .map(|x| (s.total_rollouts as f64, x.total_rollouts as f64))
+                .map(|x| (s.total_simulations as f64, x.total_simulations as f64))
         })
         .collect();
     crate::results::PairedDiff::of(&pairs)

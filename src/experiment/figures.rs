@@ -78,7 +78,7 @@ pub fn plot_dir(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             })?;
         let base = Config::from_toml(&base_text, &results)?;
         let steps = base.episode.steps;
-        let total = base.episode.total_rollouts;
+        let total = base.episode.total_simulations;
         let actions = base.build()?.env.grid().num_actions();
         let mut curves: Vec<(f64, f64)> = Vec::new();
         for e in &loaded.episodes {

@@ -244,7 +244,7 @@ pub struct CurveResult {
     pub mean: f64,
     /// Sample standard deviation (n − 1; 0 for one run).
     pub std: f64,
-    pub mean_rollouts: f64,
+    pub mean_simulations: f64,
 }
 
 /// Results per curve, best mean first.
@@ -268,7 +268,7 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
                 runs: v.len(),
                 mean,
                 std,
-                mean_rollouts: v.iter().map(|e| e.total_rollouts as f64).sum::<f64>() / n,
+                mean_simulations: v.iter().map(|e| e.total_simulations as f64).sum::<f64>() / n,
             }
         })
         .collect();
@@ -284,7 +284,7 @@ pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
     }
     let ranked = rank_curves(episodes);
     let mut s = String::from(
-        "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean rollouts |\n|---|---|---|---|---|---|\n",
+        "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean simulations |\n|---|---|---|---|---|---|\n",
     );
     for (i, c) in ranked.iter().enumerate() {
         let linear = c.alpha == 1.0 && c.beta == 1.0;
@@ -298,7 +298,7 @@ pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
                 c.mean,
                 c.std,
                 c.runs,
-                c.mean_rollouts
+                c.mean_simulations
             ));
         }
     }

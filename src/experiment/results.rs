@@ -68,7 +68,7 @@ pub struct EpisodeLine {
     pub params: Option<serde_json::Map<String, serde_json::Value>>,
     pub seed: u64,
     pub accumulated_reward: f64,
-    pub total_rollouts: u64,
+    pub total_simulations: u64,
     pub planning_calls: u32,
     pub steps: u32,
     pub wall_seconds: f64,
@@ -80,7 +80,7 @@ pub struct EpisodeLine {
     /// Accumulated reward after every step (for the reward-vs-step plots).
     pub reward_curve: Vec<f64>,
     /// Total simulations after every step.
-    pub rollout_curve: Vec<u64>,
+    pub simulation_curve: Vec<u64>,
 }
 
 /// Errors of a results file.

@@ -207,7 +207,7 @@ pub fn run_suite(
 pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
     let reference = outcomes.first();
     let mut s = format!(
-        "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in accumulated reward to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution).\n\n| config | accumulated reward (mean ± std) | Δ reward (paired 95 % CI) | map RMSE (mean ± std) | total rollouts (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|---|{}\n",
+        "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in accumulated reward to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution).\n\n| config | accumulated reward (mean ± std) | Δ reward (paired 95 % CI) | map RMSE (mean ± std) | total simulations (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|---|{}\n",
         reference.map_or("", |o| o.name.as_str()),
         if suite == "wallclock" { " all episodes, one thread (s) |" } else { "" },
         if suite == "wallclock" { "---|" } else { "" },
@@ -227,7 +227,7 @@ pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
                 (Some(m), Some(s)) => format!("{m:.4} ± {s:.4}"),
                 _ => "—".into(),
             },
-            a.mean_total_rollouts,
+            a.mean_total_simulations,
             o.mean_planning_calls,
             a.mean_wall_seconds
         ));

@@ -278,14 +278,14 @@ impl Sweep {
             params,
             seed: job.seed,
             accumulated_reward: r.summary.accumulated_reward,
-            total_rollouts: r.summary.total_rollouts,
+            total_simulations: r.summary.total_simulations,
             planning_calls: r.summary.planning_calls,
             steps: r.summary.steps,
             wall_seconds: r.summary.wall_seconds,
             map_rmse: r.summary.map_rmse,
             map_mae: r.summary.map_mae,
             reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
-            rollout_curve: r.records.iter().map(|s| s.total_simulations).collect(),
+            simulation_curve: r.records.iter().map(|s| s.total_simulations).collect(),
         }
     }
 }
@@ -322,7 +322,7 @@ pub struct ComboResult {
     pub runs: usize,
     pub mean: f64,
     pub std: f64,
-    pub mean_rollouts: f64,
+    pub mean_simulations: f64,
     pub mean_map_rmse: Option<f64>,
     /// (seed, accumulated reward), for paired comparisons.
     pub rewards: Vec<(u64, f64)>,
@@ -351,7 +351,7 @@ pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
                 runs: v.len(),
                 mean,
                 std,
-                mean_rollouts: v.iter().map(|e| e.total_rollouts as f64).sum::<f64>()
+                mean_simulations: v.iter().map(|e| e.total_simulations as f64).sum::<f64>()
                     / v.len() as f64,
                 mean_map_rmse: (!maps.is_empty())
                     .then(|| maps.iter().sum::<f64>() / maps.len() as f64),
@@ -383,7 +383,7 @@ pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
     for k in &keys {
         s.push_str(&format!(" `{k}` |"));
     }
-    s.push_str(" accumulated reward (mean ± std) | Δ to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean rollouts |\n|---|");
+    s.push_str(" accumulated reward (mean ± std) | Δ to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean simulations |\n|---|");
     s.push_str(&"---|".repeat(keys.len() + 5));
     s.push('\n');
     let best = ranked.first();
@@ -414,7 +414,7 @@ pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
             c.std,
             c.mean_map_rmse.map_or("—".into(), |m| format!("{m:.4}")),
             c.runs,
-            c.mean_rollouts
+            c.mean_simulations
         ));
     }
     s

@@ -5,7 +5,7 @@
 //!
 //! # The budget rule
 //!
-//! With R = `total_rollouts`, T = `steps`, K = actions, `used` = simulations spent by the
+//! With R = `total_simulations`, T = `steps`, K = actions, `used` = simulations spent by the
 //! earlier calls and m = actions the episode still has to execute (T − 1 at the first call;
 //! at most m calls are left, this one included, because every call executes at least one
 //! action):

@@ -9,7 +9,7 @@
 
 use std::fmt;
 
-use super::{successive_rejects, ugapeb, RootExploration};
+use super::{successive_rejects, ugapeb, RootAlgorithm};
 
 /// The root's arms as a bandit sees them, in action order.
 #[derive(Debug, Clone, Copy)]
@@ -48,15 +48,15 @@ pub trait ArmSelector: fmt::Debug + Send {
 }
 
 /// The selector `root` names, for a call of `budget` simulations over `num_arms` arms.
-pub fn selector(root: RootExploration, num_arms: usize, budget: u32) -> Box<dyn ArmSelector> {
+pub fn selector(root: RootAlgorithm, num_arms: usize, budget: u32) -> Box<dyn ArmSelector> {
     match root {
-        RootExploration::Uct => Box::new(Ucb1),
-        RootExploration::UGapEb { epsilon } => Box::new(UGapEbSelector {
+        RootAlgorithm::Uct {} => Box::new(Ucb1),
+        RootAlgorithm::UGapEb { epsilon } => Box::new(UGapEbSelector {
             state: ugapeb::UGapEb::new(),
             epsilon,
             budget,
         }),
-        RootExploration::SuccessiveRejects => {
+        RootAlgorithm::SuccessiveRejects {} => {
             Box::new(successive_rejects::SuccessiveRejects::new(num_arms, budget))
         }
     }
@@ -186,13 +186,13 @@ mod tests {
     fn only_the_fixed_budget_algorithms_recommend() {
         let means = [0.5, 2.0, 1.0];
         assert_eq!(
-            selector(RootExploration::Uct, 3, 30).recommend(&means),
+            selector(RootAlgorithm::Uct {}, 3, 30).recommend(&means),
             None
         );
-        let sr = selector(RootExploration::SuccessiveRejects, 3, 30);
+        let sr = selector(RootAlgorithm::SuccessiveRejects {}, 3, 30);
         assert!(sr.recommend(&means).is_some());
         // UGapEb recommends only after a recorded round.
-        let mut ug = selector(RootExploration::UGapEb { epsilon: 0.0 }, 3, 30);
+        let mut ug = selector(RootAlgorithm::UGapEb { epsilon: 0.0 }, 3, 30);
         assert_eq!(ug.recommend(&means), None);
         let arms = RootArms {
             pulls: &[1, 1, 1],

@@ -5,21 +5,66 @@
 //! a node whose children were never visited (only expanded for a rollout), at the
 //! horizon, or at the end of the episode's budget.
 
+use serde::{Deserialize, Serialize};
+
 use super::commit_stats::{ugapec_check, welch_ttest};
 use super::tree::Tree;
+use crate::limits::LimitError;
 
-/// The commitment policy.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The commitment policy. In a config:
+/// `commitment = { kind = "first" | "fixed" | "ttest" | "ugapec", ... }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PlanCommitment {
     /// Execute the first action only (the baseline).
-    First,
+    // An empty struct, not a unit variant, so that extra keys are an error (see
+    // `RootAlgorithm`).
+    First {},
     /// Execute up to `k` actions regardless of the statistics.
     Fixed { k: u32 },
     /// Continue while a two-sided Welch t-test of the best vs the second-best action (by
     /// mean) at the node gives p < `p`; the node needs at least K + 1 visits. NaN stops.
+    #[serde(rename = "ttest")]
     TTest { p: f64 },
-    /// Continue while UGapEc is confident at the node: B_J < `epsilon` at level `delta`.
-    UGapEc { epsilon: f64, delta: f64 },
+    /// Continue while UGapEc is confident at the node: B_J < `epsilon` at level `delta`
+    /// (`delta` 0.1 when left out).
+    #[serde(rename = "ugapec")]
+    UGapEc {
+        epsilon: f64,
+        #[serde(default = "default_delta")]
+        delta: f64,
+    },
+}
+
+fn default_delta() -> f64 {
+    0.1
+}
+
+impl Default for PlanCommitment {
+    fn default() -> Self {
+        Self::First {}
+    }
+}
+
+impl PlanCommitment {
+    /// Checks the parameters; `key` is where they came from (`planner.commitment`).
+    pub fn validate(&self, key: &str) -> Result<(), LimitError> {
+        let bad =
+            |name: &str, message: String| Err(LimitError::new(&format!("{key}.{name}"), message));
+        match *self {
+            Self::Fixed { k: 0 } => bad("k", "must be >= 1, got 0".into()),
+            Self::TTest { p } if !(p > 0.0 && p < 1.0) => {
+                bad("p", format!("must lie in (0, 1), got {p}"))
+            }
+            Self::UGapEc { epsilon, .. } if !(epsilon.is_finite() && epsilon > 0.0) => {
+                bad("epsilon", format!("must be finite and > 0, got {epsilon}"))
+            }
+            Self::UGapEc { delta, .. } if !(delta > 0.0 && delta < 1.0) => {
+                bad("delta", format!("must lie in (0, 1), got {delta}"))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// What a planning call committed to.
@@ -70,7 +115,7 @@ pub fn plan_commitment(
             break; // only rollout-expanded children below
         };
         let go = match policy {
-            PlanCommitment::First => false,
+            PlanCommitment::First {} => false,
             PlanCommitment::Fixed { k } => (out.actions.len() as u32) < k,
             PlanCommitment::TTest { p } => {
                 if tree.stats[node as usize].visits < k + 1 {

@@ -15,9 +15,10 @@ pub mod tree;
 pub mod uct;
 pub mod ugapeb;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::env::{CellId, Grid};
+use crate::limits::LimitError;
 use crate::rollout::{rng, BeliefId, RolloutBackend, SimRequest};
 use tree::Tree;
 
@@ -68,18 +69,48 @@ impl ObservedRange {
 }
 
 /// Which bandit algorithm chooses the root's arms (UCB1 is used below the root).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum RootExploration {
+///
+/// In a config: `root_algorithm = { algorithm = "uct" | "ugapeb" | "successive_rejects" }`
+/// (UGapEb with its `epsilon`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "algorithm", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RootAlgorithm {
     /// UCB1 with C = b, as everywhere else in the tree (the baseline).
-    Uct,
+    // Variants without parameters are empty structs, not unit variants: serde ignores
+    // extra keys after an internally tagged unit variant's tag even with
+    // deny_unknown_fields, and `{ algorithm = "uct", epsilon = 1 }` must be an error.
+    Uct {},
     /// UGapEb with the call's allocation as its fixed budget.
+    #[serde(rename = "ugapeb")]
     UGapEb { epsilon: f64 },
     /// Successive Rejects, parameter-free.
-    SuccessiveRejects,
+    SuccessiveRejects {},
 }
 
-/// How the action to execute is chosen at the root.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+impl Default for RootAlgorithm {
+    fn default() -> Self {
+        Self::Uct {}
+    }
+}
+
+impl RootAlgorithm {
+    /// Checks the parameters; `key` is where they came from (`planner.root_algorithm`).
+    pub fn validate(&self, key: &str) -> Result<(), LimitError> {
+        match *self {
+            Self::UGapEb { epsilon } if !(epsilon.is_finite() && epsilon > 0.0) => {
+                Err(LimitError::new(
+                    &format!("{key}.epsilon"),
+                    format!("must be finite and > 0, got {epsilon}"),
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// How the action to execute is chosen at the root: `recommend = "mean" | "algorithm"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Recommend {
     /// The root child with the highest mean return (the published code; default).
     #[default]
@@ -99,7 +130,7 @@ pub struct SearchSettings {
     /// b, the UCB1 constant.
     pub exploration: ExplorationConstant,
     /// The root's arm-selection algorithm.
-    pub root: RootExploration,
+    pub root: RootAlgorithm,
     /// How the executed action is chosen.
     pub recommend: Recommend,
     /// K: random rollouts from each new leaf, their per-step mean backed up (leaf

@@ -57,7 +57,7 @@ noise = 0.003
 {extra_planner}
 [episode]
 steps = {STEPS}
-total_rollouts = {TOTAL}
+total_simulations = {TOTAL}
 allocation = {{ kind = "adaptive", {rule} }}
 "#
     )
@@ -101,7 +101,7 @@ fn episodes_keep_the_budget_rule_and_stop_early() {
         let cfg = config("", rule);
         let a = adaptive_of(&cfg);
         let r = run_episode(&cfg, 3).unwrap();
-        assert!(r.summary.total_rollouts <= u64::from(TOTAL), "{rule}");
+        assert!(r.summary.total_simulations <= u64::from(TOTAL), "{rule}");
         let cs = calls(&r);
         assert_eq!(cs.len() as u32, STEPS - 1, "{rule}: one call per action");
         let mut early = 0;
@@ -126,7 +126,7 @@ fn waves_check_between_waves() {
     let cfg = config("simulations_per_wave = 4", r#"rule = "ttest", p = 0.2"#);
     let a = adaptive_of(&cfg);
     let r = run_episode(&cfg, 1).unwrap();
-    assert!(r.summary.total_rollouts <= u64::from(TOTAL));
+    assert!(r.summary.total_simulations <= u64::from(TOTAL));
     for (sims, used, left) in calls(&r) {
         let b = a.call_budget(left, STEPS, TOTAL, used, 5);
         assert!(sims >= b.floor && sims <= b.cap);
@@ -139,7 +139,7 @@ fn waves_check_between_waves() {
 fn same_seed_same_allocation_alone_and_in_a_batch() {
     let plain = config("", r#"rule = "voi""#);
     let combined = config(
-        r#"root_exploration = { algorithm = "ugapeb", epsilon = 10.0 }
+        r#"root_algorithm = { algorithm = "ugapeb", epsilon = 10.0 }
 commitment = { kind = "ttest", p = 0.05 }"#,
         r#"rule = "ttest""#,
     );

@@ -77,7 +77,7 @@ fn random_walk_and_lawnmower_follow_their_rules() {
     };
     assert_eq!(actions(&a), actions(&b), "seeded: same seed, same walk");
     assert_ne!(actions(&a), actions(&c));
-    assert_eq!(a.summary.total_rollouts, 0);
+    assert_eq!(a.summary.total_simulations, 0);
     for w in a.records.windows(2) {
         let here = grid.cell([w[0].ix, w[0].iy, w[0].iz]);
         let act = w[1].action.unwrap() as usize;

@@ -24,7 +24,7 @@ noise = 0.01
 exploration = "observed"
 [episode]
 steps = 30
-total_rollouts = 600
+total_simulations = 600
 "#
     );
     let p = dir.join("short.toml");
@@ -74,12 +74,12 @@ fn run_writes_results_and_is_repeatable() {
     let sa = summary_without_wall(&a.join("summary.json"));
     assert_eq!(sa, summary_without_wall(&b.join("summary.json")));
     assert_eq!(sa["steps"], 29);
-    assert_eq!(sa["total_rollouts"], 29 * 20);
+    assert_eq!(sa["total_simulations"], 29 * 20);
     assert_eq!(sa["seed"], 5);
     assert!(sa["config"]
         .as_str()
         .unwrap()
-        .contains("total_rollouts = 600"));
+        .contains("total_simulations = 600"));
     let ca = std::fs::read_to_string(a.join("steps.csv")).unwrap();
     let cb = std::fs::read_to_string(b.join("steps.csv")).unwrap();
     assert_eq!(without_timing_columns(&ca), without_timing_columns(&cb));
@@ -179,7 +179,7 @@ fn bad_input_is_a_clear_error() {
         // The dynamic function has 200 time slices; more steps would resample the last.
         (
             base.replace("steps = 30", "steps = 201")
-                .replace("total_rollouts = 600", "total_rollouts = 30000"),
+                .replace("total_simulations = 600", "total_simulations = 30000"),
             "episode.steps",
         ),
     ];
@@ -263,7 +263,7 @@ fn experiment_suite_writes_a_table_per_config() {
         cfgs.join("dynamic-combined.toml"),
         base.replace(
             "exploration = \"observed\"",
-            "root_exploration = { algorithm = \"ugapeb\", epsilon = 10.0 }\ncommitment = { kind = \"ttest\", p = 0.05 }",
+            "root_algorithm = { algorithm = \"ugapeb\", epsilon = 10.0 }\ncommitment = { kind = \"ttest\", p = 0.05 }",
         ),
     )
     .unwrap();
@@ -352,7 +352,7 @@ fn steps_limit_names_the_key_and_the_limit() {
     std::fs::write(
         &p,
         base.replace("steps = 30", "steps = 1000")
-            .replace("total_rollouts = 600", "total_rollouts = 30000"),
+            .replace("total_simulations = 600", "total_simulations = 30000"),
     )
     .unwrap();
     let err = run_err(&["run", "--config", p.to_str().unwrap()]);

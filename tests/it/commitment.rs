@@ -6,7 +6,7 @@ use gpomcp::gp::Hyperparams;
 use gpomcp::planner::commit::{plan_commitment, PlanCommitment};
 use gpomcp::planner::tree::Tree;
 use gpomcp::planner::{
-    plan, ExplorationConstant, ObservedRange, Recommend, RootExploration, Search, SearchSettings,
+    plan, ExplorationConstant, ObservedRange, Recommend, RootAlgorithm, Search, SearchSettings,
 };
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend};
@@ -100,7 +100,7 @@ fn fixed_commitment_stops_at_the_budget_and_at_unvisited_children() {
     assert_eq!(c.actions, vec![4, 4]);
     let c = plan_commitment(&t, PlanCommitment::Fixed { k: 2 }, 4, 24, 1.0);
     assert_eq!(c.actions, vec![4, 4]);
-    let c = plan_commitment(&t, PlanCommitment::First, 4, 24, 1.0);
+    let c = plan_commitment(&t, PlanCommitment::First {}, 4, 24, 1.0);
     assert_eq!(c.actions, vec![4]);
 }
 
@@ -166,9 +166,9 @@ fn root_algorithms_spend_exactly_the_budget_on_root_arms() {
         .unwrap();
     be.observe(b, env.start(), env.truth(env.start())).unwrap();
     for root in [
-        RootExploration::Uct,
-        RootExploration::UGapEb { epsilon: 10.0 },
-        RootExploration::SuccessiveRejects,
+        RootAlgorithm::Uct {},
+        RootAlgorithm::UGapEb { epsilon: 10.0 },
+        RootAlgorithm::SuccessiveRejects {},
     ] {
         for recommend in [Recommend::Mean, Recommend::Algorithm] {
             let settings = SearchSettings {

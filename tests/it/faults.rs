@@ -16,7 +16,7 @@ fn gpomcp() -> Command {
 fn search(dir: &Path) -> PathBuf {
     std::fs::write(
         dir.join("base.toml"),
-        "backend = \"cpu\"\n[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.02\noutputscale = 0.03\nlengthscale = 4.0\nnoise = 0.003\n[episode]\nsteps = 25\ntotal_rollouts = 300\n",
+        "backend = \"cpu\"\n[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.02\noutputscale = 0.03\nlengthscale = 4.0\nnoise = 0.003\n[episode]\nsteps = 25\ntotal_simulations = 300\n",
     )
     .unwrap();
     let p = dir.join("grid.toml");
@@ -43,7 +43,7 @@ fn numbers(path: &Path) -> Vec<(String, u64, u64)> {
         .unwrap()
         .episodes
         .into_iter()
-        .map(|e| (e.key, e.accumulated_reward.to_bits(), e.total_rollouts))
+        .map(|e| (e.key, e.accumulated_reward.to_bits(), e.total_simulations))
         .collect();
     v.sort();
     v

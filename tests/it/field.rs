@@ -226,7 +226,7 @@ fn a_field_config_runs_an_episode() {
     let cfg = write(
         dir.path(),
         "f.toml",
-        "[environment]\nkind = \"field\"\ndata = \"s.csv\"\n[gp]\nmean = 1.0\noutputscale = 2.0\nlengthscale = 6.0\nnoise = 0.05\n[reward]\nc = 100.0\n[episode]\nsteps = 20\ntotal_rollouts = 400\n",
+        "[environment]\nkind = \"field\"\ndata = \"s.csv\"\n[gp]\nmean = 1.0\noutputscale = 2.0\nlengthscale = 6.0\nnoise = 0.05\n[reward]\nc = 100.0\n[episode]\nsteps = 20\ntotal_simulations = 400\n",
     );
     let out = dir.path().join("o");
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_gpomcp"))

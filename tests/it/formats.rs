@@ -458,7 +458,7 @@ fn each_format_runs_an_episode_from_a_config() {
         let cfg = dir.path().join(format!("{file}.toml"));
         std::fs::write(
             &cfg,
-            format!("[environment]\nkind = \"field\"\ndata = \"{file}\"\n{extra}[gp]\nmean = 1.0\noutputscale = 2.0\nlengthscale = 6.0\nnoise = 0.05\n[reward]\nc = 100.0\n[episode]\nsteps = 10\ntotal_rollouts = 200\n"),
+            format!("[environment]\nkind = \"field\"\ndata = \"{file}\"\n{extra}[gp]\nmean = 1.0\noutputscale = 2.0\nlengthscale = 6.0\nnoise = 0.05\n[reward]\nc = 100.0\n[episode]\nsteps = 10\ntotal_simulations = 200\n"),
         )
         .unwrap();
         let out = dir.path().join(format!("o-{file}"));

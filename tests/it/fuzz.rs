@@ -92,7 +92,7 @@ fn config_text() -> impl Strategy<Value = String> {
         maybe("noise", number()),
     )
         .prop_map(|(m, o, l, n)| format!("{m}{o}{l}{n}"));
-    let episode = (maybe("steps", count()), maybe("total_rollouts", count()))
+    let episode = (maybe("steps", count()), maybe("total_simulations", count()))
         .prop_map(|(s, t)| format!("{s}{t}"));
     let planner = (
         maybe("gamma", number()),

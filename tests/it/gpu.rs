@@ -251,7 +251,7 @@ exploration = "observed"
 {planner}
 [episode]
 steps = {steps}
-total_rollouts = {rollouts}
+total_simulations = {rollouts}
 allocation = {{ kind = "fixed" }}
 "#,
         rollouts = 150 * steps
@@ -341,7 +341,7 @@ fn f64_rollouts_per_leaf_and_simulations_per_wave_match_the_cpu() {
         assert_eq!(trajectory(&on_gpu[i]), trajectory(&on_cpu), "seed {seed}");
         assert_eq!(
             on_cpu.summary.leaf_rollouts,
-            8 * on_cpu.summary.total_rollouts
+            8 * on_cpu.summary.total_simulations
         );
         assert_eq!(
             on_gpu[i].summary.leaf_rollouts,
@@ -362,7 +362,7 @@ fn f32_on_an_ill_conditioned_belief_warns() {
     for (gp, warns) in [(FITTED_GP, true), (PUBLISHED_GP, false)] {
         let cfg = dir.path().join("c.toml");
         let text = format!(
-            "[environment]\nkind = \"dynamic\"\n[gp]\n{gp}\n[episode]\nsteps = 3\ntotal_rollouts = 30\n"
+            "[environment]\nkind = \"dynamic\"\n[gp]\n{gp}\n[episode]\nsteps = 3\ntotal_simulations = 30\n"
         );
         std::fs::write(&cfg, text).unwrap();
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_gpomcp"))

@@ -31,7 +31,7 @@ lengthscale = 4.0
 noise = 0.003
 [episode]
 steps = STEPS
-total_rollouts = ROLLOUTS
+total_simulations = ROLLOUTS
 "#
         .replace("STEPS", &steps.to_string())
         .replace("ROLLOUTS", &rollouts.to_string()),
@@ -81,7 +81,7 @@ fn numbers(path: &Path) -> Vec<(String, u64, u64, Vec<u64>)> {
             (
                 e.key,
                 e.accumulated_reward.to_bits(),
-                e.total_rollouts,
+                e.total_simulations,
                 e.reward_curve.iter().map(|r| r.to_bits()).collect(),
             )
         })

@@ -47,7 +47,7 @@ fn check_batch_equals_alone(mut make: impl FnMut() -> Box<dyn RolloutBackend>) {
     let combined = config(
         &[
             (
-                "root_exploration",
+                "root_algorithm",
                 r#"{ algorithm = "ugapeb", epsilon = 10.0 }"#,
             ),
             ("commitment", r#"{ kind = "ttest", p = 0.05 }"#),

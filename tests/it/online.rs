@@ -22,7 +22,7 @@ noise = 0.69325
 {planner}
 [episode]
 steps = {steps}
-total_rollouts = {total}
+total_simulations = {total}
 "#
     );
     Config::from_toml(&text, Path::new("<test>")).unwrap()
@@ -65,7 +65,7 @@ fn a_live_loop_on_the_ground_truth_is_the_episode_bit_for_bit() {
         ("", 3),
         (r#"commitment = { kind = "ttest", p = 0.1 }"#, 0),
         (
-            r#"root_exploration = { algorithm = "ugapeb", epsilon = 10.0 }
+            r#"root_algorithm = { algorithm = "ugapeb", epsilon = 10.0 }
 commitment = { kind = "ugapec", epsilon = 5.0 }"#,
             1,
         ),

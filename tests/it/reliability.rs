@@ -30,7 +30,7 @@ noise = 0.01
 {gp_extra}
 [episode]
 steps = 10
-total_rollouts = 50
+total_simulations = 50
 "#
     )
 }
@@ -195,9 +195,9 @@ fn dynamic_config(episode: &str, extra: &str) -> String {
 #[test]
 fn the_episode_budget_is_bounded_unless_a_key_raises_it() {
     let dir = tempfile::tempdir().unwrap();
-    let text = dynamic_config("steps = 200\ntotal_rollouts = 4294967295", "");
+    let text = dynamic_config("steps = 200\ntotal_simulations = 4294967295", "");
     let e = build(dir.path(), &text).unwrap_err();
-    assert_eq!(key_of(&e), "episode.total_rollouts");
+    assert_eq!(key_of(&e), "episode.total_simulations");
     // 200 × 4,294,967,295 = 858,993,459,000.
     assert!(e.to_string().contains("858993459000"), "{e}");
     assert!(e.to_string().contains("max_episode_budget"), "{e}");
@@ -208,7 +208,7 @@ fn the_episode_budget_is_bounded_unless_a_key_raises_it() {
     // ...while a config without [limits] serialises as before.
     let plain = build(
         dir.path(),
-        &dynamic_config("steps = 20\ntotal_rollouts = 100", ""),
+        &dynamic_config("steps = 20\ntotal_simulations = 100", ""),
     )
     .unwrap();
     assert!(!plain.to_toml().contains("limits"));
@@ -283,8 +283,8 @@ fn an_overflowing_reward_is_an_error_naming_the_step() {
     }
     write(dir.path(), "big.csv", csv.as_bytes());
     let text = field_config(dir.path(), "big.csv", "", "lengthscale = 3.0").replace(
-        "steps = 10\ntotal_rollouts = 50",
-        "steps = 30\ntotal_rollouts = 60",
+        "steps = 10\ntotal_simulations = 50",
+        "steps = 30\ntotal_simulations = 60",
     );
     let cfg = build(dir.path(), &text).unwrap();
     let e = gpomcp::runner::run_episode(&cfg.build().unwrap(), 0).unwrap_err();
@@ -314,14 +314,14 @@ fn line(key: &str, seed: u64, reward: f64) -> EpisodeLine {
         params: None,
         seed,
         accumulated_reward: reward,
-        total_rollouts: 10,
+        total_simulations: 10,
         planning_calls: 2,
         steps: 3,
         wall_seconds: 0.5,
         map_rmse: Some(0.1),
         map_mae: Some(0.05),
         reward_curve: vec![1.0, 2.0, reward],
-        rollout_curve: vec![0, 5, 10],
+        simulation_curve: vec![0, 5, 10],
     }
 }
 
@@ -480,7 +480,7 @@ fn sweep_files(dir: &Path, grid: &str, seeds: &str) -> PathBuf {
     write(
         dir,
         "base.toml",
-        dynamic_config("steps = 6\ntotal_rollouts = 30", "").as_bytes(),
+        dynamic_config("steps = 6\ntotal_simulations = 30", "").as_bytes(),
     );
     write(
         dir,
@@ -618,7 +618,7 @@ fn run_out_into_earlier_results_needs_resume_or_force() {
     );
     let cfg = build(
         dir.path(),
-        &dynamic_config("steps = 5\ntotal_rollouts = 20", ""),
+        &dynamic_config("steps = 5\ntotal_simulations = 20", ""),
     )
     .unwrap();
     let r = gpomcp::runner::run_episode(&cfg.build().unwrap(), 1).unwrap();
@@ -705,7 +705,7 @@ fn cli_run_into_earlier_results_needs_resume_or_force() {
     let cfg = write(
         dir.path(),
         "short.toml",
-        dynamic_config("steps = 6\ntotal_rollouts = 30", "").as_bytes(),
+        dynamic_config("steps = 6\ntotal_simulations = 30", "").as_bytes(),
     );
     let c = cfg.to_str().unwrap();
     let out = dir.path().join("o");

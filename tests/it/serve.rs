@@ -23,7 +23,7 @@ noise = 0.69325
 commitment = { kind = "ttest", p = 0.1 }
 [episode]
 steps = 15
-total_rollouts = 900
+total_simulations = 900
 "#;
 
 /// A running `serve --stdio` with a line-by-line request/reply helper.

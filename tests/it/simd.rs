@@ -30,7 +30,7 @@ noise = 0.69325
 exploration = "observed"
 [episode]
 steps = 60
-total_rollouts = 1800
+total_simulations = 1800
 "#,
     )
     .unwrap();

@@ -91,7 +91,7 @@ fn a_time_varying_config_runs_an_episode_and_fit_reads_space_time_samples() {
     let cfg = dir.path().join("tv.toml");
     std::fs::write(
         &cfg,
-        "[environment]\nkind = \"field\"\ndata = \"tv.npy\"\nraster_cell_size = 3.0\ntime_step = 0.25\n[gp]\nmean = 0.3\noutputscale = 0.2\nlengthscales = [6.0, 8.0, 2.0]\nnoise = 0.01\n[reward]\nc = 10.0\n[episode]\nsteps = 12\ntotal_rollouts = 300\n",
+        "[environment]\nkind = \"field\"\ndata = \"tv.npy\"\nraster_cell_size = 3.0\ntime_step = 0.25\n[gp]\nmean = 0.3\noutputscale = 0.2\nlengthscales = [6.0, 8.0, 2.0]\nnoise = 0.01\n[reward]\nc = 10.0\n[episode]\nsteps = 12\ntotal_simulations = 300\n",
     )
     .unwrap();
     let out = dir.path().join("o");
