@@ -704,33 +704,10 @@ fn fit_data(
         },
         variable,
     };
-    let (s, detected) = match frame_interval {
-        #[cfg(feature = "netcdf")]
-        None if netcdf_time_axis(data, format, load.variable.as_deref())? => {
-            // The file gives the frame interval (its time coordinate).
-            let f =
-                gpomcp::env::loaders::netcdf::load_netcdf_frames(data, load.variable.as_deref())?;
-            (f.samples(), gpomcp::env::loaders::FileFormat::Netcdf)
-        }
-        None => gpomcp::config::load_samples_with(data, format, &load)?,
-        Some(dt) => {
-            if !(dt.is_finite() && dt > 0.0) {
-                bail!("--frame-interval must be finite and > 0, got {dt}");
-            }
-            let f = match format.file_format() {
-                Some(f) => f,
-                None => gpomcp::env::loaders::detect_format(data)?,
-            };
-            let frames = gpomcp::env::loaders::load_frames(data, f, &load.raster, dt)?;
-            (frames.samples(), f)
-        }
-    };
-    if load.variable.is_some() && detected != gpomcp::env::loaders::FileFormat::Netcdf {
-        bail!(
-            "--variable names a NetCDF variable; {} is {detected}",
-            data.display()
-        );
+    if let Some(dt) = frame_interval.filter(|dt| !(dt.is_finite() && *dt > 0.0)) {
+        bail!("--frame-interval must be finite and > 0, got {dt}");
     }
+    let (s, detected) = gpomcp::config::load_fit_samples(data, format, &load, frame_interval)?;
     if format == gpomcp::config::DataFormat::Auto {
         eprintln!("{}: detected format {detected}", data.display());
     }
@@ -755,21 +732,6 @@ fn fit_data(
         per_dimension,
     );
     Ok(())
-}
-
-/// Whether `data` is a NetCDF file whose variable has a time axis.
-#[cfg(feature = "netcdf")]
-fn netcdf_time_axis(
-    data: &Path,
-    format: gpomcp::config::DataFormat,
-    variable: Option<&str>,
-) -> Result<bool> {
-    use gpomcp::env::loaders::{detect_format, netcdf::has_time_axis, FileFormat};
-    let f = match format.file_format() {
-        Some(f) => f,
-        None => detect_format(data)?,
-    };
-    Ok(f == FileFormat::Netcdf && has_time_axis(data, variable)?)
 }
 
 fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) -> Result<()> {

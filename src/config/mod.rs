@@ -250,6 +250,56 @@ pub fn load_samples_with(
     Ok((s, f))
 }
 
+/// The samples a GP is fitted on (`gpomcp fit --data`), with the format used: the file's
+/// samples as [`load_samples_with`] reads them, or — for a time-varying file — its frames
+/// as (x, y, t) samples: a NetCDF variable with a time axis (times from its coordinate),
+/// or any stack of frames `frame_interval` apart. `opts.variable` is for NetCDF files only.
+pub fn load_fit_samples(
+    file: &Path,
+    format: DataFormat,
+    opts: &LoadOptions,
+    frame_interval: Option<f64>,
+) -> Result<
+    (
+        crate::env::loaders::Samples,
+        crate::env::loaders::FileFormat,
+    ),
+    crate::env::loaders::LoadError,
+> {
+    use crate::env::loaders::{self as l, FileFormat as F};
+    let detect = || match format.file_format() {
+        Some(f) => Ok(f),
+        None => l::detect_format(file),
+    };
+    let (samples, f) = match frame_interval {
+        None => {
+            #[cfg(feature = "netcdf")]
+            if detect()? == F::Netcdf && l::netcdf::has_time_axis(file, opts.variable.as_deref())? {
+                let frames = l::netcdf::load_netcdf_frames(file, opts.variable.as_deref())?;
+                return Ok((frames.samples(), F::Netcdf));
+            }
+            load_samples_with(file, format, opts)?
+        }
+        Some(dt) => {
+            if !(dt.is_finite() && dt > 0.0) {
+                return Err(l::LoadError::Data {
+                    path: file.to_path_buf(),
+                    message: format!("the frame interval must be finite and > 0, got {dt}"),
+                });
+            }
+            let f = detect()?;
+            (l::load_frames(file, f, &opts.raster, dt)?.samples(), f)
+        }
+    };
+    if opts.variable.is_some() && f != F::Netcdf {
+        return Err(l::LoadError::Data {
+            path: file.to_path_buf(),
+            message: format!("a variable names a NetCDF variable; this file is {f}"),
+        });
+    }
+    Ok((samples, f))
+}
+
 /// Loads survey samples in `format`.
 /// `raster_cell` is the spacing of raster formats (metres between cells).
 pub fn load_samples(
@@ -1170,6 +1220,33 @@ mod tests {
                 ),
             }
         }
+    }
+
+    #[test]
+    fn fit_samples_load_a_survey_and_refuse_options_it_cannot_have() {
+        let dir = tempfile::tempdir().unwrap();
+        let csv = dir.path().join("survey.csv");
+        std::fs::write(&csv, "x,y,value\n0,0,1.5\n1,0,2.5\n0,2,3.5\n").unwrap();
+        let opts = LoadOptions::default();
+        let (s, f) = load_fit_samples(&csv, DataFormat::Auto, &opts, None).unwrap();
+        assert_eq!(f, crate::env::loaders::FileFormat::Csv);
+        assert_eq!(s.values, vec![1.5, 2.5, 3.5]);
+        assert_eq!(s.points[2], [0.0, 2.0, 0.0]);
+        let with_variable = LoadOptions {
+            variable: Some("chl".into()),
+            ..LoadOptions::default()
+        };
+        let e = load_fit_samples(&csv, DataFormat::Auto, &with_variable, None).unwrap_err();
+        assert!(
+            e.to_string().contains("NetCDF variable") && e.to_string().contains("survey.csv"),
+            "{e}"
+        );
+        for dt in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = load_fit_samples(&csv, DataFormat::Auto, &opts, Some(dt)).unwrap_err();
+            assert!(e.to_string().contains("frame interval"), "{dt}: {e}");
+        }
+        // Scattered samples are not frames: an error, not a panic.
+        assert!(load_fit_samples(&csv, DataFormat::Auto, &opts, Some(1.0)).is_err());
     }
 
     #[test]

@@ -197,7 +197,7 @@ impl StaticField {
         if !(time_step.is_finite() && time_step > 0.0) {
             return Err(FieldError::TimeStep(time_step));
         }
-        let span = (frames.nt - 1) as f64 * frames.interval;
+        let span = frames.span();
         // The last slice is the last frame's time (a rounding hair over it still counts).
         let slices = (span / time_step * (1.0 + 1e-12)).floor() + 1.0;
         let cells = frames.nx as f64 * frames.ny as f64 * slices;
@@ -236,6 +236,19 @@ impl StaticField {
 
 /// The value of cell (i, j) at time `t`: linear in time between the frames around it.
 pub fn frame_value(frames: &super::loaders::Frames, i: usize, j: usize, t: f64) -> f64 {
+    if let Some(ts) = &frames.times {
+        // Uneven frames: the two frames around t, found by bisection.
+        let f1 = ts.partition_point(|&x| x <= t);
+        if f1 == 0 {
+            return frames.at(0, i, j);
+        }
+        if f1 >= frames.nt {
+            return frames.at(frames.nt - 1, i, j);
+        }
+        let f0 = f1 - 1;
+        let w = (t - ts[f0]) / (ts[f1] - ts[f0]);
+        return (1.0 - w) * frames.at(f0, i, j) + w * frames.at(f1, i, j);
+    }
     let u = (t / frames.interval).max(0.0);
     let f0 = (u.floor() as usize).min(frames.nt - 1);
     if f0 + 1 >= frames.nt {

@@ -480,10 +480,30 @@ pub struct Frames {
     /// Values in (t, y, x) C order.
     pub data: Vec<f64>,
     pub cell: f64,
+    /// Time between frames (their mean spacing when `times` is given).
     pub interval: f64,
+    /// Frame times from 0, increasing, when the frames are not evenly spaced (a NetCDF
+    /// time coordinate with gaps); `None`: frame f is at f × `interval`.
+    pub times: Option<Vec<f64>>,
 }
 
 impl Frames {
+    /// The time of frame `f`.
+    pub fn time(&self, f: usize) -> f64 {
+        match &self.times {
+            None => f as f64 * self.interval,
+            Some(t) => t[f],
+        }
+    }
+
+    /// The time of the last frame.
+    pub fn span(&self) -> f64 {
+        match &self.times {
+            None => (self.nt - 1) as f64 * self.interval,
+            Some(t) => t[self.nt - 1],
+        }
+    }
+
     /// Value of cell (i, j) in frame f.
     pub fn at(&self, f: usize, i: usize, j: usize) -> f64 {
         self.data[(f * self.ny + i) * self.nx + j]
@@ -495,11 +515,7 @@ impl Frames {
         for f in 0..self.nt {
             for i in 0..self.ny {
                 for j in 0..self.nx {
-                    points.push([
-                        j as f64 * self.cell,
-                        i as f64 * self.cell,
-                        f as f64 * self.interval,
-                    ]);
+                    points.push([j as f64 * self.cell, i as f64 * self.cell, self.time(f)]);
                 }
             }
         }
@@ -560,6 +576,7 @@ pub fn load_frames(
         data: a.data,
         cell: opts.cell,
         interval,
+        times: None,
     })
 }
 

@@ -190,3 +190,83 @@ fn netcdf_packed_values_are_unpacked_and_masked_as_cf_says() {
     let e = load_netcdf(&p, Some("sst"), None).unwrap_err().to_string();
     assert!(e.contains("scale_factor") && e.contains("packed.nc"), "{e}");
 }
+
+/// A (time, y, x) variable with `times` on its time coordinate (x = 10 j, y = 10 i).
+fn write_frames(path: &std::path::Path, times: &[f64]) {
+    let mut f = netcdf::create(path).unwrap();
+    f.add_dimension("time", times.len()).unwrap();
+    f.add_dimension("y", 3).unwrap();
+    f.add_dimension("x", 4).unwrap();
+    let mut v = f.add_variable::<f64>("x", &["x"]).unwrap();
+    v.put_values(&[0.0, 10.0, 20.0, 30.0], ..).unwrap();
+    let mut v = f.add_variable::<f64>("y", &["y"]).unwrap();
+    v.put_values(&[0.0, 10.0, 20.0], ..).unwrap();
+    let mut v = f.add_variable::<f64>("time", &["time"]).unwrap();
+    v.put_attribute("units", "days since 2026-06-01").unwrap();
+    v.put_values(times, ..).unwrap();
+    let mut chl = Vec::new();
+    for &t in times {
+        for i in 0..3 {
+            for j in 0..4 {
+                chl.push(field(10.0 * j as f64, 10.0 * i as f64, t));
+            }
+        }
+    }
+    let mut v = f.add_variable::<f64>("chl", &["time", "y", "x"]).unwrap();
+    v.put_values(&chl, ..).unwrap();
+}
+
+/// Frames with gaps (days 100, 101, 103, 106: a daily product with missing days) keep
+/// their times: between two frames the field is their linear interpolation in time, by
+/// hand from the formula; a time coordinate that does not increase is an error.
+#[test]
+fn netcdf_frames_with_uneven_times_interpolate_between_their_own_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("daily.nc");
+    let days = [100.0, 101.0, 103.0, 106.0];
+    write_frames(&p, &days);
+    let frames = load_netcdf_frames(&p, Some("chl")).unwrap();
+    assert_eq!(frames.times.as_deref(), Some(&[0.0, 1.0, 3.0, 6.0][..]));
+    assert_eq!((frames.span(), frames.interval), (6.0, 2.0));
+    let s = frames.samples();
+    assert_eq!(
+        s.points[2 * 12],
+        [0.0, 0.0, 3.0],
+        "frame 2 is day 3 from the first"
+    );
+    // Half-day steps: 13 slices over the 6 days.
+    let env = StaticField::time_varying("daily", &frames, 0.5, None).unwrap();
+    let g = env.grid();
+    assert_eq!(g.dims, [4, 3, 13]);
+    for c in 0..g.num_cells() as u32 {
+        let [x, y, t] = g.point(c);
+        let k = match t {
+            t if t < 1.0 => 0,
+            t if t < 3.0 => 1,
+            _ => 2,
+        };
+        let (t0, t1) = (days[k] - 100.0, days[k + 1] - 100.0);
+        let w = (t - t0) / (t1 - t0);
+        let expect = (1.0 - w) * field(x, y, days[k]) + w * field(x, y, days[k + 1]);
+        assert!(
+            (env.truth(c) - expect).abs() < 1e-12,
+            "{x} {y} {t}: {} vs {expect}",
+            env.truth(c)
+        );
+    }
+    // On a frame's own time the value is that frame's.
+    let at_day_3 = g.cell([1, 2, 6]);
+    assert_eq!(env.truth(at_day_3), field(10.0, 20.0, 103.0));
+    // An evenly spaced coordinate keeps the interval form (times: None).
+    write_frames(&p, &[0.0, 2.0, 4.0]);
+    let even = load_netcdf_frames(&p, Some("chl")).unwrap();
+    assert_eq!((even.times.as_ref(), even.interval), (None, 2.0));
+    for bad in [&[0.0, 2.0, 2.0][..], &[0.0, 3.0, 1.0][..]] {
+        write_frames(&p, bad);
+        let e = load_netcdf_frames(&p, Some("chl")).unwrap_err().to_string();
+        assert!(
+            e.contains("strictly increasing") && e.contains("daily.nc"),
+            "{bad:?}: {e}"
+        );
+    }
+}

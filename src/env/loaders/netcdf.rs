@@ -196,6 +196,27 @@ fn spacing(path: &Path, what: &str, c: &[f64]) -> Result<f64, LoadError> {
     Ok(d)
 }
 
+/// The frames' times from a time coordinate `c` (named `what`): its spacing when evenly
+/// spaced (as [`spacing`] judges), else its mean spacing and the times from 0. It must be
+/// strictly increasing.
+fn frame_times(path: &Path, what: &str, c: &[f64]) -> Result<(f64, Option<Vec<f64>>), LoadError> {
+    if let Ok(d) = spacing(path, what, c) {
+        return Ok((d, None));
+    }
+    if !c.windows(2).all(|w| w[1] > w[0]) || !c.iter().all(|t| t.is_finite()) {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: format!("time coordinate {what:?} must be finite and strictly increasing"),
+        });
+    }
+    let t0 = c[0];
+    let times: Vec<f64> = c.iter().map(|&t| t - t0).collect();
+    Ok((
+        times[times.len() - 1] / (times.len() - 1) as f64,
+        Some(times),
+    ))
+}
+
 /// Whether `variable` (default: the only data variable) has a time axis: such a variable
 /// is a time-varying field ([`load_netcdf_frames`]), not samples.
 pub fn has_time_axis(path: &Path, variable: Option<&str>) -> Result<bool, LoadError> {
@@ -258,8 +279,9 @@ pub fn load_netcdf(
 }
 
 /// A (time, y, x) variable as [`Frames`]: x and y evenly spaced with one spacing (the
-/// cells), time evenly spaced (the frame interval); positions and times are shifted to
-/// start at 0. Every value must be data.
+/// cells); time increasing, evenly spaced (the frame interval) or not (daily satellite
+/// products with missing days: the frames keep their times); positions and times are
+/// shifted to start at 0. Every value must be data.
 pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames, LoadError> {
     let bad = |message: String| LoadError::Data {
         path: path.to_path_buf(),
@@ -279,7 +301,7 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
             v.shape
         )));
     }
-    let interval = spacing(path, &v.dims[0], &v.coords[0])?;
+    let (interval, times) = frame_times(path, &v.dims[0], &v.coords[0])?;
     let dy = spacing(path, &v.dims[1], &v.coords[1])?;
     let dx = spacing(path, &v.dims[2], &v.coords[2])?;
     if ((dx - dy) / dx).abs() > 1e-9 {
@@ -300,5 +322,6 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
         data: v.values,
         cell: dx,
         interval,
+        times,
     })
 }
