@@ -68,6 +68,8 @@ pub struct EpisodeLine {
     pub params: Option<serde_json::Map<String, serde_json::Value>>,
     pub seed: u64,
     pub accumulated_reward: f64,
+    /// Files written before the rename spell it `total_rollouts` (and `rollout_curve`).
+    #[serde(alias = "total_rollouts")]
     pub total_simulations: u64,
     pub planning_calls: u32,
     pub steps: u32,
@@ -80,6 +82,7 @@ pub struct EpisodeLine {
     /// Accumulated reward after every step (for the reward-vs-step plots).
     pub reward_curve: Vec<f64>,
     /// Total simulations after every step.
+    #[serde(alias = "rollout_curve")]
     pub simulation_curve: Vec<u64>,
 }
 
@@ -560,5 +563,27 @@ fn missing_detail(jobs: u64, parts: &[(PathBuf, String, usize)]) -> String {
         "see the shards' headers".into()
     } else {
         notes.join("; ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EpisodeLine;
+
+    /// A line written before `total_rollouts`/`rollout_curve` were renamed still reads
+    /// (`gpomcp merge` and `plot` over old directories); it is written in the new words.
+    #[test]
+    fn episode_lines_read_the_old_spelling_and_write_the_new() {
+        let old = r#"{"key":"alpha=1,beta=1,seed=0","alpha":1.0,"beta":1.0,"seed":0,"accumulated_reward":4.5,"total_rollouts":300,"planning_calls":2,"steps":3,"wall_seconds":0.1,"reward_curve":[1.0,2.0,4.5],"rollout_curve":[0,150,300]}"#;
+        let line: EpisodeLine = serde_json::from_str(old).unwrap();
+        assert_eq!(line.total_simulations, 300);
+        assert_eq!(line.simulation_curve, vec![0, 150, 300]);
+        let new = serde_json::to_string(&line).unwrap();
+        assert!(
+            new.contains("\"total_simulations\":300")
+                && new.contains("\"simulation_curve\":[0,150,300]"),
+            "{new}"
+        );
+        assert_eq!(serde_json::from_str::<EpisodeLine>(&new).unwrap(), line);
     }
 }
