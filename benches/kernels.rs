@@ -8,7 +8,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-use gpomcp::rollout::cpu::kernel::{dot1, dots, Simd};
+use gpomcp::simd::{dot1, dots, Simd};
 
 fn vector(n: usize, salt: f64) -> Vec<f64> {
     (0..n).map(|i| (i as f64 * 0.37 + salt).sin()).collect()

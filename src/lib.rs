@@ -40,3 +40,4 @@ pub mod rollout;
 pub mod runner;
 pub mod scenario;
 pub mod serve;
+pub mod simd;

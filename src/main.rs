@@ -820,7 +820,7 @@ impl From<GpuPrecisionArg> for PrecisionChoice {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // A bad GPOMCP_SIMD (the CPU kernels' instruction set) is refused before any work.
-    if let Err(e) = gpomcp::rollout::cpu::kernel::Simd::from_env() {
+    if let Err(e) = gpomcp::simd::Simd::from_env() {
         eprintln!("error: {e}");
         return ExitCode::FAILURE;
     }

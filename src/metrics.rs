@@ -10,14 +10,14 @@
 //! every machine — a BLAS-style GEMM picks its kernel (and so its rounding) by CPU
 //! features. The x rows of a slice share their other operand, so they run as one
 //! multi-operand call of the CPU backend's SIMD kernels
-//! ([`crate::rollout::cpu::kernel::dots`], the same bits as `gp::dot` at every level).
+//! ([`crate::simd::dots`], the same bits as `gp::dot` at every level).
 
 use rayon::prelude::*;
 
 use crate::env::{CellId, Environment};
 
 use crate::gp::{Gp, GpError, Hyperparams};
-use crate::rollout::cpu::kernel::{dots, Simd, Strided};
+use crate::simd::{dots, Simd, Strided};
 
 /// Errors of the posterior mean over every cell.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -167,9 +167,13 @@ impl StaticField {
                 for i in (0..samples.len()).step_by(stride) {
                     gp.push(samples.points[i], samples.values[i])?;
                 }
-                (0..grid.num_cells() as u32)
-                    .into_par_iter()
-                    .map(|c| gp.mean(&grid.point(c)))
+                let points: Vec<[f64; 3]> = (0..grid.num_cells() as u32)
+                    .map(|c| grid.point(c))
+                    .collect();
+                let simd = crate::simd::Simd::from_env_or_best();
+                points
+                    .par_chunks(MEAN_BLOCK)
+                    .flat_map_iter(|block| gp_means(&gp, block, simd))
                     .collect()
             }
         };
@@ -234,6 +238,45 @@ impl StaticField {
     }
 }
 
+/// Cells whose posterior means [`gp_means`] computes together.
+const MEAN_BLOCK: usize = 32;
+
+/// [`Gp::mean`] at every point of `points`, bit for bit, computed together: the forward
+/// substitution v = L⁻¹ k(X, x) of all the points shares row i of L at its i-th step, so
+/// the points' dot products with it run as one multi-operand kernel ([`crate::simd::dots`])
+/// instead of one latency-bound `gp::dot` after another (the ground truth of a GP-
+/// interpolated field was 87 % of a lake episode). Every entry is the arithmetic of
+/// [`Gp::extend_v`] and the mean that of [`Gp::mean`] (`dot(v, β)` = `dot(β, v)`: the
+/// same products summed in the same order).
+fn gp_means(gp: &Gp, points: &[[f64; 3]], simd: crate::simd::Simd) -> Vec<f64> {
+    let n = gp.len();
+    let m = points.len();
+    let kernel = gp.kernel();
+    // v of point k is vs[k * n .. k * n + n], filled row by row.
+    let mut vs = vec![0.0; m * n];
+    let mut row = vec![0.0; m];
+    for i in 0..n {
+        let li = gp.factor_row(i);
+        let ops = crate::simd::Strided {
+            data: &vs,
+            stride: n,
+            count: m,
+        };
+        crate::simd::dots(simd, &li[..i], &ops, &mut row);
+        let xi = &gp.inputs()[i];
+        for (k, (p, &d)) in points.iter().zip(&row).enumerate() {
+            vs[k * n + i] = (kernel.eval(xi, p) - d) / li[i];
+        }
+    }
+    let ops = crate::simd::Strided {
+        data: &vs,
+        stride: n,
+        count: m,
+    };
+    crate::simd::dots(simd, gp.beta(), &ops, &mut row);
+    row.iter().map(|&vb| gp.hyperparams().mean + vb).collect()
+}
+
 /// The value of cell (i, j) at time `t`: linear in time between the frames around it.
 pub fn frame_value(frames: &super::loaders::Frames, i: usize, j: usize, t: f64) -> f64 {
     if let Some(ts) = &frames.times {
@@ -283,5 +326,57 @@ impl Environment for StaticField {
     }
     fn truth(&self, cell: CellId) -> f64 {
         self.truth[cell as usize]
+    }
+}
+
+#[cfg(test)]
+mod mean_tests {
+    use super::gp_means;
+    use crate::gp::{Gp, Hyperparams};
+    use crate::simd::Simd;
+    use rand::{rngs::StdRng, Rng, SeedableRng};
+
+    /// The blocked means are `Gp::mean`'s bits, at every instruction-set level, for sample
+    /// counts around the kernels' 8-lane body and blocks of every size up to 40.
+    #[test]
+    fn blocked_means_are_gp_mean_bit_for_bit() {
+        let mut rng = StdRng::seed_from_u64(7);
+        for n in [1usize, 7, 8, 9, 23, 64] {
+            let mut gp = Gp::new(Hyperparams {
+                mean: 0.4,
+                outputscale: 1.3,
+                lengthscales: [2.0, 1.5, 3.0],
+                noise: 0.01,
+            })
+            .unwrap();
+            for _ in 0..n {
+                let x = [
+                    rng.gen_range(0.0..10.0),
+                    rng.gen_range(0.0..10.0),
+                    rng.gen_range(0.0..2.0),
+                ];
+                gp.push(x, rng.gen_range(-1.0..1.0)).unwrap();
+            }
+            let points: Vec<[f64; 3]> = (0..40)
+                .map(|_| {
+                    [
+                        rng.gen_range(-1.0..11.0),
+                        rng.gen_range(-1.0..11.0),
+                        rng.gen_range(0.0..2.0),
+                    ]
+                })
+                .collect();
+            let want: Vec<u64> = points.iter().map(|p| gp.mean(p).to_bits()).collect();
+            for simd in Simd::available() {
+                for block in [1, 5, 8, 40] {
+                    let got: Vec<u64> = points
+                        .chunks(block)
+                        .flat_map(|b| gp_means(&gp, b, simd))
+                        .map(f64::to_bits)
+                        .collect();
+                    assert_eq!(got, want, "n = {n}, {simd:?}, block {block}");
+                }
+            }
+        }
     }
 }

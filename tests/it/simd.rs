@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use gpomcp::rollout::cpu::kernel::Simd;
+use gpomcp::simd::Simd;
 
 fn gpomcp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gpomcp"))

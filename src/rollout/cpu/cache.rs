@@ -9,15 +9,15 @@
 //! The cells of one simulation that are out of date are brought up to date together
 //! ([`PosteriorCache::update`]): row i of L is shared by every cell's i-th substitution
 //! step, so the cells' dot products with it run as one multi-operand kernel
-//! ([`super::kernel::dots`]) instead of one latency-bound dot product after another. Every
+//! ([`crate::simd::dots`]) instead of one latency-bound dot product after another. Every
 //! entry is computed by the same operations as [`Gp::extend_v`], so the bits are the same.
 
 use foldhash::HashMap;
 
 use super::expmemo::ExpMemo;
-use super::kernel::{dot1, dots, Operands, Simd};
 use crate::env::{CellId, Grid};
 use crate::gp::Gp;
+use crate::simd::{dot1, dots, Operands, Simd};
 
 /// How many planning calls an untouched cell stays cached.
 pub const KEEP_CALLS: u64 = 2;

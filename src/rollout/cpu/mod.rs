@@ -11,12 +11,11 @@ use crate::gp::{Gp, Hyperparams};
 
 pub mod cache;
 pub mod expmemo;
-pub mod kernel;
 pub mod path;
 
+use crate::simd::{dots, Simd};
 use cache::PosteriorCache;
 use expmemo::ExpMemo;
-use kernel::{dots, Simd};
 use path::PathSolver;
 
 /// One episode's belief: the real-data GP and its per-cell cache.
@@ -143,7 +142,7 @@ impl CpuBackend {
     }
 
     /// [`Self::new`], refusing a bad `GPOMCP_SIMD`.
-    pub fn from_env(threads: usize) -> Result<Self, kernel::SimdError> {
+    pub fn from_env(threads: usize) -> Result<Self, crate::simd::SimdError> {
         Ok(Self::with_simd(threads, Simd::from_env()?))
     }
 

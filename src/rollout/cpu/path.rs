@@ -10,8 +10,8 @@
 //! product of the same operands, the same subtraction and division: the same bits. The
 //! entries of one column are the lanes of one SIMD register ([`solve_column`]).
 
-use super::kernel::{solve_column, Simd};
 use crate::gp::dot;
+use crate::simd::{solve_column, Simd};
 
 /// Lanes past the last step that a column's registers may cover (the widest register).
 const PAD: usize = 8;

@@ -43,7 +43,7 @@ pub enum GpuError {
     },
     /// `make_backend` also builds CPU backends, whose kernels `GPOMCP_SIMD` picks.
     #[error(transparent)]
-    Simd(#[from] crate::rollout::cpu::kernel::SimdError),
+    Simd(#[from] crate::simd::SimdError),
 }
 
 pub(super) fn is_hardware(t: wgpu::DeviceType) -> bool {

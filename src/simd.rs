@@ -1,5 +1,6 @@
-//! Dot-product kernels of the CPU backend: explicit SIMD with run-time dispatch, bit for
-//! bit equal to [`crate::gp::dot`] on every instruction set.
+//! Dot-product kernels (the CPU backend's, and the ground-truth and map posteriors'):
+//! explicit SIMD with run-time dispatch, bit for bit equal to [`crate::gp::dot`] on every
+//! instruction set.
 //!
 //! `gp::dot` fixes its summation order: eight accumulators, accumulator i adding the
 //! products of the elements ≡ i (mod 8) in index order, the tail (n mod 8 elements) summed
@@ -237,7 +238,7 @@ pub fn dot1(simd: Simd, x: &[f64], y: &[f64]) -> f64 {
     out[0]
 }
 
-/// One column of the path solve ([`super::path::PathSolver`]), lanes over the later steps:
+/// One column of the path solve ([`crate::rollout::cpu::path::PathSolver`]), lanes over the later steps:
 /// for every j in `j0..j1`, `out[j] = (kn_row[j] − dot(row, w_j)) / pivot`, where w_j[i] =
 /// `rows[i * stride + j]` for i < `row.len()` and dot is [`crate::gp::dot`]'s arithmetic
 /// bit for bit — here each SIMD lane is one j and does the scalar code's every operation in
