@@ -178,13 +178,7 @@ mod reference_tests {
     // The Beta(6, 1) and Beta(4, 4) CDFs are polynomials, so the allocation checks use
     // closed forms rather than the crate's `beta_cdf`.
     use super::*;
-
-    fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
-        assert!(
-            (got - want).abs() <= tol,
-            "{what}: got {got}, want {want} (tolerance {tol})"
-        );
-    }
+    use crate::planner::testing::assert_close;
 
     #[test]
     fn beta_cdf_matches_scipy() {

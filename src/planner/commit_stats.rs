@@ -76,13 +76,7 @@ mod tests {
     // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
     // written out beside each check.
     use super::*;
-
-    fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
-        assert!(
-            (got - want).abs() <= tol,
-            "{what}: got {got}, want {want} (tolerance {tol})"
-        );
-    }
+    use crate::planner::testing::assert_close;
 
     /// Mean and unbiased sample variance of a raw sample.
     fn summary(xs: &[f64]) -> (f64, f64, u32) {

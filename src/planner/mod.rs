@@ -501,6 +501,46 @@ pub fn plan(
     }
 }
 
+/// Helpers of the planner's unit tests (the bandit and statistics modules share them).
+#[cfg(test)]
+pub(crate) mod testing {
+    /// Per-arm pull counts and running means, as the tree keeps them for the root's children.
+    pub struct Arms {
+        pub pulls: Vec<u32>,
+        pub sums: Vec<f64>,
+    }
+
+    impl Arms {
+        pub fn new(k: usize) -> Self {
+            Self {
+                pulls: vec![0; k],
+                sums: vec![0.0; k],
+            }
+        }
+
+        pub fn means(&self) -> Vec<f64> {
+            self.pulls
+                .iter()
+                .zip(&self.sums)
+                .map(|(&n, &s)| if n == 0 { 0.0 } else { s / f64::from(n) })
+                .collect()
+        }
+
+        pub fn push(&mut self, k: usize, reward: f64) {
+            self.pulls[k] += 1;
+            self.sums[k] += reward;
+        }
+    }
+
+    /// |got − want| ≤ tol, saying what was compared.
+    pub fn assert_close(got: f64, want: f64, tol: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= tol,
+            "{what}: got {got}, want {want} (tolerance {tol})"
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -121,34 +121,7 @@ mod tests {
     // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
     // written out beside each check.
     use super::*;
-
-    /// Per-arm pull counts and running means, as the tree keeps them for the root's children.
-    struct Arms {
-        pulls: Vec<u32>,
-        sums: Vec<f64>,
-    }
-
-    impl Arms {
-        fn new(k: usize) -> Self {
-            Self {
-                pulls: vec![0; k],
-                sums: vec![0.0; k],
-            }
-        }
-
-        fn means(&self) -> Vec<f64> {
-            self.pulls
-                .iter()
-                .zip(&self.sums)
-                .map(|(&n, &s)| if n == 0 { 0.0 } else { s / f64::from(n) })
-                .collect()
-        }
-
-        fn push(&mut self, k: usize, reward: f64) {
-            self.pulls[k] += 1;
-            self.sums[k] += reward;
-        }
-    }
+    use crate::planner::testing::Arms;
 
     #[test]
     fn sr_phase_lengths_by_hand() {
