@@ -337,7 +337,7 @@ mod mean_tests {
     use rand::{rngs::StdRng, Rng, SeedableRng};
 
     /// The blocked means are `Gp::mean`'s bits, at every instruction-set level, for sample
-    /// counts around the kernels' 8-lane body and blocks of every size up to 40.
+    /// counts around the kernels' 8-lane body and blocks of 1, 5, 8 and 40 points.
     #[test]
     fn blocked_means_are_gp_mean_bit_for_bit() {
         let mut rng = StdRng::seed_from_u64(7);
