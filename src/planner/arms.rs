@@ -75,16 +75,11 @@ impl ArmSelector for Ucb1 {
             return u;
         }
         let ln_n = (arms.total as f64).ln();
-        let mut best = 0;
-        let mut best_score = f64::NEG_INFINITY;
-        for (i, (&n, &mean)) in arms.pulls.iter().zip(arms.means).enumerate() {
-            let score = mean + b * (ln_n / n as f64).sqrt();
-            if score > best_score {
-                best_score = score;
-                best = i;
-            }
-        }
-        best
+        super::uct::ucb1_best(
+            arms.pulls.iter().copied().zip(arms.means.iter().copied()),
+            ln_n,
+            b,
+        )
     }
 }
 

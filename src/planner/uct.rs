@@ -14,14 +14,24 @@ pub fn ucb1_select(tree: &Tree, node: u32, c: f64) -> u32 {
         return u;
     }
     let ln_n = (tree.stats[node as usize].visits as f64).ln();
-    let mut best = children.start;
-    let mut best_score = f64::NEG_INFINITY;
-    for ch in children {
+    let arms = children.clone().map(|ch| {
         let s = &tree.stats[ch as usize];
-        let score = s.mean + c * (ln_n / s.visits as f64).sqrt();
+        (s.visits, s.mean)
+    });
+    children.start + ucb1_best(arms, ln_n, c) as u32
+}
+
+/// The index of the arm (pulls n ≥ 1, mean) of largest mean + c·sqrt(ln_n / n), the first
+/// of equals: UCB1's score, in the one form every UCB1 of the planner uses (the tree's,
+/// its virtual-loss variant and the root's [`super::arms::Ucb1`]), so they choose alike.
+pub fn ucb1_best(arms: impl Iterator<Item = (u32, f64)>, ln_n: f64, c: f64) -> usize {
+    let mut best = 0;
+    let mut best_score = f64::NEG_INFINITY;
+    for (i, (n, mean)) in arms.enumerate() {
+        let score = mean + c * (ln_n / n as f64).sqrt();
         if score > best_score {
             best_score = score;
-            best = ch;
+            best = i;
         }
     }
     best
@@ -75,16 +85,8 @@ pub fn ucb1_select_virtual(tree: &Tree, pending: &[u32], node: u32, c: f64) -> u
     }
     let (counts, means) = virtual_means(tree, pending, node);
     let ln_n = ((tree.stats[node as usize].visits + in_flight) as f64).ln();
-    let mut best = children.start;
-    let mut best_score = f64::NEG_INFINITY;
-    for (i, ch) in children.enumerate() {
-        let score = means[i] + c * (ln_n / counts[i] as f64).sqrt();
-        if score > best_score {
-            best_score = score;
-            best = ch;
-        }
-    }
-    best
+    let arms = counts.iter().copied().zip(means.iter().copied());
+    children.start + ucb1_best(arms, ln_n, c) as u32
 }
 
 #[cfg(test)]
