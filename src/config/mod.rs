@@ -226,11 +226,20 @@ pub fn load_samples_with(
     ),
     crate::env::loaders::LoadError,
 > {
-    use crate::env::loaders::{self as l, FileFormat as F};
     let f = match format.file_format() {
         Some(f) => f,
-        None => l::detect_format(file)?,
+        None => crate::env::loaders::detect_format(file)?,
     };
+    Ok((load_samples_as(file, f, opts)?, f))
+}
+
+/// Loads survey samples of a file in format `f` (already chosen or detected).
+fn load_samples_as(
+    file: &Path,
+    f: crate::env::loaders::FileFormat,
+    opts: &LoadOptions,
+) -> Result<crate::env::loaders::Samples, crate::env::loaders::LoadError> {
+    use crate::env::loaders::{self as l, FileFormat as F};
     let s = match f {
         F::Csv => load_scattered_csv(file, &opts.columns)?,
         F::Ecomapper => l::load_ecomapper(file, opts.mission_steps.map(|[a, b]| (a, b)))?,
@@ -247,7 +256,7 @@ pub fn load_samples_with(
         }
         raster => l::load_raster(file, raster, &opts.raster)?,
     };
-    Ok((s, f))
+    Ok(s)
 }
 
 /// The samples a GP is fitted on (`gpomcp fit --data`), with the format used: the file's
@@ -267,29 +276,23 @@ pub fn load_fit_samples(
     crate::env::loaders::LoadError,
 > {
     use crate::env::loaders::{self as l, FileFormat as F};
-    let detect = || match format.file_format() {
-        Some(f) => Ok(f),
-        None => l::detect_format(file),
+    if let Some(dt) = frame_interval.filter(|dt| !(dt.is_finite() && *dt > 0.0)) {
+        return Err(l::LoadError::Data {
+            path: file.to_path_buf(),
+            message: format!("the frame interval must be finite and > 0, got {dt}"),
+        });
+    }
+    let f = match format.file_format() {
+        Some(f) => f,
+        None => l::detect_format(file)?,
     };
-    let (samples, f) = match frame_interval {
-        None => {
-            #[cfg(feature = "netcdf")]
-            if detect()? == F::Netcdf && l::netcdf::has_time_axis(file, opts.variable.as_deref())? {
-                let frames = l::netcdf::load_netcdf_frames(file, opts.variable.as_deref())?;
-                return Ok((frames.samples(), F::Netcdf));
-            }
-            load_samples_with(file, format, opts)?
+    let samples = match frame_interval {
+        #[cfg(feature = "netcdf")]
+        None if f == F::Netcdf && l::netcdf::has_time_axis(file, opts.variable.as_deref())? => {
+            l::netcdf::load_netcdf_frames(file, opts.variable.as_deref())?.samples()
         }
-        Some(dt) => {
-            if !(dt.is_finite() && dt > 0.0) {
-                return Err(l::LoadError::Data {
-                    path: file.to_path_buf(),
-                    message: format!("the frame interval must be finite and > 0, got {dt}"),
-                });
-            }
-            let f = detect()?;
-            (l::load_frames(file, f, &opts.raster, dt)?.samples(), f)
-        }
+        None => load_samples_as(file, f, opts)?,
+        Some(dt) => l::load_frames(file, f, &opts.raster, dt)?.samples(),
     };
     if opts.variable.is_some() && f != F::Netcdf {
         return Err(l::LoadError::Data {

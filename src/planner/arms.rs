@@ -63,9 +63,9 @@ pub fn selector(root: RootAlgorithm, num_arms: usize, budget: u32) -> Box<dyn Ar
 }
 
 /// UCB1, the root of plain UCT: an arm never pulled first, in action order; then the arm
-/// of largest mean + b·sqrt(ln total / pulls) (the first of equals). The same arithmetic
-/// as [`super::uct::ucb1_select`] and its virtual-loss variant, so UCT's trajectories do
-/// not depend on which of the two chooses at the root.
+/// of largest mean + b·sqrt(ln total / pulls) (the first of equals): the score loop of
+/// [`super::uct::ucb1_select`] and its virtual-loss variant ([`super::uct::ucb1_best`]), so
+/// UCT's trajectories do not depend on which of them chooses at the root.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Ucb1;
 
