@@ -23,7 +23,8 @@ const PERIOD: u32 = 1 << 16;
 /// Below this hit rate (in twentieths: 95 %) the table costs more than it saves, and the
 /// next [`BYPASS_PERIODS`] periods call `exp` directly. Measured on the baseline episodes:
 /// a hit is barely cheaper than glibc's `exp` (the table is an L2 access), so at the
-/// dynamic function's ≈ 83 % hits the table made the episode 6 % slower, while the static
+/// dynamic function's ≈ 83 % hits the table made the episode 8 % slower (6 % with this
+/// layout), while the static
 /// lake fields' 99.8 % hits make it 12 % faster. Either way the value is `exp`'s.
 const MIN_HIT_TWENTIETHS: u64 = 19;
 
