@@ -24,8 +24,8 @@ const PERIOD: u32 = 1 << 16;
 /// next [`BYPASS_PERIODS`] periods call `exp` directly. Measured on the baseline episodes:
 /// a hit is barely cheaper than glibc's `exp` (the table is an L2 access), so at the
 /// dynamic function's ≈ 83 % hits the table made the episode 8 % slower (6 % with this
-/// layout), while the static
-/// lake fields' 99.8 % hits make it 12 % faster. Either way the value is `exp`'s.
+/// layout), while the static lake fields' 99.8 % hits make it 12 % faster. Either way the
+/// value is `exp`'s.
 const MIN_HIT_TWENTIETHS: u64 = 19;
 
 /// Periods answered by `exp` alone after a probe below [`MIN_HIT_TWENTIETHS`], before the
