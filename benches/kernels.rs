@@ -4,11 +4,15 @@
 //! - `single/LEVEL/200`: one 200-long dot product (400 flops): bound by the latency of its
 //!   eight fixed add chains at every level;
 //! - `shared/LEVEL/n100x23`: 23 dot products of length 100 sharing one operand (a path
-//!   step's Gram products at the episode's mean n): the shape that gains from SIMD.
+//!   step's Gram products at the episode's mean n): the shape that gains from SIMD;
+//! - `kernel_values/LEVEL/288`: the kernel values of a 24-step path's 276 pairs (padded to
+//!   whole blocks), `gp::kexp` on every lane; `kernel_values/libm/276` the same exponents
+//!   through libm's `exp` one at a time, the peer it replaced.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
-use gpomcp::simd::{dot1, dots, Simd};
+use gpomcp::gp::{Hyperparams, Kernel};
+use gpomcp::simd::{dot1, dots, kernel_pair_values, Simd};
 
 fn vector(n: usize, salt: f64) -> Vec<f64> {
     (0..n).map(|i| (i as f64 * 0.37 + salt).sin()).collect()
@@ -39,6 +43,62 @@ fn kernels(c: &mut Criterion) {
             |bench, &simd| {
                 bench.iter(|| {
                     dots(simd, std::hint::black_box(&x), &refs[..], &mut out);
+                    std::hint::black_box(&out);
+                })
+            },
+        );
+    }
+    g.finish();
+
+    // A 24-step random walk's coordinates on the dynamic function's grid, its pairs a < j.
+    let mut g = c.benchmark_group("kernel_values");
+    let kernel = Kernel::new(&Hyperparams {
+        mean: 0.0215,
+        outputscale: 0.02838,
+        lengthscales: [14.134; 3],
+        noise: 0.69325,
+    });
+    let walk: Vec<[f64; 3]> = (0..24)
+        .map(|s| [0.6 * (s % 5) as f64, 0.6 * (s % 3) as f64, 0.15 * s as f64])
+        .collect();
+    let mut pairs: [Vec<f64>; 6] = Default::default();
+    for j in 0..walk.len() {
+        for a in 0..j {
+            for k in 0..3 {
+                pairs[k].push(walk[a][k]);
+                pairs[3 + k].push(walk[j][k]);
+            }
+        }
+    }
+    let exps: Vec<f64> = (0..pairs[0].len())
+        .map(|i| {
+            let (x, y) = (
+                [0, 1, 2].map(|k| pairs[k][i]),
+                [3, 4, 5].map(|k| pairs[k][i]),
+            );
+            kernel.exponent(&x, &y)
+        })
+        .collect();
+    g.throughput(Throughput::Elements(exps.len() as u64));
+    g.bench_function("libm/276", |bench| {
+        bench.iter(|| {
+            let s: f64 = std::hint::black_box(&exps).iter().map(|e| e.exp()).sum();
+            s
+        })
+    });
+    let padded = pairs[0].len().div_ceil(gpomcp::gp::VALUE_BLOCK) * gpomcp::gp::VALUE_BLOCK;
+    for p in pairs.iter_mut() {
+        p.resize(padded, 0.0);
+    }
+    let mut out = vec![0.0; padded];
+    let [a0, a1, a2, b0, b1, b2] = &pairs;
+    for simd in Simd::available() {
+        g.bench_with_input(
+            BenchmarkId::new("kexp", format!("{}/{padded}", simd.level())),
+            &simd,
+            |bench, &simd| {
+                bench.iter(|| {
+                    kernel_pair_values(simd, &kernel, [a0, a1, a2], [b0, b1, b2], &mut out);
                     std::hint::black_box(&out);
                 })
             },

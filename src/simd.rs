@@ -20,7 +20,7 @@
 
 use std::fmt;
 
-use crate::gp::dot;
+use crate::gp::{dot, Kernel};
 
 /// An instruction-set level of the kernels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -238,6 +238,47 @@ pub fn dot1(simd: Simd, x: &[f64], y: &[f64]) -> f64 {
     out[0]
 }
 
+/// `out[a]` = k(x_a, b) for the points x_a = `(xs[0][a], xs[1][a], xs[2][a])`, a <
+/// `out.len()`: [`Kernel::values`] compiled for `simd`'s instruction set. Its loop has no
+/// branches and uses only + − × `floor` and bit shifts (the kernel's `exp` is
+/// [`crate::gp::kexp`]), each exactly rounded, so the compiler runs a register of points at
+/// a time with the scalar code's operations in the scalar code's order: the same bits at
+/// every level, without hand-written intrinsics. (At SSE2 there is no vector `floor`, so
+/// that level runs the portable loop.)
+#[inline]
+pub fn kernel_values(simd: Simd, kernel: &Kernel, xs: [&[f64]; 3], b: &[f64; 3], out: &mut [f64]) {
+    match simd.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` holds only levels this CPU runs (see `Simd::new`).
+        Level::Avx512 => unsafe { x86::kernel_values_avx512(kernel, xs, b, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Avx => unsafe { x86::kernel_values_avx(kernel, xs, b, out) },
+        _ => kernel.values(xs, b, out),
+    }
+}
+
+/// `out[i]` = k(x_i, y_i) for pairs of points given by coordinate arrays:
+/// [`Kernel::pair_values`] compiled for `simd`'s instruction set, as [`kernel_values`].
+#[inline]
+pub fn kernel_pair_values(
+    simd: Simd,
+    kernel: &Kernel,
+    xs: [&[f64]; 3],
+    ys: [&[f64]; 3],
+    out: &mut [f64],
+) {
+    match simd.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` holds only levels this CPU runs (see `Simd::new`).
+        Level::Avx512 => unsafe { x86::kernel_pair_values_avx512(kernel, xs, ys, out) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: as above.
+        Level::Avx => unsafe { x86::kernel_pair_values_avx(kernel, xs, ys, out) },
+        _ => kernel.pair_values(xs, ys, out),
+    }
+}
+
 /// One column of the path solve ([`crate::rollout::cpu::path::PathSolver`]), lanes over the later steps:
 /// for every j in `j0..j1`, `out[j] = (kn_row[j] − dot(row, w_j)) / pivot`, where w_j[i] =
 /// `rows[i * stride + j]` for i < `row.len()` and dot is [`crate::gp::dot`]'s arithmetic
@@ -352,6 +393,64 @@ fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    use crate::gp::Kernel;
+
+    /// [`Kernel::values`] with AVX-512F (vrndscalepd for `floor`, 512-bit shifts).
+    ///
+    /// # Safety
+    /// The CPU runs AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn kernel_values_avx512(
+        kernel: &Kernel,
+        xs: [&[f64]; 3],
+        b: &[f64; 3],
+        out: &mut [f64],
+    ) {
+        kernel.values(xs, b, out)
+    }
+
+    /// [`Kernel::pair_values`] with AVX-512F.
+    ///
+    /// # Safety
+    /// The CPU runs AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn kernel_pair_values_avx512(
+        kernel: &Kernel,
+        xs: [&[f64]; 3],
+        ys: [&[f64]; 3],
+        out: &mut [f64],
+    ) {
+        kernel.pair_values(xs, ys, out)
+    }
+
+    /// [`Kernel::pair_values`] with AVX.
+    ///
+    /// # Safety
+    /// The CPU runs AVX.
+    #[target_feature(enable = "avx")]
+    pub unsafe fn kernel_pair_values_avx(
+        kernel: &Kernel,
+        xs: [&[f64]; 3],
+        ys: [&[f64]; 3],
+        out: &mut [f64],
+    ) {
+        kernel.pair_values(xs, ys, out)
+    }
+
+    /// [`Kernel::values`] with AVX (vroundpd for `floor`).
+    ///
+    /// # Safety
+    /// The CPU runs AVX.
+    #[target_feature(enable = "avx")]
+    pub unsafe fn kernel_values_avx(
+        kernel: &Kernel,
+        xs: [&[f64]; 3],
+        b: &[f64; 3],
+        out: &mut [f64],
+    ) {
+        kernel.values(xs, b, out)
+    }
+
     /// One instruction set's kernels: `$lanes` f64 per register, `8 / $lanes` registers
     /// per dot product's eight accumulators, `$block` dot products at a time (enough
     /// independent add chains to cover the add latency without spilling registers).

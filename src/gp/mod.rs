@@ -15,6 +15,9 @@
 
 pub mod fantasy;
 pub mod fit;
+pub mod kexp;
+
+pub use kexp::kexp;
 
 use serde::{Deserialize, Serialize};
 
@@ -80,6 +83,17 @@ impl Hyperparams {
     }
 }
 
+/// Points per block of [`Kernel::values`]: four AVX-512 registers (eight AVX ones).
+pub const VALUE_BLOCK: usize = 32;
+
+/// `x[start..start + VALUE_BLOCK]` as an array.
+#[inline(always)]
+fn block_of(x: &[f64], start: usize) -> &[f64; VALUE_BLOCK] {
+    x[start..start + VALUE_BLOCK]
+        .try_into()
+        .expect("a block's range has VALUE_BLOCK elements")
+}
+
 /// The RBF kernel with its lengthscales folded into per-dimension factors.
 #[derive(Debug, Clone, Copy)]
 pub struct Kernel {
@@ -99,11 +113,10 @@ impl Kernel {
     /// k(a, b).
     #[inline]
     pub fn eval(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
-        self.from_exponent(self.exponent(a, b).exp())
+        self.from_exponent(kexp(self.exponent(a, b)))
     }
 
-    /// The exponent of k(a, b) = s · exp(e), computed exactly as [`Self::eval`] does (so a
-    /// cache of exp(e) keyed by e's bits gives `eval`'s bits).
+    /// The exponent e of k(a, b) = s · exp(e).
     #[inline]
     pub fn exponent(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
         let mut e = 0.0;
@@ -114,22 +127,71 @@ impl Kernel {
         e
     }
 
-    /// [`Self::exponent`] of every point `(xs[0][a], xs[1][a], xs[2][a])` (a < `out.len()`)
-    /// with `b`, bit for bit: the same operations per point, over coordinate arrays so the
-    /// compiler runs several points per register.
-    #[inline]
-    pub fn exponents(&self, xs: [&[f64]; 3], b: &[f64; 3], out: &mut [f64]) {
+    /// `out[a]` = k(x_a, b) for every point x_a = `(xs[0][a], xs[1][a], xs[2][a])`
+    /// (a < `out.len()`), bit for bit [`Self::eval`]: the same operations per point, over
+    /// coordinate arrays and without branches, so that the loop compiles to whole SIMD
+    /// registers of points ([`crate::simd::kernel_values`] compiles it per instruction set).
+    /// Whole blocks of [`VALUE_BLOCK`] points run at that speed, the rest one point at a
+    /// time: callers that can, pad their arrays to whole blocks.
+    #[inline(always)]
+    pub fn values(&self, xs: [&[f64]; 3], b: &[f64; 3], out: &mut [f64]) {
         let n = out.len();
-        let (x0, x1, x2) = (&xs[0][..n], &xs[1][..n], &xs[2][..n]);
-        let [c0, c1, c2] = self.neg_half_inv_l2;
-        for a in 0..n {
-            let (d0, d1, d2) = (x0[a] - b[0], x1[a] - b[1], x2[a] - b[2]);
-            let mut e = 0.0;
-            e += c0 * d0 * d0;
-            e += c1 * d1 * d1;
-            e += c2 * d2 * d2;
-            out[a] = e;
+        let [x0, x1, x2] = xs;
+        let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
+        let full = n - n % VALUE_BLOCK;
+        for s in (0..full).step_by(VALUE_BLOCK) {
+            let x = [block_of(x0, s), block_of(x1, s), block_of(x2, s)];
+            let o: &mut [f64; VALUE_BLOCK] = (&mut out[s..s + VALUE_BLOCK])
+                .try_into()
+                .expect("a block has VALUE_BLOCK elements");
+            *o = self.block(|k, l| x[k][l] - b[k]);
         }
+        for a in full..n {
+            out[a] = self.eval(&[x0[a], x1[a], x2[a]], b);
+        }
+    }
+
+    /// `out[i]` = k(x_i, y_i) for the pairs of points x_i = `(xs[0][i], xs[1][i],
+    /// xs[2][i])`, y_i likewise from `ys` (i < `out.len()`), bit for bit [`Self::eval`]`(x_i,
+    /// y_i)`; see [`Self::values`].
+    #[inline(always)]
+    pub fn pair_values(&self, xs: [&[f64]; 3], ys: [&[f64]; 3], out: &mut [f64]) {
+        let n = out.len();
+        let [x0, x1, x2] = xs;
+        let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
+        let [y0, y1, y2] = ys;
+        let (y0, y1, y2) = (&y0[..n], &y1[..n], &y2[..n]);
+        let full = n - n % VALUE_BLOCK;
+        for s in (0..full).step_by(VALUE_BLOCK) {
+            let x = [block_of(x0, s), block_of(x1, s), block_of(x2, s)];
+            let y = [block_of(y0, s), block_of(y1, s), block_of(y2, s)];
+            let o: &mut [f64; VALUE_BLOCK] = (&mut out[s..s + VALUE_BLOCK])
+                .try_into()
+                .expect("a block has VALUE_BLOCK elements");
+            *o = self.block(|k, l| x[k][l] - y[k][l]);
+        }
+        for i in full..n {
+            out[i] = self.eval(&[x0[i], x1[i], x2[i]], &[y0[i], y1[i], y2[i]]);
+        }
+    }
+
+    /// [`VALUE_BLOCK`] kernel values from the coordinate differences `diff(k, lane)`:
+    /// [`Self::exponent`]'s and [`Self::eval`]'s operations on each lane. A block is
+    /// several registers wide because one `kexp` is a chain of ~30 dependent operations
+    /// (its Horner polynomial): independent chains side by side keep the vector units busy
+    /// where one chain would wait on each operation's latency.
+    #[inline(always)]
+    fn block(&self, diff: impl Fn(usize, usize) -> f64) -> [f64; VALUE_BLOCK] {
+        let [c0, c1, c2] = self.neg_half_inv_l2;
+        let mut e = [0.0; VALUE_BLOCK];
+        for (l, e) in e.iter_mut().enumerate() {
+            let (d0, d1, d2) = (diff(0, l), diff(1, l), diff(2, l));
+            *e = 0.0;
+            *e += c0 * d0 * d0;
+            *e += c1 * d1 * d1;
+            *e += c2 * d2 * d2;
+        }
+        kexp::kexp_lanes(&e).map(|x| self.outputscale * x)
     }
 
     /// k from exp(e) of [`Self::exponent`].
@@ -173,6 +235,9 @@ pub struct Gp {
     hyp: Hyperparams,
     kernel: Kernel,
     x: Vec<[f64; 3]>,
+    /// The inputs again, one array per coordinate ([`Kernel::values`] reads them so),
+    /// followed by [`VALUE_BLOCK`] zeros so that a range of them pads to whole blocks.
+    cols: [Vec<f64>; 3],
     y: Vec<f64>,
     /// Lower Cholesky factor of K, packed by rows: row i starts at i(i+1)/2, length i+1.
     l: Vec<f64>,
@@ -188,6 +253,7 @@ impl Gp {
             hyp,
             kernel: Kernel::new(&hyp),
             x: Vec::new(),
+            cols: [0; 3].map(|_| vec![0.0; VALUE_BLOCK]),
             y: Vec::new(),
             l: Vec::new(),
             beta: Vec::new(),
@@ -216,10 +282,29 @@ impl Gp {
         &self.x
     }
 
+    /// The training inputs from sample `start` on, one array per coordinate.
+    pub fn input_columns(&self, start: usize) -> [&[f64]; 3] {
+        let n = self.len();
+        [0, 1, 2].map(|k| &self.cols[k][start..n])
+    }
+
+    /// The training inputs from sample `start` on, one array per coordinate, padded with
+    /// zeros to whole [`VALUE_BLOCK`]s (the padding's kernel values are to be dropped).
+    pub fn input_columns_padded(&self, start: usize) -> [&[f64]; 3] {
+        let n = self.len();
+        let end = start + (n - start).div_ceil(VALUE_BLOCK) * VALUE_BLOCK;
+        [0, 1, 2].map(|k| &self.cols[k][start..end])
+    }
+
     /// Row i of L (entries 0..=i).
     pub fn factor_row(&self, i: usize) -> &[f64] {
         let start = i * (i + 1) / 2;
         &self.l[start..start + i + 1]
+    }
+
+    /// L packed by rows: row i at `[i(i+1)/2 .. i(i+1)/2 + i + 1]`.
+    pub fn factor_packed(&self) -> &[f64] {
+        &self.l
     }
 
     /// β = L⁻¹ (y − m).
@@ -249,6 +334,10 @@ impl Gp {
         self.l.extend_from_slice(&row);
         self.beta.push(b);
         self.x.push(x);
+        for (c, &xc) in self.cols.iter_mut().zip(&x) {
+            c[n] = xc;
+            c.push(0.0);
+        }
         self.y.push(y);
         Ok(())
     }
@@ -310,7 +399,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     #[test]
-    fn exponents_over_arrays_equal_the_one_pair_exponent_bit_for_bit() {
+    fn kernel_values_over_arrays_equal_eval_bit_for_bit_at_every_simd_level() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         let kernel = Kernel::new(&Hyperparams {
             mean: 0.0,
@@ -318,23 +407,33 @@ mod tests {
             lengthscales: [1.3, 0.37, 11.0],
             noise: 0.01,
         });
-        for n in [0usize, 1, 2, 7, 8, 9, 31] {
-            // Points on and off a lattice, including exact repeats of b (zero differences).
+        for n in [0usize, 1, 2, 7, 8, 9, 31, 200] {
+            // Points on and off a lattice, exact repeats of b (zero differences), and far
+            // points whose exponents fall below exp's underflow (k = 0 there).
             let b = [1.5, -2.25, 7.0];
             let pts: Vec<[f64; 3]> = (0..n)
-                .map(|i| {
-                    if i % 4 == 0 {
-                        b
-                    } else {
-                        [0; 3].map(|_| rng.gen_range(-30.0..30.0))
-                    }
+                .map(|i| match i % 4 {
+                    0 => b,
+                    1 => [0; 3].map(|_| rng.gen_range(-300.0..300.0)),
+                    _ => [0; 3].map(|_| rng.gen_range(-30.0..30.0)),
                 })
                 .collect();
             let cols: [Vec<f64>; 3] = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).collect());
-            let mut out = vec![f64::NAN; n];
-            kernel.exponents([&cols[0], &cols[1], &cols[2]], &b, &mut out);
-            for (p, e) in pts.iter().zip(&out) {
-                assert_eq!(e.to_bits(), kernel.exponent(p, &b).to_bits());
+            let want: Vec<u64> = pts.iter().map(|p| kernel.eval(p, &b).to_bits()).collect();
+            if n == 200 {
+                assert!(want.contains(&0), "some exponents underflow");
+            }
+            for simd in crate::simd::Simd::available() {
+                let mut out = vec![f64::NAN; n];
+                crate::simd::kernel_values(
+                    simd,
+                    &kernel,
+                    [&cols[0], &cols[1], &cols[2]],
+                    &b,
+                    &mut out,
+                );
+                let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
+                assert_eq!(got, want, "n = {n}, level {}", simd.level());
             }
         }
     }

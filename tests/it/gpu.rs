@@ -105,19 +105,25 @@ fn f64_rewards_and_walks_match_the_cpu_backend() {
     };
     assert_eq!(gpu.precision(), Precision::F64);
     assert_eq!(gpu.label(), "gpu-f64");
-    // The kernel's exp, built from + and × in the shader, against the CPU's exp over the
-    // exponents a kernel sees (0 down to −700), to within two units in the last place.
+    // The kernel's exp: the shader's and the CPU's `gp::kexp` are the same operations
+    // (+ and × only), over the exponents a kernel sees (0 down to −700). A driver may still
+    // fuse a multiply and an add (SPIR-V allows it), so the bound is one unit in the last
+    // place, and the count of bit-identical values is printed.
     let xs: Vec<f64> = (0..4096)
         .map(|i| -700.0 * (i as f64 / 4095.0).powi(3))
         .collect();
     let ys = gpu.probe_exp(&xs).unwrap();
+    let mut identical = 0;
     for (x, y) in xs.iter().zip(&ys) {
-        let want = x.exp();
-        assert!(
-            ((y - want) / want).abs() <= 2.0 * f64::EPSILON,
-            "exp({x}) = {want:e}, shader {y:e}"
-        );
+        let want = gpomcp::gp::kexp(*x);
+        let ulps = y.to_bits().abs_diff(want.to_bits());
+        assert!(ulps <= 1, "kexp({x}) = {want:e}, shader {y:e} ({ulps} ulp)");
+        identical += usize::from(ulps == 0);
     }
+    eprintln!(
+        "shader kexp: {identical} of {} bit-identical to the CPU's",
+        xs.len()
+    );
     parity(gpu, 300, 24, F64_REL_TOL);
 }
 

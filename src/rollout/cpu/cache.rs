@@ -14,10 +14,9 @@
 
 use foldhash::HashMap;
 
-use super::expmemo::ExpMemo;
 use crate::env::{CellId, Grid};
-use crate::gp::Gp;
-use crate::simd::{dot1, dots, Operands, Simd};
+use crate::gp::{Gp, VALUE_BLOCK};
+use crate::simd::{dot1, dots, kernel_values, Operands, Simd};
 
 /// How many planning calls an untouched cell stays cached.
 pub const KEEP_CALLS: u64 = 2;
@@ -50,6 +49,10 @@ pub struct PosteriorCache {
     generation: u64,
     /// Scratch of [`Self::update`].
     row_dots: Vec<f64>,
+    /// Scratch of [`Self::update`]: the first missing entry of each stale cell's v.
+    starts: Vec<usize>,
+    /// Scratch of [`Self::update`]: one cell's missing kernel values.
+    kvals: Vec<f64>,
 }
 
 impl PosteriorCache {
@@ -121,19 +124,44 @@ impl PosteriorCache {
 
     /// Brings the posteriors of `stale` (distinct slots) up to date with `gp`: v extended
     /// by forward substitution to all n samples, then μ and the variance. Reorders `stale`.
-    pub fn update(&mut self, gp: &Gp, simd: Simd, memo: &mut ExpMemo, stale: &mut [u32]) {
+    pub fn update(&mut self, gp: &Gp, simd: Simd, stale: &mut [u32]) {
         let n = gp.len();
         let kernel = gp.kernel();
         // Shortest v first: at row i the cells that need entry i are then a prefix.
         stale.sort_unstable_by_key(|&s| self.slots[s as usize].v.len());
-        let first_row = stale.first().map_or(n, |&s| self.slots[s as usize].v.len());
+        // Each cell's missing entries start as its kernel values k(x_i, x), all at once
+        // (whole registers of samples), and are substituted in place below.
+        self.starts.clear();
+        for &s in stale.iter() {
+            let p = &mut self.slots[s as usize];
+            let start = p.v.len();
+            self.starts.push(start);
+            if n - start >= VALUE_BLOCK {
+                let cols = gp.input_columns_padded(start);
+                self.kvals.resize(cols[0].len(), 0.0);
+                kernel_values(simd, kernel, cols, &p.point, &mut self.kvals);
+                p.v.extend_from_slice(&self.kvals[..n - start]);
+            } else {
+                // Mostly one or two entries (a sample since the cell's last use): not
+                // worth a padded block.
+                self.kvals.resize(n - start, 0.0);
+                kernel_values(
+                    simd,
+                    kernel,
+                    gp.input_columns(start),
+                    &p.point,
+                    &mut self.kvals,
+                );
+                p.v.extend_from_slice(&self.kvals);
+            }
+        }
+        let first_row = self.starts.first().map_or(n, |&s| s);
         let mut active = 0;
         for i in first_row..n {
-            while active < stale.len() && self.slots[stale[active] as usize].v.len() == i {
+            while active < stale.len() && self.starts[active] == i {
                 active += 1;
             }
             let li = gp.factor_row(i);
-            let xi = &gp.inputs()[i];
             self.row_dots.resize(active, 0.0);
             let vs = SlotVectors {
                 slots: &self.slots,
@@ -142,10 +170,8 @@ impl PosteriorCache {
             dots(simd, &li[..i], &vs, &mut self.row_dots);
             for (&s, &d) in stale[..active].iter().zip(&self.row_dots) {
                 let p = &mut self.slots[s as usize];
-                // The operations of `Gp::extend_v`, in its order.
-                let k = kernel.from_exponent(memo.exp(kernel.exponent(xi, &p.point)));
-                let r = (k - d) / li[i];
-                p.v.push(r);
+                // The operations of `Gp::extend_v`, in its order: (k − L_i · v) / L_ii.
+                p.v[i] = (p.v[i] - d) / li[i];
             }
         }
         // μ = m + v · β and var = k(x, x) − v · v, as `Gp`'s formulas compute them.
@@ -207,7 +233,7 @@ mod tests {
     fn slot(cache: &mut PosteriorCache, gp: &Gp, grid: &Grid, cell: CellId) -> u32 {
         let s = cache.lookup(grid, cell);
         if !cache.is_current(s, gp) {
-            cache.update(gp, Simd::SCALAR, &mut ExpMemo::default(), &mut [s]);
+            cache.update(gp, Simd::SCALAR, &mut [s]);
         }
         s
     }
@@ -263,7 +289,7 @@ mod tests {
             }
             let mut stale: Vec<u32> = cells.iter().map(|&c| cache.lookup(&grid, c)).collect();
             assert!(stale.iter().all(|&s| !cache.is_current(s, &gp)));
-            cache.update(&gp, simd, &mut ExpMemo::default(), &mut stale);
+            cache.update(&gp, simd, &mut stale);
             for &c in &cells {
                 let s = cache.lookup(&grid, c);
                 assert!(cache.is_current(s, &gp));

@@ -7,15 +7,13 @@ use rayon::prelude::*;
 
 use super::{walk_cells, BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
 use crate::env::{CellId, Grid};
-use crate::gp::{Gp, Hyperparams};
+use crate::gp::{Gp, Hyperparams, VALUE_BLOCK};
 
 pub mod cache;
-pub mod expmemo;
 pub mod path;
 
-use crate::simd::{dots, Simd};
+use crate::simd::{dots, kernel_pair_values, Simd};
 use cache::PosteriorCache;
-use expmemo::ExpMemo;
 use path::PathSolver;
 
 /// One episode's belief: the real-data GP and its per-cell cache.
@@ -26,7 +24,6 @@ struct CpuBelief {
     cache: PosteriorCache,
     reward: RewardSpec,
     simd: Simd,
-    memo: ExpMemo,
     /// Scratch reused across simulations.
     scratch: Scratch,
 }
@@ -42,8 +39,11 @@ struct Scratch {
     gram: Vec<f64>,
     /// The path's cell coordinates, one array per dimension.
     coords: [Vec<f64>; 3],
-    /// The kernel exponents of one step j with every earlier step a.
-    exps: Vec<f64>,
+    /// The pairs (x_a, x_j), a < j, of the path's cells, j by j: the coordinates of x_a
+    /// (one array per dimension), then those of x_j.
+    pairs: [Vec<f64>; 6],
+    /// k(x_a, x_j) of those pairs.
+    kvals: Vec<f64>,
     var: Vec<f64>,
     path: PathSolver,
 }
@@ -65,7 +65,8 @@ impl CpuBelief {
             kn_self,
             gram,
             coords,
-            exps,
+            pairs,
+            kvals,
             var,
             path,
         } = &mut self.scratch;
@@ -79,8 +80,7 @@ impl CpuBelief {
                 stale.push(slot);
             }
         }
-        self.cache
-            .update(&self.gp, self.simd, &mut self.memo, stale);
+        self.cache.update(&self.gp, self.simd, stale);
         let d = slots.len();
         let kernel = *self.gp.kernel();
         let noise = self.gp.hyperparams().noise;
@@ -94,18 +94,36 @@ impl CpuBelief {
                 c.push(x);
             }
         }
+        // k(x_a, x_j) of every pair a < j of the path (j by j), in one call: a few hundred
+        // kernel values fill the SIMD registers where one step's few would not.
+        for p in pairs.iter_mut() {
+            p.clear();
+        }
+        for j in 0..d {
+            for (k, c) in coords.iter().enumerate() {
+                pairs[k].extend_from_slice(&c[..j]);
+                pairs[3 + k].extend(std::iter::repeat_n(c[j], j));
+            }
+        }
+        // Padded to whole blocks of the kernel-value loop (the padding's values are unused).
+        let blocks = pairs[0].len().div_ceil(VALUE_BLOCK) * VALUE_BLOCK;
+        for p in pairs.iter_mut() {
+            p.resize(blocks, 0.0);
+        }
+        kvals.resize(blocks, 0.0);
+        let [a0, a1, a2, b0, b1, b2] = &*pairs;
+        kernel_pair_values(self.simd, &kernel, [a0, a1, a2], [b0, b1, b2], kvals);
         let (kn, stride) = path.begin(d);
+        let mut first = 0;
         for j in 0..d {
             let pj = self.cache.get(slots[j]);
             kn_self.push(pj.var);
             gram.resize(j, 0.0);
             dots(self.simd, &pj.v, &self.cache.vectors(&slots[..j]), gram);
-            exps.resize(j, 0.0);
-            kernel.exponents([&coords[0], &coords[1], &coords[2]], &pj.point, exps);
-            for (a, (&g, &e)) in gram.iter().zip(exps.iter()).enumerate() {
-                let k = kernel.from_exponent(self.memo.exp(e));
+            for (a, (&g, &k)) in gram.iter().zip(&kvals[first..first + j]).enumerate() {
                 kn[a * stride + j] = k - g;
             }
+            first += j;
         }
         path.solve(self.simd, kn_self, noise, var);
         for (&slot, &var) in slots.iter().zip(var.iter()) {
@@ -205,7 +223,6 @@ impl RolloutBackend for CpuBackend {
             cache: PosteriorCache::new(),
             reward,
             simd: self.simd,
-            memo: ExpMemo::default(),
             scratch: Scratch::default(),
         };
         Ok(BeliefId(

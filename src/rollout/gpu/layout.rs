@@ -198,7 +198,9 @@ fn dot_fn(name: &str, params: &str, a: &str, b: &str) -> String {
 
 /// exp for kernel exponents (x ≤ 0) from + and × only: SPIR-V's GLSL.std.450 `Exp` is
 /// defined for 16- and 32-bit floats only, and drivers differ on what they do with an f64
-/// one. Cody–Waite reduction x = k ln2 + r (fdlibm's split of ln2, so k·ln2_hi is exact),
+/// one. The CPU's kernel exp, [`crate::gp::kexp`], is this function operation for operation
+/// (a unit test pins the constants), so the two backends compute the same kernel values
+/// wherever the driver does not fuse a multiply and an add. Cody–Waite reduction x = k ln2 + r (fdlibm's split of ln2, so k·ln2_hi is exact),
 /// a degree-13 Taylor polynomial on |r| ≤ ln2/2 (truncation < 4e-18 relative), and 2^k as a
 /// product of exact powers of two. Below −708 the true value is subnormal (< 3e-308) and 0
 /// is returned.
@@ -300,6 +302,27 @@ pub fn shader_source(precision: Precision) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_f64_shaders_exp_has_the_cpus_constants() {
+        // `gp::kexp` and the shader's `kexp` are the same operations on the same
+        // constants: every decimal literal of the shader, in order, parses to kexp's.
+        use crate::gp::kexp::{LN2_HI, LN2_LO, LOG2E, TAYLOR, UNDERFLOW};
+        let literals: Vec<f64> = EXP_F64
+            .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == '-'))
+            .filter(|t| t.contains('.'))
+            .map(|t| t.parse().unwrap())
+            .collect();
+        let mut want = vec![UNDERFLOW, 0.0, LOG2E, 0.5, LN2_HI, LN2_LO];
+        want.extend(TAYLOR);
+        // Then the scaling's 2.0, 0.5 and 1.0.
+        want.extend([2.0, 0.5, 1.0]);
+        assert_eq!(
+            literals.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            want.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            "{literals:?}"
+        );
+    }
 
     #[test]
     fn meta_layout_follows_wgsl_rules() {
