@@ -62,7 +62,7 @@ pub fn map_errors(
             let coord = grid.origin[axis] + grid.step[axis] * c as f64;
             t.extend(gp.inputs().iter().map(|x| {
                 let d = coord - x[axis];
-                (f * d * d).exp()
+                crate::gp::kexp(f * d * d)
             }));
         }
         t

@@ -31,13 +31,14 @@ impl DynamicFunction {
         Self { grid }
     }
 
-    /// Eq. 2 at workspace coordinates (x, y, t) ∈ [0, 30]³.
+    /// Eq. 2 at workspace coordinates (x, y, t) ∈ [0, 30]³, with `libm`'s sin, cos and
+    /// exp (the same bits on every CPU; glibc's pick FMA variants at run time).
     pub fn value(x: f64, y: f64, t: f64) -> f64 {
         let (xn, yn, tn) = (x / WORKSPACE, y / WORKSPACE, t / WORKSPACE);
         let phase = 2.0 * std::f64::consts::PI * 12.0 * tn;
-        let gx = (5.0 * xn - 2.0 - 1.5 * phase.sin()) / 0.7;
-        let gy = (5.0 * yn - 2.0 - 1.5 * phase.cos()) / 0.7;
-        (-gx * gx).exp() * (-gy * gy).exp()
+        let gx = (5.0 * xn - 2.0 - 1.5 * libm::sin(phase)) / 0.7;
+        let gy = (5.0 * yn - 2.0 - 1.5 * libm::cos(phase)) / 0.7;
+        libm::exp(-gx * gx) * libm::exp(-gy * gy)
     }
 }
 
@@ -111,14 +112,14 @@ impl Environment for DynamicFunction {
         for it in 0..nt {
             let tn = coord(2, it) / WORKSPACE;
             let phase = 2.0 * std::f64::consts::PI * 12.0 * tn;
-            let (s, c) = (phase.sin(), phase.cos());
+            let (s, c) = (libm::sin(phase), libm::cos(phase));
             for (ix, e) in ex.iter_mut().enumerate() {
                 let gx = (5.0 * (coord(0, ix) / WORKSPACE) - 2.0 - 1.5 * s) / 0.7;
-                *e = (-gx * gx).exp();
+                *e = libm::exp(-gx * gx);
             }
             for (iy, e) in ey.iter_mut().enumerate() {
                 let gy = (5.0 * (coord(1, iy) / WORKSPACE) - 2.0 - 1.5 * c) / 0.7;
-                *e = (-gy * gy).exp();
+                *e = libm::exp(-gy * gy);
             }
             for &y in &ey {
                 out.extend(ex.iter().map(|&x| x * y));

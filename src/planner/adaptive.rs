@@ -384,7 +384,7 @@ mod tests {
         let (b, delta, eps) = (2.0, 0.05, 0.1);
         let beta = |n: u32| {
             let t = f64::from(2 * n);
-            b * (0.5 * (8.0 * t.powi(3) / delta).ln() / f64::from(n)).sqrt()
+            b * (0.5 * libm::log(8.0 * t.powi(3) / delta) / f64::from(n)).sqrt()
         };
         let first_n = (1..100_000)
             .find(|&n| 2.0 * beta(n) - 1.0 < eps * b)

@@ -74,7 +74,7 @@ impl ArmSelector for Ucb1 {
         if let Some(u) = arms.pulls.iter().position(|&n| n == 0) {
             return u;
         }
-        let ln_n = (arms.total as f64).ln();
+        let ln_n = libm::log(arms.total as f64);
         super::uct::ucb1_best(
             arms.pulls.iter().copied().zip(arms.means.iter().copied()),
             ln_n,

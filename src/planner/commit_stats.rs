@@ -47,7 +47,7 @@ pub fn welch_ttest(mean1: f64, var1: f64, n1: u32, mean2: f64, var2: f64, n2: u3
 /// at the node and T_k the arm's pulls (+∞ for an unpulled arm).
 pub fn ugapec_beta(b: f64, num_arms: usize, total_pulls: u32, delta: f64, arm_pulls: u32) -> f64 {
     let t = f64::from(total_pulls);
-    let log_term = (4.0 * num_arms as f64 * t.powi(3) / delta).ln();
+    let log_term = libm::log(4.0 * num_arms as f64 * t.powi(3) / delta);
     b * (0.5 * log_term / f64::from(arm_pulls)).sqrt()
 }
 

@@ -1,5 +1,7 @@
 //! UCB1 (the tree policy of UCT): an unvisited child first, in action order; then
-//! mean + C·sqrt(ln N_parent / n_child).
+//! mean + C·sqrt(ln N_parent / n_child). The logarithm is `libm`'s, not the platform's:
+//! glibc's picks FMA variants at run time, and a tie decided by a last bit would then
+//! depend on the CPU.
 
 use super::tree::Tree;
 
@@ -13,7 +15,7 @@ pub fn ucb1_select(tree: &Tree, node: u32, c: f64) -> u32 {
     {
         return u;
     }
-    let ln_n = (tree.stats[node as usize].visits as f64).ln();
+    let ln_n = libm::log(tree.stats[node as usize].visits as f64);
     let arms = children.clone().map(|ch| {
         let s = &tree.stats[ch as usize];
         (s.visits, s.mean)
@@ -84,7 +86,7 @@ pub fn ucb1_select_virtual(tree: &Tree, pending: &[u32], node: u32, c: f64) -> u
         return u;
     }
     let (counts, means) = virtual_means(tree, pending, node);
-    let ln_n = ((tree.stats[node as usize].visits + in_flight) as f64).ln();
+    let ln_n = libm::log((tree.stats[node as usize].visits + in_flight) as f64);
     let arms = counts.iter().copied().zip(means.iter().copied());
     children.start + ucb1_best(arms, ln_n, c) as u32
 }
