@@ -1,6 +1,7 @@
 //! Dot-product kernels (the CPU backend's, and the ground-truth and map posteriors'):
 //! explicit SIMD with run-time dispatch, bit for bit equal to [`crate::gp::dot`] on every
-//! instruction set.
+//! instruction set. Also the kernel values ([`kernel_values`], [`kernel_pair_values`]):
+//! portable code compiled once per level, bit for bit [`crate::gp::Kernel::eval`].
 //!
 //! `gp::dot` fixes its summation order: eight accumulators, accumulator i adding the
 //! products of the elements ≡ i (mod 8) in index order, the tail (n mod 8 elements) summed

@@ -302,11 +302,6 @@ impl Gp {
         &self.l[start..start + i + 1]
     }
 
-    /// L packed by rows: row i at `[i(i+1)/2 .. i(i+1)/2 + i + 1]`.
-    pub fn factor_packed(&self) -> &[f64] {
-        &self.l
-    }
-
     /// β = L⁻¹ (y − m).
     pub fn beta(&self) -> &[f64] {
         &self.beta
@@ -409,7 +404,7 @@ mod tests {
         });
         for n in [0usize, 1, 2, 7, 8, 9, 31, 200] {
             // Points on and off a lattice, exact repeats of b (zero differences), and far
-            // points whose exponents fall below exp's underflow (k = 0 there).
+            // points whose exponents fall below kexp's underflow (kernel value 0).
             let b = [1.5, -2.25, 7.0];
             let pts: Vec<[f64; 3]> = (0..n)
                 .map(|i| match i % 4 {
@@ -430,6 +425,48 @@ mod tests {
                     &kernel,
                     [&cols[0], &cols[1], &cols[2]],
                     &b,
+                    &mut out,
+                );
+                let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
+                assert_eq!(got, want, "n = {n}, level {}", simd.level());
+            }
+        }
+    }
+
+    #[test]
+    fn pair_kernel_values_equal_eval_bit_for_bit_at_every_simd_level() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        let kernel = Kernel::new(&Hyperparams {
+            mean: 0.0,
+            outputscale: 0.02838,
+            lengthscales: [14.134, 14.134, 0.6],
+            noise: 0.7,
+        });
+        // Whole blocks, a remainder, and both; pairs of equal points among them.
+        for n in [0usize, 5, 32, 64, 276, 289] {
+            let pair = |_| {
+                let x = [0; 3].map(|_| rng.gen_range(0.0..30.0));
+                let y = if rng.gen_bool(0.1) {
+                    x
+                } else {
+                    [0; 3].map(|_| rng.gen_range(0.0..30.0))
+                };
+                (x, y)
+            };
+            let pairs: Vec<([f64; 3], [f64; 3])> = (0..n).map(pair).collect();
+            let xs: [Vec<f64>; 3] = [0, 1, 2].map(|k| pairs.iter().map(|p| p.0[k]).collect());
+            let ys: [Vec<f64>; 3] = [0, 1, 2].map(|k| pairs.iter().map(|p| p.1[k]).collect());
+            let want: Vec<u64> = pairs
+                .iter()
+                .map(|(x, y)| kernel.eval(x, y).to_bits())
+                .collect();
+            for simd in crate::simd::Simd::available() {
+                let mut out = vec![f64::NAN; n];
+                crate::simd::kernel_pair_values(
+                    simd,
+                    &kernel,
+                    [&xs[0], &xs[1], &xs[2]],
+                    [&ys[0], &ys[1], &ys[2]],
                     &mut out,
                 );
                 let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
