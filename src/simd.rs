@@ -241,11 +241,11 @@ pub fn dot1(simd: Simd, x: &[f64], y: &[f64]) -> f64 {
 
 /// `out[a]` = k(x_a, b) for the points x_a = `(xs[0][a], xs[1][a], xs[2][a])`, a <
 /// `out.len()`: [`Kernel::values`] compiled for `simd`'s instruction set. Its loop has no
-/// branches and uses only + − × `floor` and bit shifts (the kernel's `exp` is
-/// [`crate::gp::kexp`]), each exactly rounded, so the compiler runs a register of points at
-/// a time with the scalar code's operations in the scalar code's order: the same bits at
-/// every level, without hand-written intrinsics. (At SSE2 there is no vector `floor`, so
-/// that level runs the portable loop.)
+/// branches and uses only + − × and bit shifts (the kernel's `exp` is [`crate::gp::kexp`]),
+/// each exactly rounded, so the compiler runs a register of points at a time with the
+/// scalar code's operations in the scalar code's order: the same bits at every level,
+/// without hand-written intrinsics. (SSE2 is x86-64's baseline, so at that level the
+/// portable build of the loop already is the SSE2 one.)
 #[inline]
 pub fn kernel_values(simd: Simd, kernel: &Kernel, xs: [&[f64]; 3], b: &[f64; 3], out: &mut [f64]) {
     match simd.0 {
@@ -396,61 +396,24 @@ fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
 mod x86 {
     use crate::gp::Kernel;
 
-    /// [`Kernel::values`] with AVX-512F (vrndscalepd for `floor`, 512-bit shifts).
-    ///
-    /// # Safety
-    /// The CPU runs AVX-512F.
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn kernel_values_avx512(
-        kernel: &Kernel,
-        xs: [&[f64]; 3],
-        b: &[f64; 3],
-        out: &mut [f64],
-    ) {
-        kernel.values(xs, b, out)
+    // A `#[target_feature]` wrapper around one of the portable kernel-value loops: the loop
+    // is `#[inline(always)]`, so the wrapper compiles it for that instruction set.
+    macro_rules! compiled_for {
+        ($name:ident, $feature:literal, $method:ident, $second:ident: $ty:ty) => {
+            #[doc = concat!("[`Kernel::", stringify!($method), "`] compiled for ", $feature, ".")]
+            ///
+            /// # Safety
+            /// The CPU runs the instruction set.
+            #[target_feature(enable = $feature)]
+            pub unsafe fn $name(kernel: &Kernel, xs: [&[f64]; 3], $second: $ty, out: &mut [f64]) {
+                kernel.$method(xs, $second, out)
+            }
+        };
     }
-
-    /// [`Kernel::pair_values`] with AVX-512F.
-    ///
-    /// # Safety
-    /// The CPU runs AVX-512F.
-    #[target_feature(enable = "avx512f")]
-    pub unsafe fn kernel_pair_values_avx512(
-        kernel: &Kernel,
-        xs: [&[f64]; 3],
-        ys: [&[f64]; 3],
-        out: &mut [f64],
-    ) {
-        kernel.pair_values(xs, ys, out)
-    }
-
-    /// [`Kernel::pair_values`] with AVX.
-    ///
-    /// # Safety
-    /// The CPU runs AVX.
-    #[target_feature(enable = "avx")]
-    pub unsafe fn kernel_pair_values_avx(
-        kernel: &Kernel,
-        xs: [&[f64]; 3],
-        ys: [&[f64]; 3],
-        out: &mut [f64],
-    ) {
-        kernel.pair_values(xs, ys, out)
-    }
-
-    /// [`Kernel::values`] with AVX (vroundpd for `floor`).
-    ///
-    /// # Safety
-    /// The CPU runs AVX.
-    #[target_feature(enable = "avx")]
-    pub unsafe fn kernel_values_avx(
-        kernel: &Kernel,
-        xs: [&[f64]; 3],
-        b: &[f64; 3],
-        out: &mut [f64],
-    ) {
-        kernel.values(xs, b, out)
-    }
+    compiled_for!(kernel_values_avx512, "avx512f", values, b: &[f64; 3]);
+    compiled_for!(kernel_values_avx, "avx", values, b: &[f64; 3]);
+    compiled_for!(kernel_pair_values_avx512, "avx512f", pair_values, ys: [&[f64]; 3]);
+    compiled_for!(kernel_pair_values_avx, "avx", pair_values, ys: [&[f64]; 3]);
 
     /// One instruction set's kernels: `$lanes` f64 per register, `8 / $lanes` registers
     /// per dot product's eight accumulators, `$block` dot products at a time (enough
