@@ -1,5 +1,5 @@
-//! The kernel's `exp`, written with + − × and `floor` only, so that it gives the same bits
-//! on every machine, instruction set and backend.
+//! The kernel's `exp`, written with + − × only (and a bit shift to build 2^k), so that it
+//! gives the same bits on every machine, instruction set and backend.
 //!
 //! Why not `f64::exp`: it is the platform libm's, and glibc picks FMA variants at run time
 //! (so a CPU without FMA rounds differently: 168 of the 285 golden fingerprints moved when
@@ -98,7 +98,7 @@ pub fn kexp_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
         } else if k[l] <= 1024.0 {
             y
         } else {
-            // k > 1024 (x > 709.8: +∞) or NaN (NaN · ∞ = NaN).
+            // k > 1024 (x ≥ 710.1: +∞) or NaN (NaN · ∞ = NaN).
             x[l] * f64::INFINITY
         };
     }
