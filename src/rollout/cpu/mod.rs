@@ -54,8 +54,9 @@ impl CpuBelief {
     /// The same arithmetic as conditioning step by step with
     /// [`crate::gp::fantasy::PathConditioner`] on `kn(a, j) = k(a, j) − v_a · v_j`, done
     /// in an order the CPU runs faster: first every out-of-date cell of the path together,
-    /// then the path's Gram products step by step (one multi-operand kernel call per step),
-    /// then the fantasy variances column by column ([`PathSolver`]).
+    /// then the kernel values k(a, j) of all the path's pairs in one call, then the Gram
+    /// products step by step (one multi-operand kernel call per step), then the fantasy
+    /// variances column by column ([`PathSolver`]).
     fn simulate(&mut self, req: &SimRequest, out: &mut Vec<f64>) {
         out.clear();
         let Scratch {
