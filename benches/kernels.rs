@@ -6,8 +6,9 @@
 //! - `shared/LEVEL/n100x23`: 23 dot products of length 100 sharing one operand (a path
 //!   step's Gram products at the episode's mean n): the shape that gains from SIMD;
 //! - `kernel_values/LEVEL/288`: the kernel values of a 24-step path's 276 pairs (padded to
-//!   whole blocks), `gp::kexp` on every lane; `kernel_values/libm/276` the same exponents
-//!   through libm's `exp` one at a time, the peer it replaced.
+//!   whole blocks), `gp::kexp` on every lane; `kernel_values/std_exp/276` the same exponents
+//!   through `f64::exp` (the platform's libm, glibc here) one at a time, the peer it
+//!   replaced.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
@@ -80,7 +81,7 @@ fn kernels(c: &mut Criterion) {
         })
         .collect();
     g.throughput(Throughput::Elements(exps.len() as u64));
-    g.bench_function("libm/276", |bench| {
+    g.bench_function("std_exp/276", |bench| {
         bench.iter(|| {
             let s: f64 = std::hint::black_box(&exps).iter().map(|e| e.exp()).sum();
             s

@@ -5,8 +5,9 @@
 //! (so a CPU without FMA rounds differently: 168 of the 285 golden fingerprints moved when
 //! the non-FMA variants were forced), while the f64 shader cannot use SPIR-V's `Exp` at all
 //! (it is defined for 32-bit floats only) and computes its own. One function for all of
-//! them — this one, operation for operation the f64 shader's `kexp`
-//! ([`crate::rollout::gpu`]'s `EXP_F64`) — makes the CPU backend reproducible across CPUs
+//! them — this one, the f64 shader's `kexp` ([`crate::rollout::gpu`]'s `EXP_F64`) in the
+//! same operations, except that it finds floor(y) by rounding (exact over the range used)
+//! where the shader calls `floor` — makes the CPU backend reproducible across CPUs
 //! and gives the shader the CPU's kernel values. Being made of plain arithmetic, it also
 //! runs many arguments per SIMD register ([`crate::simd::kernel_values`]), where libm's
 //! `exp` was a seventh of an episode.

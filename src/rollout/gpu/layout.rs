@@ -198,10 +198,11 @@ fn dot_fn(name: &str, params: &str, a: &str, b: &str) -> String {
 
 /// exp for kernel exponents (x ≤ 0) from + and × only: SPIR-V's GLSL.std.450 `Exp` is
 /// defined for 16- and 32-bit floats only, and drivers differ on what they do with an f64
-/// one. The CPU's kernel exp, [`crate::gp::kexp`], is this function operation for operation
-/// (a unit test pins the constants), so the two backends compute the same kernel values
-/// wherever the driver does not fuse a multiply and an add. Cody–Waite reduction x = k ln2 + r (fdlibm's split of ln2, so k·ln2_hi is exact),
-/// a degree-13 Taylor polynomial on |r| ≤ ln2/2 (truncation < 4e-18 relative), and 2^k as a
+/// one. The CPU's kernel exp, [`crate::gp::kexp`], is the same arithmetic (it finds the
+/// same floor by rounding; a unit test pins the constants), so the two backends compute
+/// the same kernel values wherever the driver does not fuse a multiply and an add.
+/// Cody–Waite reduction x = k ln2 + r (fdlibm's split of ln2, so k·ln2_hi is exact), a
+/// degree-13 Taylor polynomial on |r| ≤ ln2/2 (truncation < 4e-18 relative), and 2^k as a
 /// product of exact powers of two. Below −708 the true value is subnormal (< 3e-308) and 0
 /// is returned.
 const EXP_F64: &str = "fn kexp(x: real) -> real {
