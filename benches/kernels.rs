@@ -13,7 +13,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 
 use gpomcp::gp::{Hyperparams, Kernel};
-use gpomcp::simd::{dot1, dots, kernel_pair_values, Simd};
+use gpomcp::simd::{dot1, dots, kernel_path_values, Simd};
 
 fn vector(n: usize, salt: f64) -> Vec<f64> {
     (0..n).map(|i| (i as f64 * 0.37 + salt).sin()).collect()
@@ -62,24 +62,12 @@ fn kernels(c: &mut Criterion) {
     let walk: Vec<[f64; 3]> = (0..24)
         .map(|s| [0.6 * (s % 5) as f64, 0.6 * (s % 3) as f64, 0.15 * s as f64])
         .collect();
-    let mut pairs: [Vec<f64>; 6] = Default::default();
+    let mut exps = Vec::new();
     for j in 0..walk.len() {
         for a in 0..j {
-            for k in 0..3 {
-                pairs[k].push(walk[a][k]);
-                pairs[3 + k].push(walk[j][k]);
-            }
+            exps.push(kernel.exponent(&walk[a], &walk[j]));
         }
     }
-    let exps: Vec<f64> = (0..pairs[0].len())
-        .map(|i| {
-            let (x, y) = (
-                [0, 1, 2].map(|k| pairs[k][i]),
-                [3, 4, 5].map(|k| pairs[k][i]),
-            );
-            kernel.exponent(&x, &y)
-        })
-        .collect();
     g.throughput(Throughput::Elements(exps.len() as u64));
     g.bench_function("std_exp/276", |bench| {
         bench.iter(|| {
@@ -87,19 +75,18 @@ fn kernels(c: &mut Criterion) {
             s
         })
     });
-    let padded = pairs[0].len().div_ceil(gpomcp::gp::VALUE_BLOCK) * gpomcp::gp::VALUE_BLOCK;
-    for p in pairs.iter_mut() {
-        p.resize(padded, 0.0);
-    }
-    let mut out = vec![0.0; padded];
-    let [a0, a1, a2, b0, b1, b2] = &pairs;
+    // The path's kernel values as the CPU backend computes them: exponents from the
+    // coordinate arrays, kexp over whole blocks.
+    let cols: [Vec<f64>; 3] = [0, 1, 2].map(|k| walk.iter().map(|p| p[k]).collect());
+    let d = walk.len();
+    let mut out = vec![0.0; gpomcp::gp::path_values_len(d)];
     for simd in Simd::available() {
         g.bench_with_input(
-            BenchmarkId::new("kexp", format!("{}/{padded}", simd.level())),
+            BenchmarkId::new("kexp", format!("{}/{}", simd.level(), out.len())),
             &simd,
             |bench, &simd| {
                 bench.iter(|| {
-                    kernel_pair_values(simd, &kernel, [a0, a1, a2], [b0, b1, b2], &mut out);
+                    kernel_path_values(simd, &kernel, [&cols[0], &cols[1], &cols[2]], d, &mut out);
                     std::hint::black_box(&out);
                 })
             },

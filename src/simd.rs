@@ -1,6 +1,6 @@
 //! Dot-product kernels (the CPU backend's, and the ground-truth and map posteriors'):
 //! explicit SIMD with run-time dispatch, bit for bit equal to [`crate::gp::dot`] on every
-//! instruction set. Also the kernel values ([`kernel_values`], [`kernel_pair_values`]):
+//! instruction set. Also the kernel values ([`kernel_values`], [`kernel_path_values`]):
 //! portable code compiled once per level, bit for bit [`crate::gp::Kernel::eval`].
 //!
 //! `gp::dot` fixes its summation order: eight accumulators, accumulator i adding the
@@ -259,24 +259,18 @@ pub fn kernel_values(simd: Simd, kernel: &Kernel, xs: [&[f64]; 3], b: &[f64; 3],
     }
 }
 
-/// `out[i]` = k(x_i, y_i) for pairs of points given by coordinate arrays:
-/// [`Kernel::pair_values`] compiled for `simd`'s instruction set, as [`kernel_values`].
+/// k(x_a, x_j) of every pair a < j of a path's `d` points, j by j:
+/// [`Kernel::path_values`] compiled for `simd`'s instruction set, as [`kernel_values`].
 #[inline]
-pub fn kernel_pair_values(
-    simd: Simd,
-    kernel: &Kernel,
-    xs: [&[f64]; 3],
-    ys: [&[f64]; 3],
-    out: &mut [f64],
-) {
+pub fn kernel_path_values(simd: Simd, kernel: &Kernel, xs: [&[f64]; 3], d: usize, out: &mut [f64]) {
     match simd.0 {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: a `Simd` holds only levels this CPU runs (see `Simd::new`).
-        Level::Avx512 => unsafe { x86::kernel_pair_values_avx512(kernel, xs, ys, out) },
+        Level::Avx512 => unsafe { x86::kernel_path_values_avx512(kernel, xs, d, out) },
         #[cfg(target_arch = "x86_64")]
         // SAFETY: as above.
-        Level::Avx => unsafe { x86::kernel_pair_values_avx(kernel, xs, ys, out) },
-        _ => kernel.pair_values(xs, ys, out),
+        Level::Avx => unsafe { x86::kernel_path_values_avx(kernel, xs, d, out) },
+        _ => kernel.path_values(xs, d, out),
     }
 }
 
@@ -394,6 +388,8 @@ fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    use std::arch::x86_64::*;
+
     use crate::gp::Kernel;
 
     // A `#[target_feature]` wrapper around one of the portable kernel-value loops: the loop
@@ -412,8 +408,132 @@ mod x86 {
     }
     compiled_for!(kernel_values_avx512, "avx512f", values, b: &[f64; 3]);
     compiled_for!(kernel_values_avx, "avx", values, b: &[f64; 3]);
-    compiled_for!(kernel_pair_values_avx512, "avx512f", pair_values, ys: [&[f64]; 3]);
-    compiled_for!(kernel_pair_values_avx, "avx", pair_values, ys: [&[f64]; 3]);
+    compiled_for!(kernel_path_values_avx512, "avx512f", path_values, d: usize);
+    compiled_for!(kernel_path_values_avx, "avx", path_values, d: usize);
+
+    // The end of a whole block of dot products ([`super::finish`]'s combine and tail), one
+    // operand per lane: each lane does that scalar code's additions on its own operand's
+    // values in its order (the combine's pairings, then the tail from −0.0 left to right,
+    // then combine + tail). Addition is commutative bit for bit, so only which values
+    // meet in each addition matters, not their places in the instruction.
+
+    /// The combines of four AVX dot products (accumulator registers `[a0..a3]`,
+    /// `[a4..a7]` each), in operand order.
+    ///
+    /// # Safety
+    /// The CPU runs AVX.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    unsafe fn combine_avx(acc: &[[__m256d; 2]; 4]) -> __m256d {
+        // [a0 + a1, a4 + a5, a2 + a3, a6 + a7] per operand.
+        let t = acc.map(|[lo, hi]| _mm256_hadd_pd(lo, hi));
+        // [(a0 + a1) + (a2 + a3), (a4 + a5) + (a6 + a7)] of operands p and q, side by side.
+        let pair = |p: __m256d, q: __m256d| {
+            _mm256_add_pd(
+                _mm256_permute2f128_pd::<0x20>(p, q),
+                _mm256_permute2f128_pd::<0x31>(p, q),
+            )
+        };
+        let (s02, s13) = (pair(t[0], t[2]), pair(t[1], t[3]));
+        // Lane k: h0 + h1 of operand k.
+        _mm256_hadd_pd(s02, s13)
+    }
+
+    /// The tails of four dot products, one operand per lane: Σ x_tail[t] · y_k[body + t]
+    /// from −0.0, left to right.
+    ///
+    /// # Safety
+    /// The CPU runs AVX; every `ys[k]` holds ≥ body + x_tail.len() f64.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    unsafe fn tail_avx(x_tail: &[f64], ys: [*const f64; 4], body: usize) -> __m256d {
+        let mut tail = _mm256_set1_pd(-0.0);
+        for (t, &x) in x_tail.iter().enumerate() {
+            let i = body + t;
+            // SAFETY: i < body + x_tail.len() (the caller's bound).
+            let y = unsafe {
+                _mm256_set_pd(*ys[3].add(i), *ys[2].add(i), *ys[1].add(i), *ys[0].add(i))
+            };
+            tail = _mm256_add_pd(tail, _mm256_mul_pd(_mm256_set1_pd(x), y));
+        }
+        tail
+    }
+
+    /// `out[k]` = the dot product of block operand k from its accumulators.
+    ///
+    /// # Safety
+    /// The CPU runs AVX; every `ys[k]` holds ≥ body + x_tail.len() f64.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(super) unsafe fn finish_avx(
+        acc: &[[__m256d; 2]; 4],
+        x_tail: &[f64],
+        ys: &[*const f64; 4],
+        body: usize,
+        out: &mut [f64; 4],
+    ) {
+        // SAFETY: the caller's guarantees.
+        let r = unsafe { _mm256_add_pd(combine_avx(acc), tail_avx(x_tail, *ys, body)) };
+        // SAFETY: out holds 4 f64.
+        unsafe { _mm256_storeu_pd(out.as_mut_ptr(), r) };
+    }
+
+    /// [`finish_avx`] for AVX-512's eight operands (one register of eight accumulators
+    /// each): its two halves are the AVX registers of two blocks of four.
+    ///
+    /// # Safety
+    /// The CPU runs AVX-512F; every `ys[k]` holds ≥ body + x_tail.len() f64.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) unsafe fn finish_avx512(
+        acc: &[[__m512d; 1]; 8],
+        x_tail: &[f64],
+        ys: &[*const f64; 8],
+        body: usize,
+        out: &mut [f64; 8],
+    ) {
+        let halves =
+            |[a]: [__m512d; 1]| [_mm512_castpd512_pd256(a), _mm512_extractf64x4_pd::<1>(a)];
+        for g in 0..2 {
+            let regs: [[__m256d; 2]; 4] = std::array::from_fn(|k| halves(acc[4 * g + k]));
+            let ptrs: [*const f64; 4] = std::array::from_fn(|k| ys[4 * g + k]);
+            // SAFETY: the caller's guarantees; out holds 8 f64.
+            unsafe {
+                let r = _mm256_add_pd(combine_avx(&regs), tail_avx(x_tail, ptrs, body));
+                _mm256_storeu_pd(out.as_mut_ptr().add(4 * g), r);
+            }
+        }
+    }
+
+    /// [`finish_avx`] for SSE2's two operands (four registers of two accumulators each).
+    ///
+    /// # Safety
+    /// The CPU runs SSE2; every `ys[k]` holds ≥ body + x_tail.len() f64.
+    #[target_feature(enable = "sse2")]
+    #[inline]
+    pub(super) unsafe fn finish_sse2(
+        acc: &[[__m128d; 4]; 2],
+        x_tail: &[f64],
+        ys: &[*const f64; 2],
+        body: usize,
+        out: &mut [f64; 2],
+    ) {
+        // [a(2r) + a(2r+1) of operand 0, the same of operand 1].
+        let u: [__m128d; 4] = std::array::from_fn(|r| {
+            let (p, q) = (acc[0][r], acc[1][r]);
+            _mm_add_pd(_mm_unpacklo_pd(p, q), _mm_unpackhi_pd(p, q))
+        });
+        let combine = _mm_add_pd(_mm_add_pd(u[0], u[1]), _mm_add_pd(u[2], u[3]));
+        let mut tail = _mm_set1_pd(-0.0);
+        for (t, &x) in x_tail.iter().enumerate() {
+            let i = body + t;
+            // SAFETY: i < body + x_tail.len() (the caller's bound).
+            let y = unsafe { _mm_set_pd(*ys[1].add(i), *ys[0].add(i)) };
+            tail = _mm_add_pd(tail, _mm_mul_pd(_mm_set1_pd(x), y));
+        }
+        // SAFETY: out holds 2 f64.
+        unsafe { _mm_storeu_pd(out.as_mut_ptr(), _mm_add_pd(combine, tail)) };
+    }
 
     /// One instruction set's kernels: `$lanes` f64 per register, `8 / $lanes` registers
     /// per dot product's eight accumulators, `$block` dot products at a time (enough
@@ -421,7 +541,7 @@ mod x86 {
     macro_rules! kernels {
         ($name:ident, $feature:literal, $vec:ty, $lanes:expr, $block:expr,
          $zero:ident, $load:ident, $mul:ident, $add:ident, $store:ident,
-         $set1:ident, $sub:ident, $div:ident) => {
+         $set1:ident, $sub:ident, $div:ident, $finish:path) => {
             pub mod $name {
                 use std::arch::x86_64::*;
 
@@ -440,7 +560,7 @@ mod x86 {
                     x: *const f64,
                     ys: [*const f64; K],
                     chunks: usize,
-                ) -> [[f64; 8]; K] {
+                ) -> [[$vec; REGS]; K] {
                     let mut acc: [[$vec; REGS]; K] = [[$zero(); REGS]; K];
                     for c in 0..chunks {
                         for r in 0..REGS {
@@ -454,8 +574,18 @@ mod x86 {
                             }
                         }
                     }
+                    acc
+                }
+
+                /// The accumulators of `block` as the scalar code's `[f64; 8]`s.
+                ///
+                /// # Safety
+                /// The CPU runs `$feature`.
+                #[target_feature(enable = $feature)]
+                #[inline]
+                unsafe fn spill<const K: usize>(acc: &[[$vec; REGS]; K]) -> [[f64; 8]; K] {
                     let mut out = [[0.0f64; 8]; K];
-                    for (o, acc_k) in out.iter_mut().zip(&acc) {
+                    for (o, acc_k) in out.iter_mut().zip(acc) {
                         for (r, &v) in acc_k.iter().enumerate() {
                             // SAFETY: o has 8 = REGS × LANES slots.
                             unsafe { $store(o.as_mut_ptr().add(r * LANES), v) };
@@ -485,6 +615,19 @@ mod x86 {
                     }
                     // SAFETY: every operand holds ≥ n ≥ body elements (checked above).
                     let acc = unsafe { block::<K>(x.as_ptr(), ptrs, body / 8) };
+                    if let Ok(full) = <&[[$vec; REGS]; BLOCK]>::try_from(&acc[..]) {
+                        // A whole block: its combines and tails side by side in the lanes.
+                        let ptrs: &[*const f64; BLOCK] =
+                            (&ptrs[..]).try_into().expect("K = BLOCK here");
+                        let out: &mut [f64; BLOCK] = (&mut out[first..first + BLOCK])
+                            .try_into()
+                            .expect("one output per operand");
+                        // SAFETY: every operand holds ≥ n elements (checked above).
+                        unsafe { $finish(full, &x[body..], ptrs, body, out) };
+                        return;
+                    }
+                    // SAFETY: as above.
+                    let acc = unsafe { spill::<K>(&acc) };
                     for (k, acc_k) in acc.iter().enumerate() {
                         let yk = ys.get(first + k, n);
                         out[first + k] = super::super::finish(acc_k, &x[body..], &yk[body..n]);
@@ -594,7 +737,8 @@ mod x86 {
         _mm512_storeu_pd,
         _mm512_set1_pd,
         _mm512_sub_pd,
-        _mm512_div_pd
+        _mm512_div_pd,
+        super::finish_avx512
     );
     kernels!(
         avx,
@@ -609,7 +753,8 @@ mod x86 {
         _mm256_storeu_pd,
         _mm256_set1_pd,
         _mm256_sub_pd,
-        _mm256_div_pd
+        _mm256_div_pd,
+        super::finish_avx
     );
     kernels!(
         sse2,
@@ -624,7 +769,8 @@ mod x86 {
         _mm_storeu_pd,
         _mm_set1_pd,
         _mm_sub_pd,
-        _mm_div_pd
+        _mm_div_pd,
+        super::finish_sse2
     );
 }
 

@@ -86,6 +86,12 @@ impl Hyperparams {
 /// Points per block of [`Kernel::values`]: four AVX-512 registers (eight AVX ones).
 pub const VALUE_BLOCK: usize = 32;
 
+/// The length [`Kernel::path_values`] needs for a path of `d` points: its d (d − 1) / 2
+/// pairs rounded up to whole [`VALUE_BLOCK`]s.
+pub fn path_values_len(d: usize) -> usize {
+    (d * d.saturating_sub(1) / 2).div_ceil(VALUE_BLOCK) * VALUE_BLOCK
+}
+
 /// `x[start..start + VALUE_BLOCK]` as an array.
 #[inline(always)]
 fn block_of(x: &[f64], start: usize) -> &[f64; VALUE_BLOCK] {
@@ -151,27 +157,41 @@ impl Kernel {
         }
     }
 
-    /// `out[i]` = k(x_i, y_i) for the pairs of points x_i = `(xs[0][i], xs[1][i],
-    /// xs[2][i])`, y_i likewise from `ys` (i < `out.len()`), bit for bit [`Self::eval`]`(x_i,
-    /// y_i)`; see [`Self::values`].
+    /// k(x_a, x_j) of every pair a < j of the `d` points x_i = `(xs[0][i], xs[1][i],
+    /// xs[2][i])` (a path's cells), j by j: pair (a, j) at `out[j (j − 1) / 2 + a]`, bit
+    /// for bit [`Self::eval`]`(x_a, x_j)`. `out` must hold [`path_values_len`]`(d)`
+    /// values: the pairs padded to whole blocks (the padding's values are unused).
+    ///
+    /// The exponents come straight from the coordinate arrays (one contiguous run of a's
+    /// per j, which the compiler vectorises), then `kexp` runs over whole blocks of them;
+    /// no pair arrays are built.
     #[inline(always)]
-    pub fn pair_values(&self, xs: [&[f64]; 3], ys: [&[f64]; 3], out: &mut [f64]) {
-        let n = out.len();
+    pub fn path_values(&self, xs: [&[f64]; 3], d: usize, out: &mut [f64]) {
         let [x0, x1, x2] = xs;
-        let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
-        let [y0, y1, y2] = ys;
-        let (y0, y1, y2) = (&y0[..n], &y1[..n], &y2[..n]);
-        let full = n - n % VALUE_BLOCK;
-        for s in (0..full).step_by(VALUE_BLOCK) {
-            let x = [block_of(x0, s), block_of(x1, s), block_of(x2, s)];
-            let y = [block_of(y0, s), block_of(y1, s), block_of(y2, s)];
+        let (x0, x1, x2) = (&x0[..d], &x1[..d], &x2[..d]);
+        let pairs = d * d.saturating_sub(1) / 2;
+        let out = &mut out[..path_values_len(d)];
+        let [c0, c1, c2] = self.neg_half_inv_l2;
+        let mut first = 0;
+        for j in 1..d {
+            let (b0, b1, b2) = (x0[j], x1[j], x2[j]);
+            let row = &mut out[first..first + j];
+            for (((e, &a0), &a1), &a2) in row.iter_mut().zip(x0).zip(x1).zip(x2) {
+                // `block`'s exponent of the difference x_a − x_j, in its order.
+                let (d0, d1, d2) = (a0 - b0, a1 - b1, a2 - b2);
+                *e = 0.0;
+                *e += c0 * d0 * d0;
+                *e += c1 * d1 * d1;
+                *e += c2 * d2 * d2;
+            }
+            first += j;
+        }
+        out[pairs..].fill(0.0);
+        for s in (0..out.len()).step_by(VALUE_BLOCK) {
             let o: &mut [f64; VALUE_BLOCK] = (&mut out[s..s + VALUE_BLOCK])
                 .try_into()
                 .expect("a block has VALUE_BLOCK elements");
-            *o = self.block(|k, l| x[k][l] - y[k][l]);
-        }
-        for i in full..n {
-            out[i] = self.eval(&[x0[i], x1[i], x2[i]], &[y0[i], y1[i], y2[i]]);
+            *o = kexp::kexp_lanes(o).map(|x| self.outputscale * x);
         }
     }
 
@@ -434,7 +454,7 @@ mod tests {
     }
 
     #[test]
-    fn pair_kernel_values_equal_eval_bit_for_bit_at_every_simd_level() {
+    fn path_kernel_values_equal_eval_bit_for_bit_at_every_simd_level() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         let kernel = Kernel::new(&Hyperparams {
             mean: 0.0,
@@ -442,35 +462,40 @@ mod tests {
             lengthscales: [14.134, 14.134, 0.6],
             noise: 0.7,
         });
-        // Whole blocks, a remainder, and both; pairs of equal points among them.
-        for n in [0usize, 5, 32, 64, 276, 289] {
-            let pair = |_| {
-                let x = [0; 3].map(|_| rng.gen_range(0.0..30.0));
-                let y = if rng.gen_bool(0.1) {
-                    x
-                } else {
-                    [0; 3].map(|_| rng.gen_range(0.0..30.0))
-                };
-                (x, y)
-            };
-            let pairs: Vec<([f64; 3], [f64; 3])> = (0..n).map(pair).collect();
-            let xs: [Vec<f64>; 3] = [0, 1, 2].map(|k| pairs.iter().map(|p| p.0[k]).collect());
-            let ys: [Vec<f64>; 3] = [0, 1, 2].map(|k| pairs.iter().map(|p| p.1[k]).collect());
-            let want: Vec<u64> = pairs
-                .iter()
-                .map(|(x, y)| kernel.eval(x, y).to_bits())
+        // Paths with no pairs, part of a block, whole blocks and a part (d = 24: 276
+        // pairs), exactly whole blocks (d = 64: 2016 pairs = 63 blocks); repeated points
+        // (zero differences) and far ones (kernel values that underflow to 0).
+        for d in [0usize, 1, 2, 5, 9, 24, 33, 64] {
+            let pts: Vec<[f64; 3]> = (0..d)
+                .map(|i| match i % 5 {
+                    4 => [0.6, 1.2, 0.15],
+                    3 => [0; 3].map(|_| rng.gen_range(-300.0..300.0)),
+                    _ => [0; 3].map(|_| rng.gen_range(0.0..30.0)),
+                })
                 .collect();
+            let cols: [Vec<f64>; 3] = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).collect());
+            let mut want = Vec::new();
+            for j in 0..d {
+                for a in 0..j {
+                    want.push(kernel.eval(&pts[a], &pts[j]).to_bits());
+                }
+            }
+            if d == 64 {
+                assert!(want.contains(&0), "some exponents underflow");
+            }
+            assert_eq!(path_values_len(d) % VALUE_BLOCK, 0);
+            assert!(path_values_len(d) >= want.len());
             for simd in crate::simd::Simd::available() {
-                let mut out = vec![f64::NAN; n];
-                crate::simd::kernel_pair_values(
+                let mut out = vec![f64::NAN; path_values_len(d)];
+                crate::simd::kernel_path_values(
                     simd,
                     &kernel,
-                    [&xs[0], &xs[1], &xs[2]],
-                    [&ys[0], &ys[1], &ys[2]],
+                    [&cols[0], &cols[1], &cols[2]],
+                    d,
                     &mut out,
                 );
-                let got: Vec<u64> = out.iter().map(|v| v.to_bits()).collect();
-                assert_eq!(got, want, "n = {n}, level {}", simd.level());
+                let got: Vec<u64> = out[..want.len()].iter().map(|v| v.to_bits()).collect();
+                assert_eq!(got, want, "d = {d}, level {}", simd.level());
             }
         }
     }

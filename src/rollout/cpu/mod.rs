@@ -7,12 +7,12 @@ use rayon::prelude::*;
 
 use super::{walk_cells, BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
 use crate::env::{CellId, Grid};
-use crate::gp::{Gp, Hyperparams, VALUE_BLOCK};
+use crate::gp::{path_values_len, Gp, Hyperparams};
 
 pub mod cache;
 pub mod path;
 
-use crate::simd::{dots, kernel_pair_values, Simd};
+use crate::simd::{dots, kernel_path_values, Simd};
 use cache::PosteriorCache;
 use path::PathSolver;
 
@@ -39,10 +39,7 @@ struct Scratch {
     gram: Vec<f64>,
     /// The path's cell coordinates, one array per dimension.
     coords: [Vec<f64>; 3],
-    /// The pairs (x_a, x_j), a < j, of the path's cells, j by j: the coordinates of x_a
-    /// (one array per dimension), then those of x_j.
-    pairs: [Vec<f64>; 6],
-    /// k(x_a, x_j) of those pairs.
+    /// k(x_a, x_j) of the pairs a < j of the path's cells, j by j.
     kvals: Vec<f64>,
     var: Vec<f64>,
     path: PathSolver,
@@ -66,7 +63,6 @@ impl CpuBelief {
             kn_self,
             gram,
             coords,
-            pairs,
             kvals,
             var,
             path,
@@ -97,23 +93,9 @@ impl CpuBelief {
         }
         // k(x_a, x_j) of every pair a < j of the path (j by j), in one call: a few hundred
         // kernel values fill the SIMD registers where one step's few would not.
-        for p in pairs.iter_mut() {
-            p.clear();
-        }
-        for j in 0..d {
-            for (k, c) in coords.iter().enumerate() {
-                pairs[k].extend_from_slice(&c[..j]);
-                pairs[3 + k].extend(std::iter::repeat_n(c[j], j));
-            }
-        }
-        // Padded to whole blocks of the kernel-value loop (the padding's values are unused).
-        let blocks = pairs[0].len().div_ceil(VALUE_BLOCK) * VALUE_BLOCK;
-        for p in pairs.iter_mut() {
-            p.resize(blocks, 0.0);
-        }
-        kvals.resize(blocks, 0.0);
-        let [a0, a1, a2, b0, b1, b2] = &*pairs;
-        kernel_pair_values(self.simd, &kernel, [a0, a1, a2], [b0, b1, b2], kvals);
+        kvals.resize(path_values_len(d), 0.0);
+        let [c0, c1, c2] = &*coords;
+        kernel_path_values(self.simd, &kernel, [c0, c1, c2], d, kvals);
         let (kn, stride) = path.begin(d);
         let mut first = 0;
         for j in 0..d {
