@@ -191,7 +191,8 @@ impl Kernel {
             let o: &mut [f64; VALUE_BLOCK] = (&mut out[s..s + VALUE_BLOCK])
                 .try_into()
                 .expect("a block has VALUE_BLOCK elements");
-            *o = kexp::kexp_lanes(o).map(|x| self.outputscale * x);
+            let y = kexp::kexp_lanes(o);
+            self.scale_into(&y, o);
         }
     }
 
@@ -211,7 +212,19 @@ impl Kernel {
             *e += c1 * d1 * d1;
             *e += c2 * d2 * d2;
         }
-        kexp::kexp_lanes(&e).map(|x| self.outputscale * x)
+        let mut out = [0.0; VALUE_BLOCK];
+        self.scale_into(&kexp::kexp_lanes(&e), &mut out);
+        out
+    }
+
+    /// `out[l]` = s · `exp_e[l]` ([`Self::from_exponent`] per lane). A loop rather than
+    /// `array::map`, which the compiler left as a call copying the block through the stack
+    /// (a tenth of the path's kernel-value time).
+    #[inline(always)]
+    fn scale_into(&self, exp_e: &[f64; VALUE_BLOCK], out: &mut [f64; VALUE_BLOCK]) {
+        for (o, &x) in out.iter_mut().zip(exp_e) {
+            *o = self.from_exponent(x);
+        }
     }
 
     /// k from exp(e) of [`Self::exponent`].
