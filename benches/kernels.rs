@@ -49,6 +49,40 @@ fn kernels(c: &mut Criterion) {
             },
         );
     }
+    // A 24-step path's Gram products at n = 100, as `CpuBelief::simulate` computes them:
+    // step j's v with every earlier step's, one multi-operand call per step.
+    let vs: Vec<Vec<f64>> = (0..24).map(|k| vector(100, 0.3 * k as f64)).collect();
+    let vrefs: Vec<&[f64]> = vs.iter().map(Vec::as_slice).collect();
+    let mut gram = vec![0.0; 24];
+    g.throughput(Throughput::Elements(2 * 100 * 276));
+    for simd in Simd::available() {
+        g.bench_with_input(
+            BenchmarkId::new("gram", format!("{}/n100x24", simd.level())),
+            &simd,
+            |bench, &simd| {
+                bench.iter(|| {
+                    for j in 1..24 {
+                        dots(simd, vrefs[j], &vrefs[..j], &mut gram[..j]);
+                        std::hint::black_box(&gram);
+                    }
+                })
+            },
+        );
+    }
+    // The same products in register tiles (`rollout::cpu::gram`).
+    let mut all = vec![0.0; 276];
+    for simd in Simd::available() {
+        g.bench_with_input(
+            BenchmarkId::new("gram_tiles", format!("{}/n100x24", simd.level())),
+            &simd,
+            |bench, &simd| {
+                bench.iter(|| {
+                    gpomcp::rollout::cpu::gram::path_gram(simd, &vrefs[..], 100, &mut all);
+                    std::hint::black_box(&all);
+                })
+            },
+        );
+    }
     g.finish();
 
     // A 24-step random walk's coordinates on the dynamic function's grid, its pairs a < j.

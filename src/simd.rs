@@ -381,13 +381,13 @@ pub fn solve_column(
 
 /// The tail and the final combine of [`crate::gp::dot`], written as it writes them.
 #[inline(always)]
-fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
+pub(crate) fn finish(acc: &[f64; 8], x_tail: &[f64], y_tail: &[f64]) -> f64 {
     let tail: f64 = x_tail.iter().zip(y_tail).map(|(a, b)| a * b).sum();
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
 }
 
 #[cfg(target_arch = "x86_64")]
-mod x86 {
+pub(crate) mod x86 {
     use std::arch::x86_64::*;
 
     use crate::gp::Kernel;
@@ -424,17 +424,24 @@ mod x86 {
     /// The CPU runs AVX.
     #[target_feature(enable = "avx")]
     #[inline]
-    unsafe fn combine_avx(acc: &[[__m256d; 2]; 4]) -> __m256d {
-        // [a0 + a1, a4 + a5, a2 + a3, a6 + a7] per operand.
-        let t = acc.map(|[lo, hi]| _mm256_hadd_pd(lo, hi));
-        // [(a0 + a1) + (a2 + a3), (a4 + a5) + (a6 + a7)] of operands p and q, side by side.
-        let pair = |p: __m256d, q: __m256d| {
-            _mm256_add_pd(
-                _mm256_permute2f128_pd::<0x20>(p, q),
-                _mm256_permute2f128_pd::<0x31>(p, q),
-            )
-        };
-        let (s02, s13) = (pair(t[0], t[2]), pair(t[1], t[3]));
+    pub(crate) unsafe fn combine_avx(acc: &[[__m256d; 2]; 4]) -> __m256d {
+        // [a0 + a1, a4 + a5, a2 + a3, a6 + a7] per operand. (No closures in these
+        // functions: a closure does not inherit the target features, and left as a call it
+        // passes every register through memory.)
+        let t0 = _mm256_hadd_pd(acc[0][0], acc[0][1]);
+        let t1 = _mm256_hadd_pd(acc[1][0], acc[1][1]);
+        let t2 = _mm256_hadd_pd(acc[2][0], acc[2][1]);
+        let t3 = _mm256_hadd_pd(acc[3][0], acc[3][1]);
+        // [(a0 + a1) + (a2 + a3), (a4 + a5) + (a6 + a7)] of operands 0 and 2, side by
+        // side; then of 1 and 3.
+        let s02 = _mm256_add_pd(
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+        );
+        let s13 = _mm256_add_pd(
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        );
         // Lane k: h0 + h1 of operand k.
         _mm256_hadd_pd(s02, s13)
     }
@@ -446,7 +453,7 @@ mod x86 {
     /// The CPU runs AVX; every `ys[k]` holds ≥ body + x_tail.len() f64.
     #[target_feature(enable = "avx")]
     #[inline]
-    unsafe fn tail_avx(x_tail: &[f64], ys: [*const f64; 4], body: usize) -> __m256d {
+    pub(crate) unsafe fn tail_avx(x_tail: &[f64], ys: [*const f64; 4], body: usize) -> __m256d {
         let mut tail = _mm256_set1_pd(-0.0);
         for (t, &x) in x_tail.iter().enumerate() {
             let i = body + t;
@@ -492,11 +499,14 @@ mod x86 {
         body: usize,
         out: &mut [f64; 8],
     ) {
-        let halves =
-            |[a]: [__m512d; 1]| [_mm512_castpd512_pd256(a), _mm512_extractf64x4_pd::<1>(a)];
         for g in 0..2 {
-            let regs: [[__m256d; 2]; 4] = std::array::from_fn(|k| halves(acc[4 * g + k]));
-            let ptrs: [*const f64; 4] = std::array::from_fn(|k| ys[4 * g + k]);
+            let mut regs = [[_mm256_setzero_pd(); 2]; 4];
+            let mut ptrs = [std::ptr::null(); 4];
+            for k in 0..4 {
+                let a = acc[4 * g + k][0];
+                regs[k] = [_mm512_castpd512_pd256(a), _mm512_extractf64x4_pd::<1>(a)];
+                ptrs[k] = ys[4 * g + k];
+            }
             // SAFETY: the caller's guarantees; out holds 8 f64.
             unsafe {
                 let r = _mm256_add_pd(combine_avx(&regs), tail_avx(x_tail, ptrs, body));
@@ -519,10 +529,11 @@ mod x86 {
         out: &mut [f64; 2],
     ) {
         // [a(2r) + a(2r+1) of operand 0, the same of operand 1].
-        let u: [__m128d; 4] = std::array::from_fn(|r| {
+        let mut u = [_mm_setzero_pd(); 4];
+        for (r, u) in u.iter_mut().enumerate() {
             let (p, q) = (acc[0][r], acc[1][r]);
-            _mm_add_pd(_mm_unpacklo_pd(p, q), _mm_unpackhi_pd(p, q))
-        });
+            *u = _mm_add_pd(_mm_unpacklo_pd(p, q), _mm_unpackhi_pd(p, q));
+        }
         let combine = _mm_add_pd(_mm_add_pd(u[0], u[1]), _mm_add_pd(u[2], u[3]));
         let mut tail = _mm_set1_pd(-0.0);
         for (t, &x) in x_tail.iter().enumerate() {

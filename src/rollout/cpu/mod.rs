@@ -10,9 +10,10 @@ use crate::env::{CellId, Grid};
 use crate::gp::{path_values_len, Gp, Hyperparams};
 
 pub mod cache;
+pub mod gram;
 pub mod path;
 
-use crate::simd::{dots, kernel_path_values, Simd};
+use crate::simd::{kernel_path_values, Simd};
 use cache::PosteriorCache;
 use path::PathSolver;
 
@@ -35,7 +36,7 @@ struct Scratch {
     stale: Vec<u32>,
     /// kn(x_j, x_j) of the path's steps (the rest of kn lives in `path`).
     kn_self: Vec<f64>,
-    /// v_a · v_j of one step j with every earlier step a.
+    /// v_a · v_j of the pairs a < j of the path's cells, j by j.
     gram: Vec<f64>,
     /// The path's cell coordinates, one array per dimension.
     coords: [Vec<f64>; 3],
@@ -52,8 +53,8 @@ impl CpuBelief {
     /// [`crate::gp::fantasy::PathConditioner`] on `kn(a, j) = k(a, j) − v_a · v_j`, done
     /// in an order the CPU runs faster: first every out-of-date cell of the path together,
     /// then the kernel values k(a, j) of all the path's pairs in one call, then the Gram
-    /// products step by step (one multi-operand kernel call per step), then the fantasy
-    /// variances column by column ([`PathSolver`]).
+    /// products v_a · v_j of all the pairs in register tiles ([`gram::path_gram`]), then the
+    /// fantasy variances column by column ([`PathSolver`]).
     fn simulate(&mut self, req: &SimRequest, out: &mut Vec<f64>) {
         out.clear();
         let Scratch {
@@ -96,14 +97,15 @@ impl CpuBelief {
         kvals.resize(path_values_len(d), 0.0);
         let [c0, c1, c2] = &*coords;
         kernel_path_values(self.simd, &kernel, [c0, c1, c2], d, kvals);
+        // v_a · v_j of every pair, in register tiles.
+        gram.resize(d * d.saturating_sub(1) / 2, 0.0);
+        gram::path_gram(self.simd, &self.cache.vectors(slots), self.gp.len(), gram);
         let (kn, stride) = path.begin(d);
         let mut first = 0;
         for j in 0..d {
-            let pj = self.cache.get(slots[j]);
-            kn_self.push(pj.var);
-            gram.resize(j, 0.0);
-            dots(self.simd, &pj.v, &self.cache.vectors(&slots[..j]), gram);
-            for (a, (&g, &k)) in gram.iter().zip(&kvals[first..first + j]).enumerate() {
+            kn_self.push(self.cache.get(slots[j]).var);
+            let row = first..first + j;
+            for (a, (&g, &k)) in gram[row.clone()].iter().zip(&kvals[row]).enumerate() {
                 kn[a * stride + j] = k - g;
             }
             first += j;
