@@ -57,8 +57,7 @@ impl Grid {
         std::array::from_fn(|i| self.origin[i] + self.step[i] * c[i] as f64)
     }
 
-    fn offset(&self, cell: CellId, off: [i32; 3]) -> Option<CellId> {
-        let c = self.coords(cell);
+    fn offset(&self, c: [u32; 3], off: [i32; 3]) -> Option<[u32; 3]> {
         let mut out = [0u32; 3];
         for i in 0..3 {
             let v = c[i] as i64 + off[i] as i64;
@@ -67,7 +66,7 @@ impl Grid {
             }
             out[i] = v as u32;
         }
-        Some(self.cell(out))
+        Some(out)
     }
 
     /// The cell reached by taking `action` in `cell`.
@@ -77,9 +76,15 @@ impl Grid {
     /// never asks for because simulations end with the episode's budget) the robot keeps
     /// its cell, so the function is total.
     pub fn transition(&self, cell: CellId, action: usize) -> CellId {
-        self.offset(cell, self.actions[action])
-            .or_else(|| self.offset(cell, self.actions[0]))
-            .unwrap_or(cell)
+        self.cell(self.transition_coords(self.coords(cell), action))
+    }
+
+    /// [`Self::transition`] on integer coordinates (a walk kept in coordinates needs no
+    /// division per step to find them).
+    pub fn transition_coords(&self, c: [u32; 3], action: usize) -> [u32; 3] {
+        self.offset(c, self.actions[action])
+            .or_else(|| self.offset(c, self.actions[0]))
+            .unwrap_or(c)
     }
 }
 

@@ -182,14 +182,16 @@ pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
     out.clear();
     out.extend_from_slice(&request.path[1..]);
     let k = grid.num_actions() as u32;
-    let mut cell = *request
+    let last = *request
         .path
         .last()
         .expect("a request has at least its root cell");
+    // In coordinates: `Grid::transition` step by step, without its divisions.
+    let mut c = grid.coords(last);
     for step in 0..request.rollout_depth {
         let a = rng::rollout_action(request.key, step, k);
-        cell = grid.transition(cell, a as usize);
-        out.push(cell);
+        c = grid.transition_coords(c, a as usize);
+        out.push(grid.cell(c));
     }
 }
 
