@@ -51,8 +51,6 @@ pub struct PosteriorCache {
     row_dots: Vec<f64>,
     /// Scratch of [`Self::update`]: the first missing entry of each stale cell's v.
     starts: Vec<usize>,
-    /// Scratch of [`Self::update`]: one cell's missing kernel values.
-    kvals: Vec<f64>,
 }
 
 impl PosteriorCache {
@@ -136,24 +134,17 @@ impl PosteriorCache {
             let p = &mut self.slots[s as usize];
             let start = p.v.len();
             self.starts.push(start);
-            if n - start >= VALUE_BLOCK {
-                let cols = gp.input_columns_padded(start);
-                self.kvals.resize(cols[0].len(), 0.0);
-                kernel_values(simd, kernel, cols, &p.point, &mut self.kvals);
-                p.v.extend_from_slice(&self.kvals[..n - start]);
+            // Straight into v (no copy through a scratch buffer): padded to whole blocks
+            // when a block or more is missing, the padding's values then dropped; mostly
+            // one or two entries (a sample since the cell's last use) otherwise.
+            let cols = if n - start >= VALUE_BLOCK {
+                gp.input_columns_padded(start)
             } else {
-                // Mostly one or two entries (a sample since the cell's last use): not
-                // worth a padded block.
-                self.kvals.resize(n - start, 0.0);
-                kernel_values(
-                    simd,
-                    kernel,
-                    gp.input_columns(start),
-                    &p.point,
-                    &mut self.kvals,
-                );
-                p.v.extend_from_slice(&self.kvals);
-            }
+                gp.input_columns(start)
+            };
+            p.v.resize(start + cols[0].len(), 0.0);
+            kernel_values(simd, kernel, cols, &p.point, &mut p.v[start..]);
+            p.v.truncate(n);
         }
         let first_row = self.starts.first().map_or(n, |&s| s);
         let mut active = 0;

@@ -91,6 +91,9 @@ mod x86 {
     /// The CPU runs AVX; every pointer addresses ≥ chunks × 8 f64.
     #[target_feature(enable = "avx")]
     #[inline]
+    // Index loops on purpose: each index addresses several arrays of registers, and
+    // iterator adaptors would bring closures (see below).
+    #[allow(clippy::needless_range_loop)]
     unsafe fn tile<const KJ: usize, const KA: usize>(
         xs: [*const f64; KJ],
         ys: [*const f64; KA],
