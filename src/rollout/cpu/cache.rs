@@ -12,14 +12,18 @@
 //! ([`crate::simd::dots`]) instead of one latency-bound dot product after another. Every
 //! entry is computed by the same operations as [`Gp::extend_v`], so the bits are the same.
 
-use foldhash::HashMap;
-
 use crate::env::{CellId, Grid};
 use crate::gp::{Gp, VALUE_BLOCK};
 use crate::simd::{dot1, dots, kernel_values, Operands, Simd};
 
 /// How many planning calls an untouched cell stays cached.
 pub const KEEP_CALLS: u64 = 2;
+
+/// Cells per page of the cell → slot map.
+const PAGE_BITS: u32 = 10;
+const PAGE: usize = 1 << PAGE_BITS;
+/// A page entry of an uncached cell.
+const ABSENT: u32 = u32::MAX;
 
 /// The real-data posterior at one cell.
 #[derive(Debug, Clone)]
@@ -36,15 +40,21 @@ pub struct CellPosterior {
     n: usize,
     /// The planning call (generation) that last touched this cell.
     last_used: u64,
+    /// The cell, while the slot holds one (`None`: on the free list).
+    cell: Option<CellId>,
 }
 
 /// Cache of [`CellPosterior`]s for one belief.
 #[derive(Debug, Default)]
 pub struct PosteriorCache {
     slots: Vec<CellPosterior>,
-    /// Cell → slot. A fast non-cryptographic hasher: the keys are our own cell ids, and
-    /// SipHash's cost showed in the profile. Iteration order never reaches the results.
-    index: HashMap<CellId, u32>,
+    /// Cell → slot, [`PAGE`] cells per page, a page allocated when one of its cells is
+    /// first cached (the cells a robot plans over cluster around it): two loads per
+    /// lookup and no hashing, which was ≈ 4 % of an episode. Which slot a cell gets never
+    /// reaches the results.
+    pages: Vec<Option<Box<[u32; PAGE]>>>,
+    /// Slots holding a cell.
+    live: usize,
     free: Vec<u32>,
     generation: u64,
     /// Scratch of [`Self::update`].
@@ -61,38 +71,48 @@ impl PosteriorCache {
     /// Starts a planning call: evicts cells untouched for [`KEEP_CALLS`] calls.
     pub fn begin_call(&mut self) {
         self.generation += 1;
-        let (gen, slots, free) = (self.generation, &self.slots, &mut self.free);
-        self.index.retain(|_, &mut s| {
-            let keep = slots[s as usize].last_used + KEEP_CALLS >= gen;
-            if !keep {
-                free.push(s);
+        let gen = self.generation;
+        for (s, p) in self.slots.iter_mut().enumerate() {
+            let Some(cell) = p.cell else { continue };
+            if p.last_used + KEEP_CALLS < gen {
+                let (page, off) = page_of(cell);
+                if let Some(page) = self.pages[page].as_mut() {
+                    page[off] = ABSENT;
+                }
+                p.cell = None;
+                self.free.push(s as u32);
+                self.live -= 1;
             }
-            keep
-        });
+        }
     }
 
     /// Number of cached cells.
     pub fn len(&self) -> usize {
-        self.index.len()
+        self.live
     }
 
     pub fn is_empty(&self) -> bool {
-        self.index.is_empty()
+        self.live == 0
     }
 
     /// The slot of `cell` (a new, not yet computed one if the cell is not cached), marked
     /// as used in this planning call. Its posterior is current once [`Self::update`] has
     /// run on it (see [`Self::is_current`]).
     pub fn lookup(&mut self, grid: &Grid, cell: CellId) -> u32 {
-        let s = match self.index.get(&cell) {
-            Some(&s) => s,
-            None => {
+        let (page, off) = page_of(cell);
+        if page >= self.pages.len() {
+            self.pages.resize_with(page + 1, || None);
+        }
+        let entries = self.pages[page].get_or_insert_with(|| Box::new([ABSENT; PAGE]));
+        let s = match entries[off] {
+            ABSENT => {
                 let s = match self.free.pop() {
                     Some(s) => {
                         let old = &mut self.slots[s as usize];
                         old.point = grid.point(cell);
                         old.v.clear();
                         old.n = usize::MAX;
+                        old.cell = Some(cell);
                         s
                     }
                     None => {
@@ -103,13 +123,16 @@ impl PosteriorCache {
                             var: 0.0,
                             n: usize::MAX,
                             last_used: 0,
+                            cell: Some(cell),
                         });
                         (self.slots.len() - 1) as u32
                     }
                 };
-                self.index.insert(cell, s);
+                entries[off] = s;
+                self.live += 1;
                 s
             }
+            s => s,
         };
         self.slots[s as usize].last_used = self.generation;
         s
@@ -193,6 +216,12 @@ impl PosteriorCache {
             ids: slots,
         }
     }
+}
+
+/// The page of the cell → slot map holding `cell`, and the cell's place in it.
+#[inline]
+fn page_of(cell: CellId) -> (usize, usize) {
+    ((cell >> PAGE_BITS) as usize, cell as usize & (PAGE - 1))
 }
 
 /// The v vectors of some cached cells, by slot: [`Operands`] for [`dots`].
