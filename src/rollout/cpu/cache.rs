@@ -50,8 +50,8 @@ pub struct PosteriorCache {
     slots: Vec<CellPosterior>,
     /// Cell → slot, [`PAGE`] cells per page, a page allocated when one of its cells is
     /// first cached (the cells a robot plans over cluster around it): two loads per
-    /// lookup and no hashing (the hashed lookup was ≈ 3 % of an episode's profile). Which slot a cell gets never
-    /// reaches the results.
+    /// lookup and no hashing (the hashed lookup was ≈ 3 % of an episode's profile).
+    /// Which slot a cell gets never reaches the results.
     pages: Vec<Option<Box<[u32; PAGE]>>>,
     /// Slots holding a cell.
     live: usize,
