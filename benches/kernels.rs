@@ -49,8 +49,9 @@ fn kernels(c: &mut Criterion) {
             },
         );
     }
-    // A 24-step path's Gram products at n = 100, as `CpuBelief::simulate` computes them:
-    // step j's v with every earlier step's, one multi-operand call per step.
+    // A 24-step path's Gram products at n = 100 step by step (the per-step kernel, which
+    // `rollout::cpu::gram` uses at SSE2 and AVX-512): step j's v with every earlier step's,
+    // one multi-operand call per step.
     let vs: Vec<Vec<f64>> = (0..24).map(|k| vector(100, 0.3 * k as f64)).collect();
     let vrefs: Vec<&[f64]> = vs.iter().map(Vec::as_slice).collect();
     let mut gram = vec![0.0; 24];

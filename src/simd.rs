@@ -424,7 +424,7 @@ pub(crate) mod x86 {
     /// The CPU runs AVX.
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(crate) unsafe fn combine_avx(acc: &[[__m256d; 2]; 4]) -> __m256d {
+    unsafe fn combine_avx(acc: &[[__m256d; 2]; 4]) -> __m256d {
         // [a0 + a1, a4 + a5, a2 + a3, a6 + a7] per operand. (No closures in these
         // functions: a closure does not inherit the target features, and left as a call it
         // passes every register through memory.)
@@ -453,7 +453,7 @@ pub(crate) mod x86 {
     /// The CPU runs AVX; every `ys[k]` holds ≥ body + x_tail.len() f64.
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(crate) unsafe fn tail_avx(x_tail: &[f64], ys: [*const f64; 4], body: usize) -> __m256d {
+    unsafe fn tail_avx(x_tail: &[f64], ys: [*const f64; 4], body: usize) -> __m256d {
         let mut tail = _mm256_set1_pd(-0.0);
         for (t, &x) in x_tail.iter().enumerate() {
             let i = body + t;
@@ -472,7 +472,7 @@ pub(crate) mod x86 {
     /// The CPU runs AVX; every `ys[k]` holds ≥ body + x_tail.len() f64.
     #[target_feature(enable = "avx")]
     #[inline]
-    pub(super) unsafe fn finish_avx(
+    pub(crate) unsafe fn finish_avx(
         acc: &[[__m256d; 2]; 4],
         x_tail: &[f64],
         ys: &[*const f64; 4],

@@ -125,11 +125,18 @@ impl Kernel {
     /// The exponent e of k(a, b) = s · exp(e).
     #[inline]
     pub fn exponent(&self, a: &[f64; 3], b: &[f64; 3]) -> f64 {
+        self.exponent_of(a[0] - b[0], a[1] - b[1], a[2] - b[2])
+    }
+
+    /// The exponent from the coordinate differences a − b, in the one order every kernel
+    /// value is computed in (from 0, dimension by dimension).
+    #[inline(always)]
+    fn exponent_of(&self, d0: f64, d1: f64, d2: f64) -> f64 {
+        let [c0, c1, c2] = self.neg_half_inv_l2;
         let mut e = 0.0;
-        for i in 0..3 {
-            let d = a[i] - b[i];
-            e += self.neg_half_inv_l2[i] * d * d;
-        }
+        e += c0 * d0 * d0;
+        e += c1 * d1 * d1;
+        e += c2 * d2 * d2;
         e
     }
 
@@ -171,18 +178,12 @@ impl Kernel {
         let (x0, x1, x2) = (&x0[..d], &x1[..d], &x2[..d]);
         let pairs = d * d.saturating_sub(1) / 2;
         let out = &mut out[..path_values_len(d)];
-        let [c0, c1, c2] = self.neg_half_inv_l2;
         let mut first = 0;
         for j in 1..d {
             let (b0, b1, b2) = (x0[j], x1[j], x2[j]);
             let row = &mut out[first..first + j];
             for (((e, &a0), &a1), &a2) in row.iter_mut().zip(x0).zip(x1).zip(x2) {
-                // `block`'s exponent of the difference x_a − x_j, in its order.
-                let (d0, d1, d2) = (a0 - b0, a1 - b1, a2 - b2);
-                *e = 0.0;
-                *e += c0 * d0 * d0;
-                *e += c1 * d1 * d1;
-                *e += c2 * d2 * d2;
+                *e = self.exponent_of(a0 - b0, a1 - b1, a2 - b2);
             }
             first += j;
         }
@@ -203,14 +204,9 @@ impl Kernel {
     /// where one chain would wait on each operation's latency.
     #[inline(always)]
     fn block(&self, diff: impl Fn(usize, usize) -> f64) -> [f64; VALUE_BLOCK] {
-        let [c0, c1, c2] = self.neg_half_inv_l2;
         let mut e = [0.0; VALUE_BLOCK];
         for (l, e) in e.iter_mut().enumerate() {
-            let (d0, d1, d2) = (diff(0, l), diff(1, l), diff(2, l));
-            *e = 0.0;
-            *e += c0 * d0 * d0;
-            *e += c1 * d1 * d1;
-            *e += c2 * d2 * d2;
+            *e = self.exponent_of(diff(0, l), diff(1, l), diff(2, l));
         }
         let mut out = [0.0; VALUE_BLOCK];
         self.scale_into(&kexp::kexp_lanes(&e), &mut out);

@@ -13,7 +13,6 @@
 //! sixteen registers. Each lane still adds its own elements in chunk order, with multiply
 //! and add as separate roundings: the bits of `gp::dot`.
 
-use crate::gp::dot;
 use crate::simd::{Level, Operands, Simd};
 
 /// Where the product of steps a < j goes: j by j, as [`crate::gp::Kernel::path_values`]
@@ -38,15 +37,9 @@ pub fn path_gram<Y: Operands + ?Sized>(simd: Simd, vs: &Y, n: usize, out: &mut [
         #[cfg(target_arch = "x86_64")]
         // SAFETY: a `Simd` holds only levels this CPU runs.
         Level::Avx => unsafe { x86::gram_avx(vs, n, out) },
-        // AVX-512 does a whole product's eight accumulators in one register, and its
-        // multiplies and adds share two ports: the per-step kernel is not load-bound there.
-        Level::Scalar => {
-            for j in 1..d {
-                for a in 0..j {
-                    out[at(a, j)] = dot(&vs.get(j, n)[..n], &vs.get(a, n)[..n]);
-                }
-            }
-        }
+        // Step by step (`dots`: gp::dot itself at the scalar level). AVX-512 does a whole
+        // product's eight accumulators in one register, and its multiplies and adds share
+        // two ports: the per-step kernel is not load-bound there.
         _ => {
             for j in 1..d {
                 let row = at(0, j);
@@ -80,7 +73,7 @@ mod x86 {
     use std::arch::x86_64::*;
 
     use super::at;
-    use crate::simd::x86::{combine_avx, tail_avx};
+    use crate::simd::x86::finish_avx;
     use crate::simd::Operands;
 
     /// The accumulators (lanes 0–3, lanes 4–7) of the products of `xs[q]` with `ys[a]`
@@ -159,16 +152,11 @@ mod x86 {
         for q in 0..KJ {
             if let Ok(four) = <&[[__m256d; 2]; 4]>::try_from(&acc[q][..]) {
                 // A row of four: the combines and tails one product per lane.
-                let ptrs = [yp[0], yp[1 % KA], yp[2 % KA], yp[3 % KA]];
-                // SAFETY: every operand holds n elements.
-                let r = unsafe {
-                    _mm256_add_pd(combine_avx(four), tail_avx(&xs[q][body..], ptrs, body))
-                };
-                let mut lanes = [0.0; 4];
-                // SAFETY: lanes holds 4 f64.
-                unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), r) };
+                let ptrs: &[*const f64; 4] = (&yp[..]).try_into().expect("KA = 4 here");
                 let row = at(a0, js[q]);
-                out[row..row + 4].copy_from_slice(&lanes);
+                let out: &mut [f64; 4] = (&mut out[row..row + 4]).try_into().expect("4 pairs");
+                // SAFETY: every operand holds n elements.
+                unsafe { finish_avx(four, &xs[q][body..], ptrs, body, out) };
                 continue;
             }
             for a in 0..KA {
@@ -261,7 +249,7 @@ mod tests {
                 let mut want = Vec::new();
                 for j in 1..d {
                     for a in 0..j {
-                        want.push(dot(&vs[j][..n], &vs[a][..n]).to_bits());
+                        want.push(crate::gp::dot(&vs[j][..n], &vs[a][..n]).to_bits());
                     }
                 }
                 for simd in Simd::available() {
