@@ -274,6 +274,38 @@ pub fn kernel_path_values(simd: Simd, kernel: &Kernel, xs: [&[f64]; 3], d: usize
     }
 }
 
+/// Forward substitution of one vector over `rows`: for each i in turn, `v[i]` =
+/// (`v[i]` − dot(L_i[..i], `v[..i]`)) / L_ii, with L packed by rows in `l` (row i at
+/// i (i + 1) / 2, as [`crate::gp::Gp::factor_packed`]) and dot [`crate::gp::dot`]'s
+/// arithmetic bit for bit: what [`dot1`] row after row computes, as one call. A cell
+/// computed from scratch spends ~30 cycles a row waiting on the previous entry; a call,
+/// a dispatch and a spill of the accumulators through memory per row were on that path.
+///
+/// # Panics
+/// If `l` holds fewer than the rows' entries or `v` fewer than `rows.end`.
+pub fn substitute(simd: Simd, l: &[f64], v: &mut [f64], rows: std::ops::Range<usize>) {
+    if rows.is_empty() {
+        return;
+    }
+    let end = rows.end;
+    assert!(
+        l.len() >= end * (end + 1) / 2 && v.len() >= end,
+        "substitute: rows up to {end} need {} entries of L and {end} of v",
+        end * (end + 1) / 2
+    );
+    match simd.0 {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: a `Simd` holds only levels this CPU runs; the bounds are checked above.
+        Level::Avx => unsafe { x86::substitute_avx(l, v, rows) },
+        _ => {
+            for i in rows {
+                let li = &l[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
+                v[i] = (v[i] - dot1(simd, &li[..i], &v[..i])) / li[i];
+            }
+        }
+    }
+}
+
 /// One column of the path solve ([`crate::rollout::cpu::path::PathSolver`]), lanes over the later steps:
 /// for every j in `j0..j1`, `out[j] = (kn_row[j] − dot(row, w_j)) / pivot`, where w_j[i] =
 /// `rows[i * stride + j]` for i < `row.len()` and dot is [`crate::gp::dot`]'s arithmetic
@@ -464,6 +496,66 @@ pub(crate) mod x86 {
             tail = _mm256_add_pd(tail, _mm256_mul_pd(_mm256_set1_pd(x), y));
         }
         tail
+    }
+
+    /// [`super::substitute`] on AVX: each row's eight accumulators in two registers,
+    /// combined in registers with the scalar code's pairings (hadd gives a0 + a1, a4 + a5,
+    /// a2 + a3, a6 + a7; the halves' sum pairs those; the last hadd adds the two), then
+    /// the tail from −0.0 left to right, then combine + tail, the subtraction and the
+    /// division.
+    ///
+    /// # Safety
+    /// The CPU runs AVX; `l` holds rows up to `rows.end` and `v` `rows.end` entries.
+    #[target_feature(enable = "avx")]
+    pub(crate) unsafe fn substitute_avx(l: &[f64], v: &mut [f64], rows: std::ops::Range<usize>) {
+        let vp = v.as_mut_ptr();
+        for i in rows {
+            let lp = l[i * (i + 1) / 2..].as_ptr();
+            let body = i - i % 8;
+            let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+            for c in (0..body).step_by(8) {
+                // SAFETY: c + 8 ≤ i entries of row i and of v (the caller's bounds).
+                unsafe {
+                    let (l0, l1) = (_mm256_loadu_pd(lp.add(c)), _mm256_loadu_pd(lp.add(c + 4)));
+                    let (v0, v1) = (_mm256_loadu_pd(vp.add(c)), _mm256_loadu_pd(vp.add(c + 4)));
+                    // acc += x·y as two roundings, as gp::dot does.
+                    lo = _mm256_add_pd(lo, _mm256_mul_pd(l0, v0));
+                    hi = _mm256_add_pd(hi, _mm256_mul_pd(l1, v1));
+                }
+            }
+            // SAFETY: entries body..i of row i and of v exist (the caller's bounds).
+            let dot = unsafe { finish1_avx([lo, hi], lp.add(body), vp.add(body), i - body) };
+            // SAFETY: i < rows.end ≤ v.len(); L_ii is entry i of row i.
+            unsafe { *vp.add(i) = (*vp.add(i) - dot) / *lp.add(i) };
+        }
+    }
+
+    /// One dot product from its accumulators (`[a0..a3]`, `[a4..a7]`) and its `tail`
+    /// elements at `x`, `y`: [`super::finish`]'s arithmetic, the combine in registers
+    /// (hadd gives a0 + a1, a4 + a5, a2 + a3, a6 + a7; the halves' sum pairs those as the
+    /// scalar code does; the last hadd adds the two), where storing the accumulators and
+    /// reloading them one by one waited on the store.
+    ///
+    /// # Safety
+    /// The CPU runs AVX; `x` and `y` address `tail` f64 each.
+    #[target_feature(enable = "avx")]
+    #[inline]
+    pub(crate) unsafe fn finish1_avx(
+        acc: [__m256d; 2],
+        x: *const f64,
+        y: *const f64,
+        tail: usize,
+    ) -> f64 {
+        let h = _mm256_hadd_pd(acc[0], acc[1]);
+        let s = _mm_add_pd(_mm256_castpd256_pd128(h), _mm256_extractf128_pd::<1>(h));
+        let combine = _mm_cvtsd_f64(_mm_hadd_pd(s, s));
+        // `Iterator::sum` starts from −0.0.
+        let mut t = -0.0;
+        for k in 0..tail {
+            // SAFETY: k < tail (the caller's bound).
+            t += unsafe { *x.add(k) * *y.add(k) };
+        }
+        combine + t
     }
 
     /// `out[k]` = the dot product of block operand k from its accumulators.
@@ -873,6 +965,55 @@ mod tests {
                     assert!(!level.is_available());
                     assert!(e.to_string().contains("this CPU has no"), "{e}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn substitution_equals_dot_row_by_row_at_every_level() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(29);
+        let n = 70;
+        // A lower-triangular L with a dominant diagonal, packed by rows, and kernel-value
+        // like right-hand sides of mixed magnitudes.
+        let mut l = Vec::new();
+        for i in 0..n {
+            for k in 0..=i {
+                l.push(if k == i {
+                    rng.gen_range(1.0..2.0)
+                } else {
+                    rng.gen_range(-0.3..0.3)
+                });
+            }
+        }
+        let rhs: Vec<f64> = (0..n)
+            .map(|_| rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-4..3)))
+            .collect();
+        // Rows from scratch, from the middle (an extension), one row, none; ends at every
+        // residue mod 8.
+        for rows in [0..n, 0..1, 0..9, 5..6, 17..64, 33..33, 40..n] {
+            let mut want = rhs.clone();
+            for i in 0..rows.end {
+                let li = &l[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
+                if i >= rows.start {
+                    want[i] = (want[i] - dot(&li[..i], &want[..i])) / li[i];
+                } else {
+                    // Entries before the range are inputs, as a cell's earlier v is.
+                    want[i] = rhs[i] * 0.5;
+                }
+            }
+            for simd in Simd::available() {
+                let mut v = rhs.clone();
+                for x in &mut v[..rows.start] {
+                    *x *= 0.5;
+                }
+                substitute(simd, &l, &mut v, rows.clone());
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&v),
+                    bits(&want),
+                    "rows {rows:?}, level {}",
+                    simd.level()
+                );
             }
         }
     }

@@ -325,6 +325,11 @@ impl Gp {
         [0, 1, 2].map(|k| &self.cols[k][start..end])
     }
 
+    /// L packed by rows: row i at `i (i + 1) / 2`, entries 0..=i.
+    pub fn factor_packed(&self) -> &[f64] {
+        &self.l
+    }
+
     /// Row i of L (entries 0..=i).
     pub fn factor_row(&self, i: usize) -> &[f64] {
         let start = i * (i + 1) / 2;

@@ -14,7 +14,7 @@
 
 use crate::env::{CellId, Grid};
 use crate::gp::{Gp, VALUE_BLOCK};
-use crate::simd::{dot1, dots, kernel_values, Operands, Simd};
+use crate::simd::{dot1, dots, kernel_values, substitute, Operands, Simd};
 
 /// How many planning calls an untouched cell stays cached.
 pub const KEEP_CALLS: u64 = 2;
@@ -170,8 +170,20 @@ impl PosteriorCache {
             p.v.truncate(n);
         }
         let first_row = self.starts.first().map_or(n, |&s| s);
+        // The rows only the first (shortest) cell needs — all of a cell computed from
+        // scratch, mostly, as the others are a sample or two behind — in one call.
+        let alone = first_row..self.starts.get(1).map_or(n, |&s| s);
         let mut active = 0;
-        for i in first_row..n {
+        if let Some(&s0) = stale.first() {
+            substitute(
+                simd,
+                gp.factor_packed(),
+                &mut self.slots[s0 as usize].v,
+                alone.clone(),
+            );
+            active = 1;
+        }
+        for i in alone.end..n {
             while active < stale.len() && self.starts[active] == i {
                 active += 1;
             }
