@@ -4,7 +4,9 @@
 #
 #   scripts/ab-episodes.sh ROUNDS BIN [BIN ...]
 #   CONFIG=configs/dynamic-baseline.toml SEEDS="0 1 2 3 4" scripts/ab-episodes.sh 6 old/gpomcp new/gpomcp
+#   scripts/ab-episodes.sh 5 /tmp/old/target/release/gpomcp@/tmp/old/configs/dynamic-baseline.toml new/gpomcp
 #
+# BIN@FILE runs that binary on its own config file (an old build whose config keys differ).
 # Per binary: the mean and median of the episodes' `wall_seconds` (summary.json) and the
 # mean over seeds of each seed's fastest run. One thread, CPU backend.
 set -euo pipefail
@@ -16,9 +18,13 @@ seeds="${SEEDS:-0 1 2 3 4}"
 out="$(mktemp -d)"; log="$out/times.tsv"
 trap 'rm -rf "$out"' EXIT
 for _ in $(seq "$rounds"); do
-  for bin in "$@"; do
+  for arg in "$@"; do
+    bin="${arg%%@*}"; cfg="$config"
+    [ "$bin" = "$arg" ] || cfg="${arg#*@}"
     for s in $seeds; do
-      "$bin" run --config "$config" --seed "$s" --backend cpu --threads 1 --out "$out/run" --force \
+      # A fresh output directory (no --force: old builds lack it).
+      rm -rf "$out/run"
+      "$bin" run --config "$cfg" --seed "$s" --backend cpu --threads 1 --out "$out/run" \
         >/dev/null 2>"$out/err" || { cat "$out/err" >&2; exit 1; }
       python3 -c 'import json, sys; print(sys.argv[1], sys.argv[2], json.load(open(sys.argv[3]))["wall_seconds"], sep="\t")' \
         "$bin" "$s" "$out/run/summary.json" >>"$log"

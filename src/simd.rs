@@ -59,7 +59,12 @@ impl Level {
             #[cfg(target_arch = "x86_64")]
             Level::Avx => std::arch::is_x86_feature_detected!("avx"),
             #[cfg(target_arch = "x86_64")]
-            Level::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            // (Every AVX-512F CPU runs AVX too; checked, since the level borrows AVX
+            // kernels: `substitute`, the finish of `finish_avx512`'s halves.)
+            Level::Avx512 => {
+                std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx")
+            }
             #[cfg(not(target_arch = "x86_64"))]
             _ => false,
         }
@@ -295,8 +300,10 @@ pub fn substitute(simd: Simd, l: &[f64], v: &mut [f64], rows: std::ops::Range<us
     );
     match simd.0 {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: a `Simd` holds only levels this CPU runs; the bounds are checked above.
-        Level::Avx => unsafe { x86::substitute_avx(l, v, rows) },
+        // SAFETY: a `Simd` holds only levels this CPU runs, and the AVX-512 level only
+        // on CPUs that run AVX (`Level::is_available`); the bounds are checked above. (One
+        // product per row: AVX-512's wider registers would only cover fewer chunks.)
+        Level::Avx | Level::Avx512 => unsafe { x86::substitute_avx(l, v, rows) },
         _ => {
             for i in rows {
                 let li = &l[i * (i + 1) / 2..i * (i + 1) / 2 + i + 1];
