@@ -540,8 +540,8 @@ pub(crate) mod x86 {
     /// One dot product from its accumulators (`[a0..a3]`, `[a4..a7]`) and its `tail`
     /// elements at `x`, `y`: [`super::finish`]'s arithmetic, the combine in registers
     /// (hadd gives a0 + a1, a4 + a5, a2 + a3, a6 + a7; the halves' sum pairs those as the
-    /// scalar code does; the last hadd adds the two), where storing the accumulators and
-    /// reloading them one by one waited on the store.
+    /// scalar code does; the last hadd adds the two) instead of storing the accumulators
+    /// and adding them one by one from memory.
     ///
     /// # Safety
     /// The CPU runs AVX; `x` and `y` address `tail` f64 each.
@@ -995,8 +995,8 @@ mod tests {
         let rhs: Vec<f64> = (0..n)
             .map(|_| rng.gen_range(-1.0..1.0) * 10f64.powi(rng.gen_range(-4..3)))
             .collect();
-        // Rows from scratch, from the middle (an extension), one row, none; ends at every
-        // residue mod 8.
+        // Rows from scratch, from the middle (an extension), one row, none: rows i at every
+        // residue mod 8 (tails of 0 to 7 entries), chunk counts from 0 to 8.
         for rows in [0..n, 0..1, 0..9, 5..6, 17..64, 33..33, 40..n] {
             let mut want = rhs.clone();
             for i in 0..rows.end {
