@@ -738,3 +738,9 @@ fn cli_run_into_earlier_results_needs_resume_or_force() {
     let (ok, _) = gpomcp(&["run", "--config", c, "--out", o, "--resume", "--force"]);
     assert!(!ok, "clap refuses both");
 }
+
+// Issue 25's cases, one file per theme.
+mod bounds;
+mod files;
+mod serve;
+mod sweep;

@@ -9,7 +9,7 @@ use std::path::Path;
 use proptest::prelude::*;
 use proptest::test_runner::{Config as PtConfig, RngAlgorithm, TestRng, TestRunner};
 
-fn runner(cases: u32) -> TestRunner {
+pub(crate) fn runner(cases: u32) -> TestRunner {
     let config = PtConfig {
         cases,
         failure_persistence: None,
@@ -269,3 +269,9 @@ fn data_files_load_or_fail_clearly() {
         })
         .unwrap();
 }
+
+// Issue 25's generators, one file per theme.
+mod curves;
+mod serve;
+mod sweep;
+mod zip;

@@ -1,0 +1,1 @@
+//! Fuzz generators for issue 25 (sweep).

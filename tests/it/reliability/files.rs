@@ -1,0 +1,1 @@
+//! Issue 25's regression cases (files).
