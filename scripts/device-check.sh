@@ -51,14 +51,24 @@ fi
 add "VK_DRIVER_FILES" "${VK_DRIVER_FILES:-(loader default: $(echo "$icds" | xargs -n1 basename 2>/dev/null | tr '\n' ' '))}"
 
 # --- build ---------------------------------------------------------------------------
-bin=target/release/gpomcp
+# cargo puts its output under CARGO_TARGET_DIR when that is set (relative to the
+# repository root, where this script runs), so the binaries are looked for there.
+target="${CARGO_TARGET_DIR:-target}"
+bin="$target/release/gpomcp"
 if command -v cargo >/dev/null 2>&1; then
   log "building (release)"
   cargo build --release >"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the release build failed" >&2; exit 1; }
   cargo test --release --no-run --test it >>"$out/build.txt" 2>&1 || { tail -20 "$out/build.txt" >&2; echo "error: the test build failed" >&2; exit 1; }
 fi
-[ -x "$bin" ] || { echo "error: $bin not found (no cargo to build it)" >&2; exit 1; }
-testbin() { ls -t target/release/deps/"$1"-* 2>/dev/null | grep -v '\.d$' | head -1; }
+if [ ! -x "$bin" ]; then
+  if command -v cargo >/dev/null 2>&1; then
+    echo "error: $bin not found after cargo's release build (CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-unset})" >&2
+  else
+    echo "error: $bin not found and there is no cargo to build it" >&2
+  fi
+  exit 1
+fi
+testbin() { ls -t "$target"/release/deps/"$1"-* 2>/dev/null | grep -v '\.d$' | head -1; }
 
 # --- adapters ------------------------------------------------------------------------
 log "adapters"

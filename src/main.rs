@@ -716,7 +716,7 @@ fn fit_data(
         max_points,
         ..FitOptions::default()
     };
-    let r = fit(&s.points, &s.values, opts)?;
+    let r = fit(&s.points, &s.values, opts).with_context(|| format!("{}", data.display()))?;
     print_gp(
         &format!(
             "# maximum marginal likelihood on {} ({} samples{}): `gpomcp fit --data ...`",
@@ -976,8 +976,23 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, leaving out a cause whose text the line already
+/// holds: many errors spell their source in their own message (thiserror's `{source}`,
+/// `{0}` of a `#[from]`), and printing the chain as well said everything twice.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut line = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !line.contains(&c) {
+            line.push_str(": ");
+            line.push_str(&c);
+        }
+    }
+    line
 }

@@ -258,6 +258,7 @@ fn checked(path: &Path, s: Samples, context: &str) -> Result<Samples, LoadError>
             message: format!("need at least 2 samples{context}, found {}", s.len()),
         });
     }
+    finite_extent(path, &s)?;
     let (lo, hi) = s.bounds();
     if (0..2).all(|d| hi[d] == lo[d]) {
         return Err(LoadError::Data {
@@ -266,6 +267,38 @@ fn checked(path: &Path, s: Samples, context: &str) -> Result<Samples, LoadError>
         });
     }
     Ok(s)
+}
+
+/// Every coordinate finite and every axis's extent (max − min) a finite number of metres.
+/// Two finite coordinates can still be an infinite distance apart (−1.7e308 and 1.7e308):
+/// caught here, by axis and values, instead of later as an infinite cell count or as a
+/// non-finite point of the GP.
+fn finite_extent(path: &Path, s: &Samples) -> Result<(), LoadError> {
+    const AXES: [&str; 3] = ["x", "y", "z (depth)"];
+    for (k, p) in s.points.iter().enumerate() {
+        if let Some(d) = (0..3).find(|&d| !p[d].is_finite()) {
+            return Err(LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!(
+                    "sample {}: {} coordinate {} is not finite",
+                    k + 1,
+                    AXES[d],
+                    p[d]
+                ),
+            });
+        }
+    }
+    let (lo, hi) = s.bounds();
+    if let Some(d) = (0..3).find(|&d| !s.is_empty() && !(hi[d] - lo[d]).is_finite()) {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: format!(
+                "{} coordinates span {:e} to {:e}: their extent is not a finite number of metres",
+                AXES[d], lo[d], hi[d]
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// The columns an EcoMapper / IVER AUV log must have.
@@ -409,6 +442,7 @@ fn raster_to_samples(path: &Path, r: &Raster, nodata: Option<f64>) -> Result<Sam
         values: vals,
         three_d: false,
     };
+    finite_extent(path, &s)?;
     let (lo, hi) = s.bounds();
     if (0..2).all(|d| hi[d] == lo[d]) {
         return Err(LoadError::Data {

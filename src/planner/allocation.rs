@@ -185,20 +185,30 @@ mod reference_tests {
         // (α, β, x, F) from REFERENCE.md. (6, 1): F = x⁶, so 0.1⁶ = 1e-6, 0.5⁶ = 0.015625,
         // 0.9⁶ = 0.531441. (4, 4): F = Σ_{j=4..7} C(7,j) x^j (1−x)^{7−j}, e.g. at 0.1:
         // 35·1e-4·0.729 + 21·1e-5·0.81 + 7·1e-6·0.9 + 1e-7 = 0.002728.
+        // (0.75, 0.75) has no closed form: the table's 10 decimals, and 40-digit mpmath
+        // (betainc(0.75, 0.75, 0, x, regularized=True)) written out with 17 digits. The
+        // tolerance is relative 1e-12 (the polynomial cases are exact; a wrong 10th
+        // decimal of the table fails), the table itself to half a unit of its last decimal.
         let table = [
             (6.0, 1.0, [1e-6, 0.015625, 0.531441]),
             (4.0, 4.0, [0.002728, 0.5, 0.997272]),
-            (0.75, 0.75, [0.1414940964, 0.5, 0.8585059036]),
+            (
+                0.75,
+                0.75,
+                [0.141_494_096_372_073_42, 0.5, 0.858_505_903_627_926_6],
+            ),
         ];
         for (a, b, want) in table {
             for (x, f) in [0.1, 0.5, 0.9].into_iter().zip(want) {
-                assert_close(
-                    beta_cdf(a, b, x),
-                    f,
-                    1e-8,
-                    &format!("Beta({a}, {b}) at {x}"),
+                let got = beta_cdf(a, b, x);
+                assert!(
+                    (got - f).abs() <= 1e-12 * f,
+                    "Beta({a}, {b}) at {x}: got {got:e}, want {f:e} (relative 1e-12)"
                 );
             }
+        }
+        for (x, f) in [(0.1, 0.1414940964), (0.9, 0.8585059036)] {
+            assert_close(beta_cdf(0.75, 0.75, x), f, 0.5e-10 + 1e-15, "vs table");
         }
     }
 

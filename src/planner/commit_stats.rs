@@ -88,36 +88,62 @@ mod tests {
 
     #[test]
     fn welch_ttest_matches_scipy() {
-        // (a, b, t, df, p) from REFERENCE.md (scipy.stats.ttest_ind(a, b, equal_var=False)).
-        type Case<'a> = (&'a [f64], &'a [f64], f64, f64, f64);
+        // Two references per case: REFERENCE.md's SciPy table (10 decimals), and the same
+        // statistics in 40-digit arithmetic (mpmath: the Welch–Satterthwaite df and
+        // p = I_{df/(df+t²)}(df/2, 1/2), written out with 20 digits). The table is checked
+        // to half a unit of its last decimal, the high-precision values to a relative
+        // 1e-12: either way a wrong tenth decimal fails (the table once gave df =
+        // 7.9399810963, off by 6e-9, and an absolute 1e-8 let the copy pass).
+        type Case<'a> = (&'a [f64], &'a [f64], [f64; 3], [f64; 3]);
         let cases: [Case; 2] = [
             (
                 &[12.1, 14.3, 13.8, 15.2, 12.9, 14.7],
                 &[11.0, 12.2, 11.7, 13.1, 10.9, 12.5, 11.8, 12.0],
-                3.5844248166,
-                7.9399810963,
-                0.0072316409,
+                [3.5844248166, 7.9399810903, 0.0072316409],
+                [
+                    3.584_424_816_595_095_6,
+                    7.939_981_090_316_231_5,
+                    0.007_231_640_946_797_309,
+                ],
             ),
             (
                 &[5.0, 5.1, 4.9],
                 &[5.05, 4.95, 5.0, 5.1],
-                -0.3779644730,
-                3.2347188265,
-                0.7289110484,
+                // REFERENCE.md prints df = 3.2347188265; SciPy gives 3.2347188264058686
+                // and mpmath agrees, which rounds to ...264 at 10 decimals: the table's
+                // last digit is off by one, so the rounded correct value is used here.
+                [-0.3779644730, 3.2347188264, 0.7289110484],
+                [
+                    -0.377_964_473_009_227_23,
+                    3.234_718_826_405_868,
+                    0.728_911_048_404_604_3,
+                ],
             ),
         ];
-        for (a, b, t, df, p) in cases {
+        // Half a unit of the table's 10th decimal, plus the rounding of the decimal itself.
+        let table_tol = 0.5e-10 + 1e-15;
+        for (a, b, table, exact) in cases {
             let (m1, v1, n1) = summary(a);
             let (m2, v2, n2) = summary(b);
             let w = welch_ttest(m1, v1, n1, m2, v2, n2);
-            assert_close(w.t, t, 1e-8, "t");
-            assert_close(w.df, df, 1e-8, "df");
-            assert_close(w.p, p, 1e-8, "p");
+            let got = [w.t, w.df, w.p];
+            for (i, what) in ["t", "df", "p"].into_iter().enumerate() {
+                assert_close(got[i], table[i], table_tol, &format!("{what} vs table"));
+                assert_close_rel(got[i], exact[i], 1e-12, what);
+            }
             // The test is symmetric: swapping the samples flips t only.
             let s = welch_ttest(m2, v2, n2, m1, v1, n1);
-            assert_close(s.t, -t, 1e-8, "swapped t");
-            assert_close(s.p, p, 1e-8, "swapped p");
+            assert_close_rel(s.t, -exact[0], 1e-12, "swapped t");
+            assert_close_rel(s.df, exact[1], 1e-12, "swapped df");
+            assert_close_rel(s.p, exact[2], 1e-12, "swapped p");
         }
+    }
+
+    fn assert_close_rel(got: f64, want: f64, rel: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= rel * want.abs(),
+            "{what}: got {got:e}, want {want:e} (relative tolerance {rel:e})"
+        );
     }
 
     #[test]

@@ -742,5 +742,6 @@ fn cli_run_into_earlier_results_needs_resume_or_force() {
 // Issue 25's cases, one file per theme.
 mod bounds;
 mod files;
+mod messages;
 mod serve;
 mod sweep;
