@@ -496,6 +496,9 @@ fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
             }
         })
         .collect();
+    // Before the lock, which creates the directory and its lock file: an output that is
+    // an input is refused with nothing written.
+    gpomcp::experiment::results::check_out_not_input(&files, &out.join("results.jsonl"))?;
     let _lock = gpomcp::experiment::outdir::lock(out)?;
     let episodes = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"), partial)?;
     let table = top_table(&episodes, 5);

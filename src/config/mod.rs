@@ -1005,6 +1005,14 @@ impl Config {
             key: key.to_string(),
             message,
         };
+        // Two keys of one subtree ("reward" and "reward.c", or one key twice) would apply
+        // in list order, the later silently overriding part of the earlier.
+        if let Some((first, second)) = overlapping_keys(overrides.iter().map(|(k, _)| k.as_str())) {
+            return Err(err(
+                second,
+                format!("overlaps `{first}`: one names a part of the other, which the later would silently override; give the table or the keys inside it, not both"),
+            ));
+        }
         let base = toml::Value::try_from(self).expect("a config serialises");
         let apply = |value: &mut toml::Value, key: &str, v: &toml::Value| {
             if matches!(key, "seed" | "backend") {
@@ -1050,6 +1058,32 @@ impl Config {
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a validated config serialises")
     }
+}
+
+/// The first pair of dotted keys that set overlapping parts of a config: the same key
+/// twice, or one key a prefix of the other at a dot ("reward" and "reward.c", in either
+/// order). Returns (the earlier key, the later one) in `keys`' order. Linear in the keys'
+/// total length (a hash set of every key and its dotted prefixes), so a file of many keys
+/// costs no quadratic scan.
+pub fn overlapping_keys<'a>(keys: impl IntoIterator<Item = &'a str>) -> Option<(&'a str, &'a str)> {
+    // Every key seen, and every dotted prefix of one (mapped to the key it came from).
+    let mut whole: std::collections::HashSet<&'a str> = Default::default();
+    let mut prefixes: std::collections::HashMap<&'a str, &'a str> = Default::default();
+    for key in keys {
+        if let Some(earlier) = whole.get(key).or_else(|| prefixes.get(key)) {
+            return Some((earlier, key));
+        }
+        for (i, _) in key.match_indices('.') {
+            if let Some(earlier) = whole.get(&key[..i]) {
+                return Some((earlier, key));
+            }
+        }
+        whole.insert(key);
+        for (i, _) in key.match_indices('.') {
+            prefixes.entry(&key[..i]).or_insert(key);
+        }
+    }
+    None
 }
 
 /// Sets `key` ("a.b.c") in a TOML table, creating missing tables on the way (an unknown

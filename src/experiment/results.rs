@@ -130,6 +130,20 @@ pub enum ResultsError {
         key: String,
         field: &'static str,
     },
+    #[error("{path}: line {line}: {message}")]
+    ForeignRow {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{path}: holds shard {found}, this run is shard {expected}; resume a shard with its own --shard, or use another --out directory")]
+    ShardMismatch {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
+    #[error("merge: the output {out} is the input {input}; merging would overwrite it: choose another --out")]
+    OutIsInput { out: PathBuf, input: PathBuf },
     #[error("merge: incomplete: {present} of {jobs} jobs present, {missing} missing ({detail}); pass --partial to merge them anyway")]
     Incomplete {
         present: usize,
@@ -154,6 +168,8 @@ pub fn fingerprint(text: &str) -> String {
 pub struct Loaded {
     pub header: Header,
     pub episodes: Vec<EpisodeLine>,
+    /// The line number (1-based) of each of `episodes`, for messages.
+    pub lines: Vec<usize>,
     /// Whether a cut-short last line was found (and must be dropped before appending).
     pub truncated_tail: bool,
     /// The line number of a damaged line inside the file (a write cut short, then more
@@ -207,6 +223,7 @@ pub fn load(path: &Path) -> Result<Loaded, ResultsError> {
         return Err(corrupt(1, format!("unknown format {:?}", header.format)));
     }
     let mut episodes = Vec::new();
+    let mut line_numbers = Vec::new();
     let mut valid_len = (first.len() + 1) as u64;
     let mut seen = std::collections::HashMap::new();
     let mut damaged_line = None;
@@ -234,11 +251,13 @@ pub fn load(path: &Path) -> Result<Loaded, ResultsError> {
             });
         }
         episodes.push(ep);
+        line_numbers.push(line_no);
         valid_len = (offset + line.len() + 1) as u64;
     }
     Ok(Loaded {
         header,
         episodes,
+        lines: line_numbers,
         truncated_tail: tail_cut,
         damaged_line,
         valid_len,
@@ -321,6 +340,22 @@ impl ResultsWriter {
             }
             let loaded = load(path)?;
             check_identity(path, &loaded.header, header)?;
+            // A shard's file continues only as that shard (its header names it, and a
+            // merge checks its lines against it).
+            if coverage(&loaded.header.shard).is_some_and(|s| s.count > 1)
+                && loaded.header.shard != header.shard
+            {
+                return Err(ResultsError::ShardMismatch {
+                    path: path.to_path_buf(),
+                    found: loaded.header.shard.clone(),
+                    expected: header.shard.clone(),
+                });
+            }
+            // Every line must be a job of this run's configuration and shard: a line of
+            // another search would be kept, counted as done and ranked.
+            if let Some(list) = job_list(path, header)? {
+                check_rows(path, &loaded, &list, coverage(&header.shard))?;
+            }
             if let Some(line) = loaded.damaged_line {
                 // Rewrite the file without the damaged line (atomically: a crash now
                 // leaves either the old file or the repaired one).
@@ -437,6 +472,158 @@ fn check_identity(path: &Path, found: &Header, expected: &Header) -> Result<(), 
     Ok(())
 }
 
+/// The jobs of the configuration a header records, or `None` for a header whose
+/// configuration is not a sweep's or grid search's canonical text (written by another
+/// tool: its lines cannot be checked). A sweep's text that does not match the header's
+/// hash was edited, and is refused: the jobs would be of a configuration that never ran.
+fn job_list(path: &Path, header: &Header) -> Result<Option<super::sweep::JobList>, ResultsError> {
+    let corrupt = |message: String| ResultsError::Corrupt {
+        path: path.to_path_buf(),
+        line: 1,
+        message,
+    };
+    let Some(list) = super::sweep::JobList::from_canonical(&header.config).map_err(corrupt)? else {
+        return Ok(None);
+    };
+    if fingerprint(&header.config) != header.config_hash {
+        return Err(corrupt(format!(
+            "the header's configuration does not match its config_hash {} (edited?)",
+            header.config_hash
+        )));
+    }
+    Ok(Some(list))
+}
+
+/// Refuses a line that is not a job of `list` (its key, seed and parameters all a job's),
+/// or whose job is not in `shard` (when known).
+fn check_rows(
+    path: &Path,
+    loaded: &Loaded,
+    list: &super::sweep::JobList,
+    shard: Option<super::grid::Shard>,
+) -> Result<(), ResultsError> {
+    use super::sweep::JobParams;
+    for (ep, &line) in loaded.episodes.iter().zip(&loaded.lines) {
+        let foreign = |message: String| ResultsError::ForeignRow {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let Some(job) = list.find(&ep.key) else {
+            return Err(foreign(format!(
+                "episode {} is not a job of this configuration",
+                ep.key
+            )));
+        };
+        if ep.seed != job.seed {
+            return Err(foreign(format!(
+                "episode {} has seed {}, its job has seed {}",
+                ep.key, ep.seed, job.seed
+            )));
+        }
+        match &list.params[job.combo] {
+            JobParams::AlphaBeta(a, b) => {
+                if ep.alpha != Some(*a) || ep.beta != Some(*b) || ep.params.is_some() {
+                    let number = |v: Option<f64>| v.map_or("none".into(), |v| format!("{v}"));
+                    return Err(foreign(format!(
+                        "episode {} has alpha {}, beta {}{}; its job's curve is alpha {a}, beta {b}",
+                        ep.key,
+                        number(ep.alpha),
+                        number(ep.beta),
+                        if ep.params.is_some() { " and params" } else { "" }
+                    )));
+                }
+            }
+            JobParams::Params(p) => {
+                if ep.params.as_ref() != Some(p) || ep.alpha.is_some() || ep.beta.is_some() {
+                    return Err(foreign(format!(
+                        "episode {} has params {}{}; its job's are {}",
+                        ep.key,
+                        ep.params
+                            .as_ref()
+                            .map_or("none".into(), |m| serde_json::Value::Object(m.clone())
+                                .to_string()),
+                        if ep.alpha.is_some() || ep.beta.is_some() {
+                            " and alpha/beta"
+                        } else {
+                            ""
+                        },
+                        serde_json::Value::Object(p.clone())
+                    )));
+                }
+            }
+        }
+        if let Some(s) = shard {
+            if !s.contains(job.index) {
+                return Err(foreign(format!(
+                    "episode {} is job {} of the search, which is not in shard {s}",
+                    ep.key, job.index
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A path with its existing part resolved (symlinks, `.`, `..`) and the rest, which does
+/// not exist yet, appended as written (`..` taken lexically): two spellings of one file
+/// resolve alike, whether or not it exists.
+fn resolved(p: &Path) -> PathBuf {
+    use std::path::Component;
+    let comps: Vec<Component> = p.components().collect();
+    for k in (0..=comps.len()).rev() {
+        let prefix: PathBuf = if k == 0 {
+            PathBuf::from(".")
+        } else {
+            comps[..k].iter().collect()
+        };
+        if let Ok(mut base) = prefix.canonicalize() {
+            for c in &comps[k..] {
+                match c {
+                    Component::ParentDir => {
+                        base.pop();
+                    }
+                    Component::CurDir => {}
+                    other => base.push(other.as_os_str()),
+                }
+            }
+            return base;
+        }
+    }
+    p.to_path_buf()
+}
+
+/// Whether two existing paths are one file (a hard link too).
+#[cfg(unix)]
+fn same_inode(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_inode(_: &Path, _: &Path) -> bool {
+    false
+}
+
+/// Refuses a merge output that is one of its inputs (through any spelling: `./`, `..`, a
+/// symlink, a hard link), before anything is written: the merged file would replace a
+/// shard's own results.
+pub fn check_out_not_input(inputs: &[PathBuf], out: &Path) -> Result<(), ResultsError> {
+    let target = resolved(out);
+    for input in inputs {
+        if resolved(input) == target || same_inode(input, out) {
+            return Err(ResultsError::OutIsInput {
+                out: out.to_path_buf(),
+                input: input.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The part of the job list a header's `shard` names ("all" and "merged" = every job;
 /// "partial" or unknown = not known).
 fn coverage(shard: &str) -> Option<super::grid::Shard> {
@@ -455,7 +642,10 @@ pub fn merge(
     out: &Path,
     partial: bool,
 ) -> Result<Vec<EpisodeLine>, ResultsError> {
+    check_out_not_input(inputs, out)?;
     let mut header: Option<(PathBuf, Header)> = None;
+    // The first input's jobs (None: not known), which every input's lines must be of.
+    let mut list: Option<Option<super::sweep::JobList>> = None;
     let mut episodes: Vec<EpisodeLine> = Vec::new();
     let mut origin: std::collections::HashMap<String, PathBuf> = std::collections::HashMap::new();
     // (shard, episodes found) per input, for the completeness report.
@@ -471,7 +661,26 @@ pub fn merge(
         }
         match &header {
             None => header = Some((path.clone(), loaded.header.clone())),
-            Some((_, h)) => check_identity(path, &loaded.header, h)?,
+            Some((first, h)) => {
+                check_identity(path, &loaded.header, h)?;
+                // One hash, two texts: one of them was edited.
+                if loaded.header.config != h.config {
+                    return Err(ResultsError::Corrupt {
+                        path: path.clone(),
+                        line: 1,
+                        message: format!(
+                            "the header's configuration text differs from {}'s although their config_hash agrees (edited?)",
+                            first.display()
+                        ),
+                    });
+                }
+            }
+        }
+        if list.is_none() {
+            list = Some(job_list(path, &loaded.header)?);
+        }
+        if let Some(Some(list)) = &list {
+            check_rows(path, &loaded, list, coverage(&loaded.header.shard))?;
         }
         parts.push((
             path.clone(),
@@ -496,6 +705,11 @@ pub fn merge(
         path: out.to_path_buf(),
         message: "no input results files".into(),
     })?;
+    // Known jobs count from the configuration itself (the header's `jobs` is not part of
+    // its fingerprint).
+    if let Some(Some(list)) = &list {
+        h.jobs = Some(list.jobs.len() as u64);
+    }
     let complete = match h.jobs {
         Some(jobs) => {
             let present = episodes.len();

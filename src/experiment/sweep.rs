@@ -122,6 +122,19 @@ impl Sweep {
         if file.grid.is_empty() {
             return Err(err("grid", "must name at least one key to sweep".into()));
         }
+        // "reward" and "reward.c" both swept: the dotted key would silently override part
+        // of the table in every combination (keys apply in sorted order), so two rows
+        // would show one run's numbers. The same key spelled twice is TOML's own error.
+        if let Some((first, second)) =
+            crate::config::overlapping_keys(file.grid.keys().map(String::as_str))
+        {
+            return Err(err(
+                &format!("grid.\"{second}\""),
+                format!(
+                    "overlaps grid.\"{first}\": one names a part of the other, which would be silently overridden in every combination; sweep the table or the keys inside it, not both"
+                ),
+            ));
+        }
         let mut axes = Vec::new();
         for (key, values) in &file.grid {
             let values = match values {
@@ -136,12 +149,23 @@ impl Sweep {
             axes.push((key.clone(), values));
         }
         // A repeated value or seed would make two jobs of one key (1 and 1.0 print alike),
-        // which no results file can hold.
+        // which no results file can hold; values the config takes as equal (-0.0 and 0.0,
+        // also inside an inline table) would run one configuration twice under two labels.
         for (key, values) in &axes {
             if let Some(v) = first_repeat(values.iter().map(value_text)) {
                 return Err(err(
                     &format!("grid.\"{key}\""),
                     format!("the value {v} appears twice"),
+                ));
+            }
+            if let Some((a, b)) = first_equal(values) {
+                return Err(err(
+                    &format!("grid.\"{key}\""),
+                    format!(
+                        "the values {} and {} are the same value (equal numbers, -0.0 and 0.0 or 1 and 1.0 alike, give one configuration)",
+                        inline_text(a),
+                        inline_text(b)
+                    ),
                 ));
             }
         }
@@ -167,6 +191,32 @@ impl Sweep {
                 other => other,
             })?;
             combos.push(Combo::new(params, config)?);
+        }
+        // Different values can still build one configuration (an inline table that spells
+        // out a default another leaves out): two labels of one run, refused alike.
+        let mut seen: std::collections::HashMap<String, usize> = Default::default();
+        for (i, combo) in combos.iter().enumerate() {
+            // A fingerprint per combination, not its text: a million combinations' texts
+            // would hold gigabytes. A fingerprint match is confirmed on the texts.
+            let identity = config_identity(&combo.config);
+            match seen.entry(fingerprint(&identity)) {
+                std::collections::hash_map::Entry::Vacant(v) => {
+                    v.insert(i);
+                }
+                std::collections::hash_map::Entry::Occupied(o) => {
+                    let other = &combos[*o.get()];
+                    if config_identity(&other.config) == identity {
+                        return Err(err(
+                            "grid",
+                            format!(
+                                "the combinations {} and {} give the same configuration; each must differ",
+                                combo_text(&other.params),
+                                combo_text(&combo.params)
+                            ),
+                        ));
+                    }
+                }
+            }
         }
         let spec = toml::to_string(&toml::Value::Table(
             [
@@ -201,24 +251,7 @@ impl Sweep {
 
     /// Every job, in order: combinations, then seeds.
     pub fn jobs(&self) -> Vec<Job> {
-        let mut jobs = Vec::new();
-        for (c, combo) in self.combos.iter().enumerate() {
-            for &seed in &self.seeds {
-                let mut key: Vec<String> = combo
-                    .params
-                    .iter()
-                    .map(|(k, v)| format!("{k}={}", value_text(v)))
-                    .collect();
-                key.push(format!("seed={seed}"));
-                jobs.push(Job {
-                    index: jobs.len(),
-                    combo: c,
-                    seed,
-                    key: key.join(","),
-                });
-            }
-        }
-        jobs
+        job_list(self.combos.iter().map(|c| c.params.as_slice()), &self.seeds)
     }
 
     /// The configuration of one job.
@@ -255,21 +288,7 @@ impl Sweep {
         };
         let (alpha, beta, params) = match self.style {
             LineStyle::AlphaBeta => (number("alpha"), number("beta"), None),
-            LineStyle::Params => (
-                None,
-                None,
-                Some(
-                    params
-                        .iter()
-                        .map(|(k, v)| {
-                            (
-                                k.clone(),
-                                serde_json::to_value(v).expect("TOML values are JSON"),
-                            )
-                        })
-                        .collect(),
-                ),
-            ),
+            LineStyle::Params => (None, None, Some(params_json(params))),
         };
         EpisodeLine {
             key: job.key.clone(),
@@ -287,6 +306,207 @@ impl Sweep {
             reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
             simulation_curve: r.records.iter().map(|s| s.total_simulations).collect(),
         }
+    }
+}
+
+/// Every job of `combos` × `seeds`, in order: combinations, then seeds.
+fn job_list<'a>(
+    combos: impl Iterator<Item = &'a [(String, toml::Value)]>,
+    seeds: &[u64],
+) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for (c, params) in combos.enumerate() {
+        for &seed in seeds {
+            let mut key: Vec<String> = params
+                .iter()
+                .map(|(k, v)| format!("{k}={}", value_text(v)))
+                .collect();
+            key.push(format!("seed={seed}"));
+            jobs.push(Job {
+                index: jobs.len(),
+                combo: c,
+                seed,
+                key: key.join(","),
+            });
+        }
+    }
+    jobs
+}
+
+/// A combination's parameters as a results line's `params`.
+fn params_json(params: &[(String, toml::Value)]) -> serde_json::Map<String, serde_json::Value> {
+    params
+        .iter()
+        .map(|(k, v)| {
+            (
+                k.clone(),
+                serde_json::to_value(v).expect("TOML values are JSON"),
+            )
+        })
+        .collect()
+}
+
+/// A value as written in TOML (strings quoted), for messages.
+fn inline_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(f) => format!("{f:?}"),
+        other => other.to_string(),
+    }
+}
+
+/// A combination as "reward.c=3, planner.gamma=0.5", for messages.
+fn combo_text(params: &[(String, toml::Value)]) -> String {
+    let parts: Vec<String> = params
+        .iter()
+        .map(|(k, v)| format!("{k}={}", inline_text(v)))
+        .collect();
+    parts.join(", ")
+}
+
+/// A value's text up to what a config cannot tell apart: numbers by value (-0.0 as 0.0,
+/// 1.0 as 1, since an integer given for a float key is that float), strings quoted (so
+/// "1" is not 1), tables in key order. Equal texts give equal configurations.
+fn same_value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::Float(f) => number_text(*f),
+        toml::Value::Integer(i) => i.to_string(),
+        toml::Value::String(s) => format!("{s:?}"),
+        toml::Value::Boolean(b) => b.to_string(),
+        toml::Value::Datetime(d) => format!("datetime {d}"),
+        toml::Value::Array(a) => {
+            let items: Vec<String> = a.iter().map(same_value_text).collect();
+            format!("[{}]", items.join(","))
+        }
+        toml::Value::Table(t) => {
+            let items: Vec<String> = t
+                .iter()
+                .map(|(k, v)| format!("{k:?}={}", same_value_text(v)))
+                .collect();
+            format!("{{{}}}", items.join(","))
+        }
+    }
+}
+
+/// A float as [`same_value_text`] writes it: integral values as the integer they equal
+/// (within i64's range, where an integer could say the same), zero of either sign as 0.
+fn number_text(f: f64) -> String {
+    // 2^63: i64's range; every integral float below it converts exactly.
+    const I64_RANGE: f64 = 9_223_372_036_854_775_808.0;
+    if f == 0.0 {
+        "0".into()
+    } else if f.fract() == 0.0 && f.abs() < I64_RANGE {
+        format!("{}", f as i64)
+    } else {
+        format!("{f:?}")
+    }
+}
+
+/// The first two of `values` that a config takes as equal (see [`same_value_text`]).
+fn first_equal(values: &[toml::Value]) -> Option<(&toml::Value, &toml::Value)> {
+    let mut seen: std::collections::HashMap<String, usize> = Default::default();
+    for (i, v) in values.iter().enumerate() {
+        if let Some(&j) = seen.get(&same_value_text(v)) {
+            return Some((&values[j], v));
+        }
+        seen.insert(same_value_text(v), i);
+    }
+    None
+}
+
+/// A configuration's text up to the sign of zero (what [`first_equal`] treats alike), so
+/// two combinations that build one configuration are found.
+fn config_identity(config: &Config) -> String {
+    same_value_text(&toml::Value::try_from(config).expect("a config serialises"))
+}
+
+/// What a job's results line says about its parameters, besides its key and seed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobParams {
+    /// A grid search's line: its `alpha` and `beta`.
+    AlphaBeta(f64, f64),
+    /// A sweep's line: its `params`.
+    Params(serde_json::Map<String, serde_json::Value>),
+}
+
+/// The jobs of the search a results header's configuration text describes: what every
+/// line of a results file must be one of.
+#[derive(Debug, Clone)]
+pub struct JobList {
+    pub jobs: Vec<Job>,
+    /// Per combination (a job's `combo`).
+    pub params: Vec<JobParams>,
+    by_key: std::collections::HashMap<String, usize>,
+}
+
+impl JobList {
+    /// The jobs of a sweep's or grid search's canonical text (a results header's
+    /// `config`); `Ok(None)` for a text that is neither (a header written by another
+    /// tool, whose jobs cannot be known), an error for one whose grid is malformed or
+    /// too large.
+    pub fn from_canonical(text: &str) -> Result<Option<Self>, String> {
+        let spec = text
+            .split_once(super::grid::BASE_MARKER)
+            .map_or(text, |(s, _)| s);
+        let (axes, seeds, grid_search) =
+            if let Ok(g) = toml::from_str::<super::grid::GridSearchSpec>(spec) {
+                let floats = |v: &[f64]| v.iter().map(|&x| toml::Value::Float(x)).collect();
+                (
+                    vec![
+                        ("alpha".to_string(), floats(&g.alpha)),
+                        ("beta".to_string(), floats(&g.beta)),
+                    ],
+                    g.seeds,
+                    true,
+                )
+            } else if let Ok(f) = toml::from_str::<SweepFile>(spec) {
+                let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
+                for (key, values) in f.grid {
+                    match values {
+                        toml::Value::Array(v) if !v.is_empty() => axes.push((key, v)),
+                        _ => return Err(format!("grid key {key:?} is not a non-empty array")),
+                    }
+                }
+                (axes, f.seeds, false)
+            } else {
+                return Ok(None);
+            };
+        let mut sizes: Vec<u64> = axes.iter().map(|(_, v)| v.len() as u64).collect();
+        sizes.push(seeds.len() as u64);
+        crate::limits::product_at_most(
+            "grid",
+            &sizes,
+            crate::limits::MAX_SWEEP_JOBS,
+            "jobs (the values of every key × seeds)",
+        )
+        .map_err(|l| format!("its configuration's {}: {}", l.key, l.message))?;
+        let combos = cartesian(&axes);
+        let params = combos
+            .iter()
+            .map(|p| {
+                if grid_search {
+                    let f = |i: usize| p[i].1.as_float().expect("the axes are floats");
+                    JobParams::AlphaBeta(f(0), f(1))
+                } else {
+                    JobParams::Params(params_json(p))
+                }
+            })
+            .collect();
+        let jobs = job_list(combos.iter().map(Vec::as_slice), &seeds);
+        let by_key = jobs
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.key.clone(), i))
+            .collect();
+        Ok(Some(Self {
+            jobs,
+            params,
+            by_key,
+        }))
+    }
+
+    /// The job of a results line's key.
+    pub fn find(&self, key: &str) -> Option<&Job> {
+        self.by_key.get(key).map(|&i| &self.jobs[i])
     }
 }
 
