@@ -3,7 +3,9 @@
 //! The first line is a header naming the search and a fingerprint of its configuration,
 //! so a results file written by another configuration is refused instead of mixed in. A
 //! run that is killed loses only the episodes in flight; a last line cut short (power
-//! loss) is detected, dropped, and its episode run again on resume.
+//! loss) is detected, dropped, and its episode run again on resume. Every line read back
+//! (on resume, by `merge`) must be a job of the header's configuration — its key, seed
+//! and parameters — and of its shard, or the file is refused naming the line.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;

@@ -12,9 +12,11 @@
 //! Keys are dotted paths into the config TOML; values are any TOML values (inline tables
 //! included: `"episode.allocation" = [{ kind = "fixed" }, { kind = "beta", alpha = 6.0,
 //! beta = 1.0 }]`). Every combination's config is built and validated before anything
-//! runs, so an unknown key or a wrong type is refused up front, naming the key. Jobs are
-//! ordered by combination (the keys in sorted order, the first varying slowest), then
-//! seed.
+//! runs, so an unknown key or a wrong type is refused up front, naming the key. Two keys
+//! of one subtree ("reward" and "reward.c") are refused, as are values the config takes
+//! as equal (0.0 and -0.0, 1 and 1.0, also inside inline tables) and combinations that
+//! build one configuration: each would be one run under two labels. Jobs are ordered by
+//! combination (the keys in sorted order, the first varying slowest), then seed.
 
 use std::path::{Path, PathBuf};
 
@@ -139,6 +141,12 @@ impl Sweep {
         for (key, values) in &file.grid {
             let values = match values {
                 toml::Value::Array(v) if !v.is_empty() => v.clone(),
+                // `reward.c = [...]` unquoted under [grid] is TOML for a table `reward`.
+                toml::Value::Table(_) => return Err(err(
+                    &format!("grid.\"{key}\""),
+                    "is a table, not an array of values: quote a dotted key (\"reward.c\" = [...])"
+                        .into(),
+                )),
                 _ => {
                     return Err(err(
                         &format!("grid.\"{key}\""),
@@ -162,7 +170,7 @@ impl Sweep {
                 return Err(err(
                     &format!("grid.\"{key}\""),
                     format!(
-                        "the values {} and {} are the same value (equal numbers, -0.0 and 0.0 or 1 and 1.0 alike, give one configuration)",
+                        "the values {} and {} are equal (a config takes -0.0 as 0.0 and 1 as 1.0): one configuration would run twice under two labels",
                         inline_text(a),
                         inline_text(b)
                     ),

@@ -71,6 +71,13 @@ fn overlapping_sweep_keys_are_refused_naming_the_file_and_both_keys() {
             "{grid}: {msg}"
         );
     }
+    // Unquoted, `reward.c = [...]` under [grid] is a table `reward`: said so.
+    let p = sweep_file(dir.path(), "reward.c = [1.0]");
+    let msg = message(&Sweep::from_path(&p).unwrap_err());
+    assert!(
+        msg.contains("is a table") && msg.contains("sweep.toml"),
+        "{msg}"
+    );
     // The same from the command line: refused before anything runs.
     let p = sweep_file(
         dir.path(),
@@ -291,7 +298,7 @@ fn lines_of_another_search_are_refused_by_merge_and_resume() {
             .replace("alpha = [1.0, 2.0]", "alpha = [1.0, 2.0, 99.0]");
         v["config"] = c.into();
     });
-    let e = results::merge(&[s1.clone()], &out, true).unwrap_err();
+    let e = results::merge(std::slice::from_ref(&s1), &out, true).unwrap_err();
     assert!(
         matches!(e, ResultsError::Corrupt { line: 1, .. }) && e.to_string().contains("config_hash"),
         "{e}"
@@ -333,6 +340,32 @@ fn a_sweeps_lines_are_checked_against_its_parameters() {
     );
     let e = run_sweep(&sweep, Shard::ALL, &d, true, cpu(), || {}).unwrap_err();
     assert!(e.to_string().contains("results.jsonl: line 3"), "{e}");
+    // Inline tables and strings read back from the header as they were written: a
+    // finished sweep over them resumes with nothing to run and merges complete.
+    let p = sweep_file(
+        dir.path(),
+        "\"episode.allocation\" = [{ kind = \"fixed\" }, { kind = \"beta\", alpha = 2, beta = 1.5 }]\n\"planner.exploration\" = [\"observed\", 3]",
+    );
+    let sweep = Sweep::from_path(&p).unwrap();
+    let d = dir.path().join("tables");
+    assert_eq!(
+        run_sweep(&sweep, Shard::ALL, &d, false, cpu(), || {})
+            .unwrap()
+            .ran,
+        4
+    );
+    assert_eq!(
+        run_sweep(&sweep, Shard::ALL, &d, true, cpu(), || {})
+            .unwrap()
+            .ran,
+        0
+    );
+    let merged = results::merge(
+        &[d.join("results.jsonl")],
+        &dir.path().join("t.jsonl"),
+        false,
+    );
+    assert_eq!(merged.unwrap().len(), 4);
 }
 
 #[test]
