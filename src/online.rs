@@ -14,11 +14,18 @@
 //!   (the robot went elsewhere, or measured again) is recorded without an action and
 //!   cancels the rest of a committed plan: the next `plan` replans from where it was taken.
 //! - Every sample after the first spends one step of the budget (`episode.steps`); once
-//!   one step is left, `plan` is an error until [`Planner::reset`].
+//!   one step is left, `plan` and `observe` are errors until [`Planner::reset`] (an
+//!   episode of `episode.steps` samples, as `gpomcp run` takes).
 //! - `plan` called again before the targeted sample arrives returns the same plan.
 //! - Positions snap to the nearest cell centre; a position more than half a cell outside
-//!   the grid, a non-finite coordinate or value, or a wrong number of coordinates is an
-//!   error (the planner's state is unchanged).
+//!   the grid, a non-finite coordinate or value, a value beyond ±[`MAX_OBSERVED_VALUE`],
+//!   a value that would make the belief at its cell non-finite, or a wrong number of
+//!   coordinates is an error.
+//! - An error changes nothing: everything that can refuse a sample is checked before the
+//!   belief, the episode or the commitment changes (a bit-identical belief afterwards).
+//! - No answer carries a non-finite number where a number is due: a belief or a plan
+//!   whose numbers are not finite is an error instead (a plan's commitment tests may be
+//!   NaN or +∞, "no test possible": that is their meaning, not an overflow).
 
 use std::sync::Arc;
 
@@ -28,11 +35,13 @@ use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
 use crate::episode::{CallPlan, Episode, EpisodeError, RootArm, StepRecord};
 use crate::gp::{Gp, GpError};
+use crate::limits::MAX_OBSERVED_VALUE;
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::RolloutBackend;
 use crate::scenario::Scenario;
 
-/// Errors of the live planner. None of them changes its state.
+/// Errors of the live planner. None of them changes the belief, the samples or the
+/// commitment ([`OnlineError::NonFinitePlan`] spends the planning call that found it).
 #[derive(Debug, thiserror::Error)]
 pub enum OnlineError {
     #[error("position {position:?}: {message}")]
@@ -41,6 +50,25 @@ pub enum OnlineError {
     Cell { cell: [u32; 3], dims: [u32; 3] },
     #[error("observed value {0} is not finite")]
     NonFiniteValue(f64),
+    #[error(
+        "observed value {value:e} is beyond ±{limit:e}, the limit on a live observation's magnitude"
+    )]
+    ValueOutOfRange { value: f64, limit: f64 },
+    /// The sample would make the belief non-finite (extreme values for the GP's scale).
+    #[error(
+        "observed value {value:e} at cell {cell:?} would make the belief there not a finite number (posterior mean {mean:e}, std {std:e} before it)"
+    )]
+    Unrepresentable {
+        cell: [u32; 3],
+        value: f64,
+        mean: f64,
+        std: f64,
+    },
+    #[error("the belief at cell {cell:?} is not a finite number (mean {mean}, std {std})")]
+    NonFiniteBelief { cell: [u32; 3], mean: f64, std: f64 },
+    /// A planning call's statistics overflowed; the call is spent, nothing is handed out.
+    #[error("the planning call's {what} is not a finite number; no action is handed out")]
+    NonFinitePlan { what: String },
     #[error("no observation yet: observe the robot's first sample before planning")]
     NoObservation,
     #[error("the budget of {0} steps (episode.steps) is spent; reset to start a new episode")]
@@ -234,7 +262,12 @@ impl Planner {
             .is_some_and(|c| c.next < c.plan.actions.len());
         if !pending {
             match ep.plan_call(self.backend.as_mut())? {
-                Some(plan) => self.committed = Some(Committed { plan, next: 0 }),
+                Some(plan) => {
+                    // Checked before the plan is kept: a plan with an overflowed statistic
+                    // is never handed out (and the next `plan` searches again).
+                    check_plan(&plan)?;
+                    self.committed = Some(Committed { plan, next: 0 });
+                }
                 None => return Err(OnlineError::BudgetSpent(self.cfg.episode.steps)),
             }
         }
@@ -269,9 +302,18 @@ impl Planner {
     }
 
     /// Conditions the belief on `value` measured at `cell`.
+    ///
+    /// Everything that can refuse the sample is checked first; an error leaves the belief,
+    /// the samples and the commitment as they were.
     pub fn observe_cell(&mut self, cell: CellId, value: f64) -> Result<Observed, OnlineError> {
         if !value.is_finite() {
             return Err(OnlineError::NonFiniteValue(value));
+        }
+        if value.abs() > MAX_OBSERVED_VALUE {
+            return Err(OnlineError::ValueOutOfRange {
+                value,
+                limit: MAX_OBSERVED_VALUE,
+            });
         }
         if cell as usize >= self.grid.num_cells() {
             return Err(OnlineError::Cell {
@@ -279,9 +321,60 @@ impl Planner {
                 dims: self.grid.dims,
             });
         }
-        // The mirror first: if the sample cannot be taken, nothing has changed.
-        self.gp.push(self.grid.point(cell), value)?;
-        let planned = match self.episode.as_mut() {
+        if self.episode.as_ref().is_some_and(|ep| ep.budget() <= 1) {
+            return Err(OnlineError::BudgetSpent(self.cfg.episode.steps));
+        }
+        let x = self.grid.point(cell);
+        // The sample's new entry of β is its standardised innovation (value − μ(x)) / σ(x):
+        // it and the posterior there must stay finite numbers (they can only overflow for
+        // extreme GP scales: the bound above keeps them finite for sane ones).
+        let (mean, var) = (self.gp.mean(&x), self.gp.predictive_var(&x));
+        let innovation = (value - mean) / var.sqrt();
+        if !(mean.is_finite() && var.is_finite() && innovation.is_finite()) {
+            return Err(OnlineError::Unrepresentable {
+                cell: self.grid.coords(cell),
+                value,
+                mean,
+                std: var.sqrt(),
+            });
+        }
+        // Whether this sample executes the plan handed out last (read, not taken: taken
+        // only once the sample is in).
+        let index = match &self.awaiting {
+            Some((p, i)) if self.grid.cell(p.cell) == cell => Some(*i),
+            _ => None,
+        };
+        // The mirror first (its push checks before it changes anything); should the
+        // episode then refuse the sample, the mirror is rebuilt from the samples it held.
+        self.gp.push(x, value)?;
+        if let Err(e) = self.take_sample(index, cell, value) {
+            self.rebuild_mirror();
+            return Err(e);
+        }
+        self.awaiting = None;
+        if index.is_none() {
+            self.committed = None;
+        }
+        let ep = self.episode.as_ref().expect("started above");
+        let last = ep.records().last().expect("the start sample at least");
+        Ok(Observed {
+            cell: self.grid.coords(cell),
+            position: self.grid.point(cell),
+            step: last.step,
+            planned: index.is_some(),
+            accumulated_reward: last.accumulated_reward,
+            budget: ep.budget(),
+        })
+    }
+
+    /// Hands the sample to the episode (starting it with the first one).
+    fn take_sample(
+        &mut self,
+        index: Option<usize>,
+        cell: CellId,
+        value: f64,
+    ) -> Result<(), OnlineError> {
+        match self.episode.as_mut() {
             None => {
                 self.episode = Some(Episode::start_at(
                     &self.scenario,
@@ -290,31 +383,25 @@ impl Planner {
                     cell,
                     value,
                 )?);
-                false
             }
             Some(ep) => {
-                let index = match self.awaiting.take() {
-                    Some((p, i)) if self.grid.cell(p.cell) == cell => Some(i),
-                    _ => None,
-                };
-                if index.is_none() {
-                    self.committed = None;
-                }
                 let planned = index.and_then(|i| self.committed.as_ref().map(|c| (&c.plan, i)));
                 ep.take_sample(planned, cell, value, self.backend.as_mut())?;
-                index.is_some()
             }
-        };
-        let ep = self.episode.as_ref().expect("started above");
-        let last = ep.records().last().expect("the start sample at least");
-        Ok(Observed {
-            cell: self.grid.coords(cell),
-            position: self.grid.point(cell),
-            step: last.step,
-            planned,
-            accumulated_reward: last.accumulated_reward,
-            budget: ep.budget(),
-        })
+        }
+        Ok(())
+    }
+
+    /// The mirror GP again from the episode's samples, in their order: the same pushes
+    /// of the same numbers, so the same bits as before the refused sample.
+    fn rebuild_mirror(&mut self) {
+        let mut gp = Gp::new(self.scenario.hyperparams).expect("validated at construction");
+        for r in self.records() {
+            let x = self.grid.point(self.grid.cell([r.ix, r.iy, r.iz]));
+            gp.push(x, r.value)
+                .expect("these samples were pushed in this order before");
+        }
+        self.gp = gp;
     }
 
     /// The belief (posterior mean and predictive standard deviation, the σ of the reward)
@@ -329,14 +416,41 @@ impl Planner {
             .unzip()
     }
 
-    /// The belief at each position's cell.
+    /// The belief at each position's cell; an error if a number of it is not finite.
     pub fn belief(&self, positions: &[Vec<f64>]) -> Result<(Vec<f64>, Vec<f64>), OnlineError> {
         let cells = positions
             .iter()
             .map(|p| self.cell_at(p))
             .collect::<Result<Vec<_>, _>>()?;
-        Ok(self.belief_cells(&cells))
+        let (mean, std) = self.belief_cells(&cells);
+        for ((&c, &m), &s) in cells.iter().zip(&mean).zip(&std) {
+            if !(m.is_finite() && s.is_finite()) {
+                return Err(OnlineError::NonFiniteBelief {
+                    cell: self.grid.coords(c),
+                    mean: m,
+                    std: s,
+                });
+            }
+        }
+        Ok((mean, std))
     }
+}
+
+/// A planning call's numbers that must be finite: the root arms' mean returns and the
+/// wall time. The commitment tests are exempt: NaN (no second arm to test against) and +∞
+/// (UGapE's bound with an arm never pulled) are what those statistics say.
+fn check_plan(plan: &CallPlan) -> Result<(), OnlineError> {
+    if let Some(a) = plan.root.iter().find(|a| !a.mean.is_finite()) {
+        return Err(OnlineError::NonFinitePlan {
+            what: format!("mean return of action {} ({})", a.action, a.mean),
+        });
+    }
+    if !plan.planning_seconds.is_finite() {
+        return Err(OnlineError::NonFinitePlan {
+            what: format!("wall time ({})", plan.planning_seconds),
+        });
+    }
+    Ok(())
 }
 
 /// The cell whose centre is nearest to `position`; see [`Planner::cell_at`].
@@ -417,6 +531,30 @@ mod tests {
             let e = cell_at(&g, &p).unwrap_err();
             assert!(matches!(e, OnlineError::Position { .. }), "{p:?}: {e}");
         }
+    }
+
+    #[test]
+    fn the_rebuilt_mirror_is_the_same_bits() {
+        // The rollback of a sample the episode refuses: the same pushes, the same bits.
+        let cfg = Config::from_toml(
+            "[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 0.03\nlengthscale = 4.0\nnoise = 0.003\n[episode]\nsteps = 10\ntotal_simulations = 20\n",
+            std::path::Path::new("<test>"),
+        )
+        .unwrap();
+        let mut p = Planner::new(&cfg, 0).unwrap();
+        for (c, v) in [([3, 4, 0], 0.3), ([3, 5, 1], -1.25), ([3, 4, 0], 1e-3)] {
+            let cell = p.cell_of(c).unwrap();
+            p.observe_cell(cell, v).unwrap();
+        }
+        let cells: Vec<CellId> = (0..500).map(|i| i * 997).collect();
+        let bits = |p: &Planner| {
+            let (m, s) = p.belief_cells(&cells);
+            m.iter().chain(&s).map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        let before = bits(&p);
+        p.rebuild_mirror();
+        assert_eq!(bits(&p), before);
+        assert_eq!(p.gp.len(), 3);
     }
 
     #[test]

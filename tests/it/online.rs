@@ -148,8 +148,11 @@ fn the_budget_ends_planning_until_reset() {
     let e = p.plan().unwrap_err();
     assert!(matches!(e, OnlineError::BudgetSpent(3)), "{e}");
     assert!(e.to_string().contains("episode.steps"), "{e}");
-    // Samples past the budget still update the belief.
-    p.observe_cell(start, 0.0).unwrap();
+    // Samples past the budget are refused as plans are (an episode of `episode.steps`
+    // samples; an unbounded one would cost O(n²) per sample).
+    let e = p.observe_cell(start, 0.0).unwrap_err();
+    assert!(matches!(e, OnlineError::BudgetSpent(3)), "{e}");
+    assert_eq!(p.records().len(), 3);
     assert_eq!(p.budget(), 1);
     p.reset(7).unwrap();
     assert!(p.records().is_empty());
