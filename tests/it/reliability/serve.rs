@@ -62,23 +62,20 @@ fn observe(p: &mut Planner, position: &Value, value: f64) -> Value {
     )
 }
 
-/// The belief at the probes as bits (mean then std), each a number.
-fn belief_bits(p: &mut Planner) -> Vec<u64> {
+/// The belief at the probes as bits (mean then std); `None` for a null (the old code's
+/// non-finite numbers, kept comparable so that a trace shows as a trace).
+fn belief_bits(p: &mut Planner) -> Vec<Option<u64>> {
     let r = ask(p, &json!({"belief": {"positions": probes()}}).to_string());
     assert_eq!(r["ok"], true, "{r}");
     ["mean", "std"]
         .iter()
         .flat_map(|k| r["belief"][*k].as_array().unwrap().clone())
-        .map(|v| {
-            v.as_f64()
-                .unwrap_or_else(|| panic!("belief number {v}"))
-                .to_bits()
-        })
+        .map(|v| v.as_f64().map(f64::to_bits))
         .collect()
 }
 
 /// Everything a refused request could have touched: the belief, the samples, the budget.
-fn state(p: &mut Planner) -> (Vec<u64>, Value, Value) {
+fn state(p: &mut Planner) -> (Vec<Option<u64>>, Value, Value) {
     let info = ask(p, r#"{"info": {}}"#);
     (
         belief_bits(p),
@@ -121,22 +118,32 @@ fn a_refused_observation_leaves_the_belief_and_the_next_plan_bit_identical() {
     // At the start cell and at the planned target (which would execute the plan): values
     // past the bound, the largest finite ones among them, in both forms of the request.
     let cell = first["cell"].clone();
+    // (The old code took the first, then refused the second for its accumulated reward,
+    // after the belief had taken it.)
     let refused = [
         json!({"observe": {"position": start, "value": 1.7e308}}),
+        json!({"observe": {"position": target, "value": 1.7e308}}),
         json!({"observe": {"position": target, "value": -1.7976931348623157e308}}),
         json!({"observe": {"position": target, "value": 1e200}}),
         json!({"observe": {"cell": cell, "value": 1.0000000000000002e100}}),
         json!({"observe": {"position": start, "value": -1e101}}),
     ];
+    let mut replies = Vec::new();
     for req in &refused {
         let before = state(&mut p);
         let r = ask(&mut p, &req.to_string());
-        let after = state(&mut p);
-        assert_eq!(r["ok"], false, "{req} -> {r}");
-        assert_eq!(before, after, "{req} left a trace");
+        if r["ok"] == false {
+            assert_eq!(before, state(&mut p), "{req} -> {r} left a trace");
+        }
+        replies.push(r);
+    }
+    for r in &replies {
+        assert_eq!(r["ok"], false, "{r}");
         let e = r["error"].as_str().unwrap();
         assert!(e.contains("beyond ±1e100"), "{e}");
     }
+    // Every number of the belief is one.
+    assert!(belief_bits(&mut p).iter().all(Option::is_some));
     // The plan handed out before is still the one awaited, and after its sample the next
     // planning call is the same as without the refused requests (same belief, same seed
     // stream, same commitment).
@@ -347,16 +354,16 @@ fn a_long_line_costs_the_server_no_memory() {
     writeln!(stdin).unwrap();
     writeln!(stdin, r#"{{"info": {{}}}}"#).unwrap();
     stdin.flush().unwrap();
-    let r = reply();
+    let (r, next) = (reply(), reply());
+    let peak = peak_kib(pid);
+    // At most the 1 MiB cap (and some slack) above what the server held before.
+    assert!(peak < base + 8 * 1024, "peak {peak} KiB, {base} KiB before");
     assert_eq!(r["ok"], false, "{r}");
     assert!(
         r["error"].as_str().unwrap().contains("100663296 bytes"),
         "{r}"
     );
-    assert_eq!(reply()["ok"], true);
-    let peak = peak_kib(pid);
-    // At most the 1 MiB cap (and some slack) above what the server held before.
-    assert!(peak < base + 8 * 1024, "peak {peak} KiB, {base} KiB before");
+    assert_eq!(next["ok"], true, "{next}");
     drop(child.stdin.take());
     assert!(child.wait().unwrap().success());
 }
