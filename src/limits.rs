@@ -224,6 +224,18 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
     Ok(cost)
 }
 
+/// Largest magnitude of a value observed live (`serve`, `online::Planner`). The belief's
+/// mean is a weighted sum of the samples (weights at most 10^4 √n, the noise being at
+/// least 10^-8 × outputscale) and the planner squares returns in its commitment tests:
+/// values up to 10^100 keep means near 10^110 and their squares near 10^220 at worst, far
+/// from f64's 1.8·10^308, while no measured quantity comes near the bound.
+pub const MAX_OBSERVED_VALUE: f64 = 1e100;
+
+/// Bytes of one `serve` request line (its newline excluded). A request is a few hundred
+/// bytes; 1 MiB holds a belief query of tens of thousands of positions. A longer line is
+/// answered with an error and skipped without being held in memory.
+pub const MAX_SERVE_REQUEST_BYTES: usize = 1 << 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -286,15 +298,3 @@ mod tests {
         assert!(truth_cost(100, 11, false, 1e3).is_err());
     }
 }
-
-/// Largest magnitude of a value observed live (`serve`, `online::Planner`). The belief's
-/// mean is a weighted sum of the samples (weights up to 10^4 √n with the noise floor of
-/// 10^-8 × outputscale) and the planner squares returns in its commitment tests, so
-/// values up to 10^100 keep every number the planner computes finite with room to spare
-/// (10^100 squared and summed is below 10^220), while no measured quantity comes near.
-pub const MAX_OBSERVED_VALUE: f64 = 1e100;
-
-/// Bytes of one `serve` request line (its newline excluded). A request is a few hundred
-/// bytes; 1 MiB holds a belief query of tens of thousands of positions. A longer line is answered
-/// with an error and skipped without being held in memory.
-pub const MAX_SERVE_REQUEST_BYTES: usize = 1 << 20;
