@@ -114,6 +114,12 @@ enum Command {
         backend: Option<BackendArg>,
         #[arg(long, value_enum)]
         gpu_precision: Option<GpuPrecisionArg>,
+        /// --out holds an earlier run of this suite: keep its finished seeds, run the rest.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
+        /// --out holds an earlier run: clear gpomcp's results from it first.
+        #[arg(long)]
+        force: bool,
     },
     /// Merge the results of grid-search shards (directories or results.jsonl files).
     Merge {
@@ -861,8 +867,11 @@ fn main() -> ExitCode {
             threads,
             backend,
             gpu_precision,
+            resume,
+            force,
         } => {
             let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/experiment-{suite}")));
+            let existing = gpomcp::experiment::outdir::Existing::from_flags(resume, force);
             parse_seeds(&seeds).and_then(|seeds| {
                 gpomcp::limits::threads(threads)?;
                 let how = gpomcp::experiment::suite::SuiteExecution {
@@ -871,8 +880,16 @@ fn main() -> ExitCode {
                     threads,
                 };
                 let outcomes = gpomcp::experiment::suite::run_suite(
-                    &suite, &env, &configs, &seeds, how, &out,
+                    &suite, &env, &configs, &seeds, how, &out, existing,
                 )?;
+                let kept: usize = outcomes.iter().map(|o| o.kept).sum();
+                if kept > 0 {
+                    eprintln!(
+                        "{}: {kept} finished episode(s) kept, {} run",
+                        out.display(),
+                        outcomes.len() * seeds.len() - kept
+                    );
+                }
                 print!(
                     "{}",
                     gpomcp::experiment::suite::table(&suite, &seeds, &outcomes)

@@ -24,6 +24,12 @@ pub struct WriteError {
 /// (`NAME.gpomcp-PID-N.tmp`), so two processes writing the same path can never pair one's
 /// bytes with the other's rename, and it is removed when any step fails (a full disk
 /// leaves nothing behind).
+///
+/// Only a missing path or a regular file is replaced: the rename would turn a device
+/// (`/dev/full`, `/dev/null`), a FIFO, a socket or a directory into a regular file, so
+/// those are refused before anything is written. A symbolic link to a regular file is
+/// followed (the file it names is replaced, the link stays), as a user who points `--out`
+/// at a link expects; a link to anything else, or to nothing, is refused.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -31,14 +37,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         path: path.to_path_buf(),
         message: e.to_string(),
     };
-    if let Some(dir) = path.parent() {
+    let target = destination(path).map_err(|m| err(&m))?;
+    if let Some(dir) = target.parent() {
         std::fs::create_dir_all(dir).map_err(|e| err(&e))?;
     }
-    let name = path
+    let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(
+    let tmp = target.with_file_name(format!(
         "{name}.gpomcp-{}-{}.tmp",
         std::process::id(),
         COUNTER.fetch_add(1, Ordering::Relaxed)
@@ -51,12 +58,74 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
-        std::fs::rename(&tmp, path)
-    })();
-    written.map_err(|e| {
+        Ok(())
+    })()
+    .map_err(|e: std::io::Error| e.to_string())
+    // Checked again just before the rename: the path may have changed while writing.
+    .and_then(|()| destination(path).map(drop))
+    .and_then(|()| std::fs::rename(&tmp, &target).map_err(|e| e.to_string()));
+    written.map_err(|m| {
         let _ = std::fs::remove_file(&tmp);
-        err(&e)
+        err(&m)
     })
+}
+
+/// The path [`write_atomic`] renames its bytes onto for `path`: `path` itself when it is
+/// missing or a regular file, the file a symbolic link names when that is a regular file;
+/// anything else is an error saying what the path is.
+fn destination(path: &Path) -> Result<PathBuf, String> {
+    let refuse = |what: String| {
+        format!(
+            "it is {what}, not a regular file: gpomcp writes a temporary file and renames it \
+             into place, which would replace it; give the path of a regular file"
+        )
+    };
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(path.to_path_buf()),
+        Err(e) => Err(e.to_string()),
+        Ok(m) if m.file_type().is_file() => Ok(path.to_path_buf()),
+        Ok(m) if m.file_type().is_symlink() => match std::fs::metadata(path) {
+            Ok(t) if t.is_file() => std::fs::canonicalize(path).map_err(|e| e.to_string()),
+            Ok(t) => Err(refuse(format!(
+                "a symbolic link to {}",
+                kind(t.file_type())
+            ))),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(
+                "it is a symbolic link to a missing file: only a link to an existing regular \
+                 file is followed"
+                    .into(),
+            ),
+            Err(e) => Err(e.to_string()),
+        },
+        Ok(m) => Err(refuse(kind(m.file_type()).to_string())),
+    }
+}
+
+/// What a file type is, in words ("a character device").
+fn kind(t: std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if t.is_dir() {
+        "a directory"
+    } else if t.is_file() {
+        "a regular file"
+    } else {
+        "a special file"
+    }
 }
 
 /// The per-step table as CSV text.

@@ -636,19 +636,30 @@ fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadErro
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-        if *cols.get_or_insert(fields.len()) != fields.len() {
+        // Counted before anything is collected: the cells are bounded before they are stored.
+        let count = line.split(',').count();
+        if *cols.get_or_insert(count) != count {
             return Err(LoadError::Data {
                 path: path.to_path_buf(),
                 message: format!(
                     "line {}: {} values, earlier rows have {}",
                     n + 1,
-                    fields.len(),
+                    count,
                     cols.unwrap_or(0)
                 ),
             });
         }
-        for (j, f) in fields.iter().enumerate() {
+        if (values.len() + count) as u64 > crate::limits::MAX_FIELD_CELLS {
+            return Err(LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!(
+                    "line {}: more than the limit of {} cells of a field grid",
+                    n + 1,
+                    crate::limits::MAX_FIELD_CELLS
+                ),
+            });
+        }
+        for (j, f) in line.split(',').map(str::trim).enumerate() {
             let v: f64 = f.parse().map_err(|_| LoadError::Value {
                 path: path.to_path_buf(),
                 line: n as u64 + 1,

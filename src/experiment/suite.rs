@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use std::sync::Mutex;
 
+use super::outdir::Existing;
 use crate::config::{Config, ConfigError};
 use crate::episode::EpisodeSummary;
 use crate::planner::baselines::PlannerKind;
@@ -72,6 +73,8 @@ pub enum SuiteError {
     Write(#[from] WriteError),
     #[error(transparent)]
     Plot(#[from] crate::experiment::plot::PlotError),
+    #[error(transparent)]
+    OutDir(#[from] super::outdir::OutDirError),
 }
 
 /// One configuration's outcome.
@@ -84,6 +87,8 @@ pub struct ConfigOutcome {
     pub summaries: Vec<EpisodeSummary>,
     /// Wall time of all its episodes run one after another on one thread (wallclock suite).
     pub sequential_seconds: Option<f64>,
+    /// Seeds of an earlier run kept by `--resume` (not run again).
+    pub kept: usize,
 }
 
 /// The config files of `suite` for environment `env` in `configs`, each with the planner
@@ -127,6 +132,11 @@ pub struct SuiteExecution {
 /// except the wallclock suite, which runs one episode after another on one CPU thread, as
 /// the paper timed them), writes `out/<config>/seed-N/`, `out/<config>/summary.json` and
 /// `out/table.md`.
+///
+/// `out` has one writer at a time (its lock is held to the end), and an earlier run's
+/// results in it are refused unless `existing` says how to treat them, as for `run`:
+/// [`Existing::Resume`] keeps the seeds finished under the same config and runs the rest
+/// (the tables cover them all), [`Existing::Force`] clears gpomcp's own results first.
 pub fn run_suite(
     suite: &str,
     env: &str,
@@ -134,6 +144,7 @@ pub fn run_suite(
     seeds: &[u64],
     how: SuiteExecution,
     out: &Path,
+    existing: Existing,
 ) -> Result<Vec<ConfigOutcome>, SuiteError> {
     let files = suite_files(suite, env, configs)?;
     let loaded: Vec<(String, crate::scenario::Scenario)> = files
@@ -147,15 +158,34 @@ pub fn run_suite(
         })
         .collect::<Result<_, SuiteError>>()?;
     let sequential = suite == "wallclock";
+    // Every config is read and built before the directory is touched; then one writer,
+    // and never into an earlier run's results unless told how.
+    let _lock = super::outdir::lock(out)?;
+    let identities: Vec<(String, String)> = loaded
+        .iter()
+        .map(|(name, s)| (name.clone(), s.config_toml.to_string()))
+        .collect();
+    let kept_all = super::outdir::prepare_suite(out, existing, &identities, seeds)?;
+    if sequential && kept_all.iter().any(|k| !k.is_empty()) {
+        return Err(super::outdir::OutDirError::WallclockResume {
+            dir: out.to_path_buf(),
+        }
+        .into());
+    }
     let mut outcomes = Vec::new();
-    for (name, scenario) in &loaded {
+    for ((name, scenario), kept) in loaded.iter().zip(kept_all) {
         let exec = if sequential {
             Execution::SEQUENTIAL_CPU
         } else {
             Execution::for_scenario(scenario, how.backend, how.precision, how.threads)
         };
         let started = Instant::now();
-        let jobs: Vec<Job> = seeds.iter().map(|&seed| Job { scenario, seed }).collect();
+        let todo: Vec<u64> = seeds
+            .iter()
+            .copied()
+            .filter(|s| !kept.iter().any(|k| k.seed == *s))
+            .collect();
+        let jobs: Vec<Job> = todo.iter().map(|&seed| Job { scenario, seed }).collect();
         // Each episode's files are written the moment it ends.
         let write_error: Mutex<Option<WriteError>> = Mutex::new(None);
         let ran = run_episodes(
@@ -163,7 +193,7 @@ pub fn run_suite(
             exec,
             |_, _| {},
             |i, r| {
-                let dir = out.join(name).join(format!("seed-{}", seeds[i]));
+                let dir = out.join(name).join(format!("seed-{}", todo[i]));
                 if let Err(e) = write_episode(&dir, r) {
                     write_error
                         .lock()
@@ -175,7 +205,10 @@ pub fn run_suite(
         if let Some(e) = write_error.into_inner().expect("no writer panicked") {
             return Err(e.into());
         }
-        let summaries: Vec<EpisodeSummary> = ran.results.into_iter().map(|r| r.summary).collect();
+        let kept_count = kept.len();
+        let mut summaries: Vec<EpisodeSummary> = kept;
+        summaries.extend(ran.results.into_iter().map(|r| r.summary));
+        summaries.sort_by_key(|s| s.seed);
         let elapsed = started.elapsed().as_secs_f64();
         let aggregate = Aggregate::of(&summaries);
         write_atomic(
@@ -192,6 +225,7 @@ pub fn run_suite(
             aggregate,
             summaries,
             sequential_seconds: sequential.then_some(elapsed),
+            kept: kept_count,
         });
     }
     let mut text = table(suite, seeds, &outcomes);

@@ -75,14 +75,19 @@ pub fn read_asc(path: &Path) -> Result<Raster, LoadError> {
         }
     };
     let nodata = get("nodata_value").map(|v| v.0);
+    let limit = crate::limits::MAX_FIELD_CELLS;
     let total = rows
         .checked_mul(cols)
-        .filter(|&c| c <= 1 << 28)
+        .filter(|&c| c as u64 <= limit)
         .ok_or_else(|| LoadError::Data {
             path: path.to_path_buf(),
-            message: format!("{cols} x {rows} cells is too large"),
+            message: format!(
+                "{cols} x {rows} cells exceeds the limit of {limit} cells of a field grid"
+            ),
         })?;
-    let mut values = Vec::with_capacity(total);
+    // Each value takes at least two bytes of the text (a digit and a separator): a header
+    // that promises more than the file holds reserves no more than the file could fill.
+    let mut values = Vec::with_capacity(total.min(text.len() / 2 + 1));
     for (n, line) in lines {
         for tok in line.split_whitespace() {
             let v: f64 = tok

@@ -23,35 +23,57 @@ pub fn read_geotiff(path: &Path, cell: f64) -> Result<Raster, LoadError> {
         .dimensions()
         .map_err(|e| bad(format!("cannot read the image size: {e}")))?;
     let (cols, rows) = (w as usize, h as usize);
+    // The size is bounded before the image is decoded: a compressed strip of a few bytes
+    // can declare (and inflate to) any size.
+    let limit = crate::limits::MAX_FIELD_CELLS;
+    let cells = (rows as u64)
+        .checked_mul(cols as u64)
+        .filter(|&c| c > 0)
+        .ok_or_else(|| bad(format!("image size {cols} x {rows} is unusable")))?;
+    if cells > limit {
+        return Err(bad(format!(
+            "image size {cols} x {rows} = {cells} cells exceeds the limit of {limit} cells of a \
+             field grid (refused before decoding)"
+        )));
+    }
+    let cells = cells as usize;
     let image = dec
         .read_image()
         .map_err(|e| bad(format!("cannot decode band 1: {e}")))?;
-    let all: Vec<f64> = match image {
-        DecodingResult::U8(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::U16(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::U32(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::U64(v) => v.into_iter().map(|x| x as f64).collect(),
-        DecodingResult::I8(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::I16(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::I32(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::I64(v) => v.into_iter().map(|x| x as f64).collect(),
-        DecodingResult::F16(v) => v.into_iter().map(|x| x.to_f64()).collect(),
-        DecodingResult::F32(v) => v.into_iter().map(f64::from).collect(),
-        DecodingResult::F64(v) => v,
+    let len = match &image {
+        DecodingResult::U8(v) => v.len(),
+        DecodingResult::U16(v) => v.len(),
+        DecodingResult::U32(v) => v.len(),
+        DecodingResult::U64(v) => v.len(),
+        DecodingResult::I8(v) => v.len(),
+        DecodingResult::I16(v) => v.len(),
+        DecodingResult::I32(v) => v.len(),
+        DecodingResult::I64(v) => v.len(),
+        DecodingResult::F16(v) => v.len(),
+        DecodingResult::F32(v) => v.len(),
+        DecodingResult::F64(v) => v.len(),
     };
-    let cells = rows
-        .checked_mul(cols)
-        .filter(|&c| c > 0)
-        .ok_or_else(|| bad(format!("image size {cols} x {rows} is unusable")))?;
-    if !all.len().is_multiple_of(cells) {
+    if len == 0 || !len.is_multiple_of(cells) {
         return Err(bad(format!(
-            "band data has {} values, not a multiple of {cols} x {rows}",
-            all.len()
+            "band data has {len} values, not a multiple of {cols} x {rows}"
         )));
     }
-    // Interleaved bands (chunky): band 1 is every spp-th value.
-    let spp = all.len() / cells;
-    let values: Vec<f64> = all.into_iter().step_by(spp).collect();
+    // Interleaved bands (chunky): band 1 is every spp-th value, taken before converting so
+    // that the other bands are never widened to f64.
+    let spp = len / cells;
+    let values: Vec<f64> = match image {
+        DecodingResult::U8(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::U16(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::U32(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::U64(v) => v.into_iter().step_by(spp).map(|x| x as f64).collect(),
+        DecodingResult::I8(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::I16(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::I32(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::I64(v) => v.into_iter().step_by(spp).map(|x| x as f64).collect(),
+        DecodingResult::F16(v) => v.into_iter().step_by(spp).map(|x| x.to_f64()).collect(),
+        DecodingResult::F32(v) => v.into_iter().step_by(spp).map(f64::from).collect(),
+        DecodingResult::F64(v) => v.into_iter().step_by(spp).collect(),
+    };
     let scale = dec.get_tag_f64_vec(Tag::ModelPixelScaleTag).ok();
     let tie = dec.get_tag_f64_vec(Tag::ModelTiepointTag).ok();
     let georef = match (scale, tie) {

@@ -81,23 +81,73 @@ fn header_field<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     Some(header[at..].trim_start().strip_prefix(':')?.trim_start())
 }
 
-/// Parses the bytes of a `.npy` file; errors are messages (the caller adds the file).
-pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
-    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+/// Why reading an array failed: the reader's own error, or what is wrong with its bytes.
+enum Fail {
+    Io(std::io::Error),
+    Bad(String),
+}
+
+impl From<String> for Fail {
+    fn from(m: String) -> Self {
+        Fail::Bad(m)
+    }
+}
+
+impl From<&str> for Fail {
+    fn from(m: &str) -> Self {
+        Fail::Bad(m.into())
+    }
+}
+
+/// Up to `n` bytes of `r` (fewer at its end).
+fn read_up_to(r: &mut impl Read, n: usize) -> Result<Vec<u8>, Fail> {
+    let mut b = Vec::with_capacity(n.min(1 << 20));
+    r.take(n as u64).read_to_end(&mut b).map_err(Fail::Io)?;
+    Ok(b)
+}
+
+/// What a `.npy` header declares.
+struct Header {
+    dtype: Dtype,
+    fortran: bool,
+    dims: Vec<usize>,
+    /// The header's shape as written, for messages.
+    shape_text: String,
+    count: usize,
+    /// Bytes of data the shape and dtype need.
+    need: usize,
+}
+
+/// Reads and checks the header at the start of `r`, leaving `r` at the first data byte.
+/// The array's size is bounded here, before any of its data is read: a compressed `.npz`
+/// entry of a few kilobytes can declare (and inflate to) gigabytes.
+fn read_header(r: &mut impl Read) -> Result<Header, Fail> {
+    let pre = read_up_to(r, 10)?;
+    if pre.len() < 10 || &pre[..6] != b"\x93NUMPY" {
         return Err("not a NumPy .npy file (bad magic)".into());
     }
-    let (header_len, start): (usize, usize) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
-        v => return Err(format!("unsupported .npy version {v}")),
+    let header_len = match pre[6] {
+        1 => u16::from_le_bytes([pre[8], pre[9]]) as usize,
+        2 | 3 => {
+            let more = read_up_to(r, 2)?;
+            if more.len() < 2 {
+                return Err("the header is cut short or not text".into());
+            }
+            u32::from_le_bytes([pre[8], pre[9], more[0], more[1]]) as usize
+        }
+        v => return Err(format!("unsupported .npy version {v}").into()),
     };
-    let header = start
-        .checked_add(header_len)
-        .and_then(|end| bytes.get(start..end))
-        .and_then(|h| std::str::from_utf8(h).ok())
+    let max = crate::limits::MAX_NPY_HEADER_BYTES;
+    if header_len > max {
+        return Err(format!(
+            "the header declares {header_len} bytes, more than the limit of {max} bytes of a .npy header"
+        )
+        .into());
+    }
+    let bytes = read_up_to(r, header_len)?;
+    let header = (bytes.len() == header_len)
+        .then(|| std::str::from_utf8(&bytes).ok())
+        .flatten()
         .ok_or("the header is cut short or not text")?;
     let descr = header_field(header, "descr").ok_or("no 'descr' in the header")?;
     let descr_text = descr
@@ -134,22 +184,54 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
         .iter()
         .try_fold(1usize, |a, &d| a.checked_mul(d))
         .ok_or("the shape overflows")?;
-    let data = &bytes[start + header_len..];
-    let need = count
-        .checked_mul(dtype.width)
-        .ok_or("the shape overflows")?;
-    if data.len() != need {
+    let limit = crate::limits::MAX_FIELD_CELLS;
+    if count as u64 > limit {
         return Err(format!(
-            "shape ({inner}) of {}-byte values: need {need} bytes of data, the file has {}",
-            dtype.width,
-            data.len()
-        ));
+            "shape ({inner}) holds {count} values of {} bytes, more than the limit of {limit} \
+             cells of a field grid (refused before reading the data)",
+            dtype.width
+        )
+        .into());
     }
+    // At most 2^24 values of at most 8 bytes: no overflow.
+    let need = count * dtype.width;
+    Ok(Header {
+        dtype,
+        fortran,
+        dims,
+        shape_text: inner.to_string(),
+        count,
+        need,
+    })
+}
+
+/// Reads the array of a `.npy` stream: its header, then exactly the data it declares.
+/// Reading stops one byte past that size, so a stream that inflates without end (or a
+/// zip entry whose declared size lies) costs no more than the header allows.
+fn read_array(r: &mut impl Read) -> Result<NdArray, Fail> {
+    let h = read_header(r)?;
+    let data = read_up_to(r, h.need + 1)?;
+    if data.len() != h.need {
+        return Err(format!(
+            "shape ({}) of {}-byte values: need {} bytes of data, the file has {}",
+            h.shape_text,
+            h.dtype.width,
+            h.need,
+            if data.len() > h.need {
+                "more".to_string()
+            } else {
+                data.len().to_string()
+            }
+        )
+        .into());
+    }
+    let (dims, count, dtype) = (h.dims, h.count, h.dtype);
     let raw: Vec<f64> = data
         .chunks_exact(dtype.width)
         .map(|c| dtype.value(c))
         .collect();
-    let data = if fortran && dims.len() > 1 {
+    drop(data);
+    let data = if h.fortran && dims.len() > 1 {
         // Fortran order: the first index varies fastest. Walk the C-order indices.
         let mut out = Vec::with_capacity(count);
         let mut idx = vec![0usize; dims.len()];
@@ -176,12 +258,23 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
     Ok(NdArray { shape: dims, data })
 }
 
-/// Reads a `.npy` file.
+/// Parses the bytes of a `.npy` file; errors are messages (the caller adds the file).
+pub fn parse_npy(bytes: &[u8]) -> Result<NdArray, String> {
+    read_array(&mut &bytes[..]).map_err(|f| match f {
+        Fail::Bad(m) => m,
+        Fail::Io(e) => e.to_string(),
+    })
+}
+
+/// Reads a `.npy` file (its size bounded by its header before its data is read).
 pub fn read_npy(path: &Path) -> Result<NdArray, LoadError> {
-    let bytes = std::fs::read(path).map_err(LoadError::read(path))?;
-    parse_npy(&bytes).map_err(|message| LoadError::Data {
-        path: path.to_path_buf(),
-        message,
+    let file = std::fs::File::open(path).map_err(LoadError::read(path))?;
+    read_array(&mut std::io::BufReader::new(file)).map_err(|f| match f {
+        Fail::Bad(message) => LoadError::Data {
+            path: path.to_path_buf(),
+            message,
+        },
+        Fail::Io(e) => LoadError::read(path)(e),
     })
 }
 
@@ -193,7 +286,7 @@ pub fn read_npz(path: &Path, name: Option<&str>) -> Result<NdArray, LoadError> {
         message,
     };
     let file = std::fs::File::open(path).map_err(LoadError::read(path))?;
-    let mut zip = zip::ZipArchive::new(file)
+    let mut zip = zip::ZipArchive::new(std::io::BufReader::new(file))
         .map_err(|e| bad(format!("not a readable .npz (zip) archive: {e}")))?;
     let names: Vec<String> = zip
         .file_names()
@@ -222,14 +315,12 @@ pub fn read_npz(path: &Path, name: Option<&str>) -> Result<NdArray, LoadError> {
     let mut entry = zip
         .by_name(&format!("{chosen}.npy"))
         .map_err(|e| bad(format!("array {chosen:?}: {e}")))?;
-    // The entry's declared size is not trusted: a damaged or hostile archive may inflate
-    // without end, so reading stops at 4 GiB.
-    let mut bytes = Vec::new();
-    (&mut entry)
-        .take(4 << 30)
-        .read_to_end(&mut bytes)
-        .map_err(|e| bad(format!("array {chosen:?}: cannot decompress: {e}")))?;
-    parse_npy(&bytes).map_err(|m| bad(format!("array {chosen:?}: {m}")))
+    // The entry's declared (uncompressed) size is not trusted: the array's own header
+    // bounds what is inflated (see `read_array`).
+    read_array(&mut entry).map_err(|f| match f {
+        Fail::Bad(m) => bad(format!("array {chosen:?}: {m}")),
+        Fail::Io(e) => bad(format!("array {chosen:?}: cannot decompress: {e}")),
+    })
 }
 
 #[cfg(test)]
