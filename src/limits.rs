@@ -224,6 +224,11 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
     Ok(cost)
 }
 
+/// Bytes of a `.npy` header (format 2 and 3 declare its length in 32 bits, up to 4 GiB).
+/// NumPy writes a few hundred bytes and itself refuses to read more than 10,000 by
+/// default; 1 MiB leaves room for any real header and bounds what a hostile one costs.
+pub const MAX_NPY_HEADER_BYTES: usize = 1 << 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -286,8 +291,3 @@ mod tests {
         assert!(truth_cost(100, 11, false, 1e3).is_err());
     }
 }
-
-/// Bytes of a `.npy` header (format 2 and 3 declare its length in 32 bits, up to 4 GiB).
-/// NumPy writes a few hundred bytes and itself refuses to read more than 10,000 by
-/// default; 1 MiB leaves room for any real header and bounds what a hostile one costs.
-pub const MAX_NPY_HEADER_BYTES: usize = 1 << 20;

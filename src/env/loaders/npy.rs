@@ -342,4 +342,60 @@ mod tests {
             assert!(Dtype::parse(bad).is_none(), "{bad}");
         }
     }
+
+    /// A `.npy` header followed by zeros without end, counting the bytes handed out.
+    struct Endless {
+        head: Vec<u8>,
+        served: usize,
+    }
+
+    impl Read for Endless {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = buf.len();
+            for (k, b) in buf.iter_mut().enumerate() {
+                *b = self.head.get(self.served + k).copied().unwrap_or(0);
+            }
+            self.served += n;
+            Ok(n)
+        }
+    }
+
+    fn header(shape: &str) -> Vec<u8> {
+        let h = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({shape}), }}\n");
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend((h.len() as u16).to_le_bytes());
+        b.extend(h.as_bytes());
+        b
+    }
+
+    #[test]
+    fn sizes_are_bounded_before_any_data_is_read() {
+        // A version-2 header declaring 4 GiB: refused from its 12-byte preamble.
+        let mut b = b"\x93NUMPY\x02\x00".to_vec();
+        b.extend(u32::MAX.to_le_bytes());
+        let e = parse_npy(&b).unwrap_err();
+        assert!(e.contains("4294967295") && e.contains("1048576"), "{e}");
+        // A shape past the cell limit: refused from the header, no data read.
+        let head = header("4096, 4097");
+        let mut r = Endless {
+            head: head.clone(),
+            served: 0,
+        };
+        let Err(Fail::Bad(e)) = read_array(&mut r) else {
+            panic!("expected a refusal")
+        };
+        assert!(e.contains("16781312") && e.contains("16777216"), "{e}");
+        assert!(r.served <= head.len(), "{} bytes read", r.served);
+        // Within the limit, a stream that never ends is read one byte past the data.
+        let head = header("3, 4");
+        let mut r = Endless {
+            head: head.clone(),
+            served: 0,
+        };
+        let Err(Fail::Bad(e)) = read_array(&mut r) else {
+            panic!("expected a refusal")
+        };
+        assert!(e.contains("need 96 bytes") && e.contains("has more"), "{e}");
+        assert_eq!(r.served, head.len() + 97);
+    }
 }

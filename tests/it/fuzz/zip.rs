@@ -9,6 +9,9 @@
 
 use proptest::prelude::*;
 
+// The builder is shared with the other theme (fuzz/zip.rs, reliability/files.rs), whose
+// module is private to its parent: each includes the file.
+#[allow(clippy::duplicate_mod)]
 #[path = "npz_build.rs"]
 mod npz_build;
 

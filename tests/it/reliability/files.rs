@@ -9,6 +9,9 @@ use std::process::Command;
 
 use gpomcp::env::loaders::{load_raster, FileFormat, RasterOptions};
 
+// The builder is shared with the other theme (fuzz/zip.rs, reliability/files.rs), whose
+// module is private to its parent: each includes the file.
+#[allow(clippy::duplicate_mod)]
 #[path = "../fuzz/npz_build.rs"]
 mod npz_build;
 
