@@ -236,6 +236,11 @@ pub const MAX_OBSERVED_VALUE: f64 = 1e100;
 /// answered with an error and skipped without being held in memory.
 pub const MAX_SERVE_REQUEST_BYTES: usize = 1 << 20;
 
+/// Bytes of a `.npy` header (format 2 and 3 declare its length in 32 bits, up to 4 GiB).
+/// NumPy writes a few hundred bytes and itself refuses to read more than 10,000 by
+/// default; 1 MiB leaves room for any real header and bounds what a hostile one costs.
+pub const MAX_NPY_HEADER_BYTES: usize = 1 << 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
