@@ -270,3 +270,22 @@ fn netcdf_frames_with_uneven_times_interpolate_between_their_own_times() {
         );
     }
 }
+
+#[test]
+fn a_variable_past_the_cell_limit_is_refused_before_it_is_read() {
+    // 4096 × 8192 = 2^25 values (twice the field's cell limit, 2^24) declared and never
+    // written: NetCDF-4 stores no unwritten chunk, so the file is small, and reading it
+    // would have allocated 256 MiB of fill values. The loader must refuse from the shape.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.nc");
+    {
+        let mut f = netcdf::create(&p).unwrap();
+        f.add_dimension("y", 4096).unwrap();
+        f.add_dimension("x", 8192).unwrap();
+        f.add_variable::<f64>("chl", &["y", "x"]).unwrap();
+    }
+    assert!(std::fs::metadata(&p).unwrap().len() < 1 << 20);
+    let e = load_netcdf(&p, Some("chl"), None).unwrap_err().to_string();
+    assert!(e.contains("huge.nc"), "{e}");
+    assert!(e.contains("[4096, 8192]") && e.contains("16777216"), "{e}");
+}

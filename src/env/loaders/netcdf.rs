@@ -142,6 +142,18 @@ fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
             "variable {name:?} has dimensions {dims:?}: need (y, x), (time, y, x) or (z, y, x)"
         )));
     }
+    // Bounded by the declared shape before the variable is read: a NetCDF-4 file stores
+    // no chunk that was never written, so a few-kilobyte file can declare any size.
+    let limit = crate::limits::MAX_FIELD_CELLS;
+    let cells = shape
+        .iter()
+        .try_fold(1u64, |acc, &n| acc.checked_mul(n as u64))
+        .filter(|&c| c <= limit);
+    if cells.is_none() {
+        return Err(bad(format!(
+            "variable {name:?} has shape {shape:?}: more than {limit} values (the field's cell limit)"
+        )));
+    }
     let raw: Vec<f64> = var
         .get_values::<f64, _>(..)
         .map_err(|e| bad(format!("variable {name:?}: cannot read: {e}")))?;
