@@ -9,6 +9,9 @@ use std::time::Instant;
 use crate::env::dynamic::DynamicFunction;
 use crate::env::{CellId, Environment, Grid};
 use crate::gp::Hyperparams;
+use crate::limits::{
+    self, LimitError, MAX_BENCH_BATCH, MAX_BENCH_EPISODES, MAX_BENCH_SAMPLES, MAX_BENCH_SECONDS,
+};
 use crate::rollout::gpu::{GpuError, PrecisionChoice};
 use crate::rollout::select::Workload;
 use crate::rollout::{
@@ -129,6 +132,67 @@ pub fn requests(grid: &Grid, beliefs: &[(BeliefId, CellId)], count: usize) -> Ve
             }
         })
         .collect()
+}
+
+/// The sizes of one `gpomcp bench` run, as its flags give them.
+#[derive(Debug, Clone, Copy)]
+pub struct BenchSizes<'a> {
+    pub batches: &'a [usize],
+    pub ns: &'a [usize],
+    pub min_seconds: f64,
+    pub wave: usize,
+    pub breakdown_episodes: usize,
+    pub breakdown_steps: u32,
+}
+
+/// Checks every size against its limit before anything is set up: batches in
+/// 1..=[`MAX_BENCH_BATCH`] (0 requests would time nothing; past 2^32 the count wrapped),
+/// n ≤ [`MAX_BENCH_SAMPLES`], episodes ≤ [`MAX_BENCH_EPISODES`], `--min-seconds` finite
+/// in [0, [`MAX_BENCH_SECONDS`]], and the breakdown's steps within the dynamic function's
+/// time slices (as a config's `episode.steps` is). Each error names its flag.
+pub fn check_sizes(s: &BenchSizes) -> Result<(), LimitError> {
+    if let Some(&b) = s
+        .batches
+        .iter()
+        .find(|&&b| !(1..=MAX_BENCH_BATCH).contains(&b))
+    {
+        return Err(LimitError::new(
+            "--batches",
+            format!("a batch of {b} requests is outside 1..={MAX_BENCH_BATCH} (the limit)"),
+        ));
+    }
+    if let Some(&n) = s.ns.iter().find(|&&n| n > MAX_BENCH_SAMPLES) {
+        return Err(LimitError::new(
+            "--n",
+            format!("{n} samples per belief exceeds the limit of {MAX_BENCH_SAMPLES}"),
+        ));
+    }
+    for (flag, v) in [
+        ("--wave", s.wave),
+        ("--breakdown-episodes", s.breakdown_episodes),
+    ] {
+        limits::at_most(flag, v as u64, MAX_BENCH_EPISODES as u64, "episodes")?;
+    }
+    if !(0.0..=MAX_BENCH_SECONDS).contains(&s.min_seconds) {
+        return Err(LimitError::new(
+            "--min-seconds",
+            format!(
+                "must lie in [0, {MAX_BENCH_SECONDS}], got {}",
+                s.min_seconds
+            ),
+        ));
+    }
+    let slices = DynamicFunction::new().grid().dims[2];
+    if !(2..=slices).contains(&s.breakdown_steps) {
+        return Err(LimitError::new(
+            "--breakdown-steps",
+            format!(
+                "must lie in 2..={slices} (an episode needs two samples; the dynamic function has {slices} time slices), got {}",
+                s.breakdown_steps
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// One measurement.

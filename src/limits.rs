@@ -286,3 +286,92 @@ mod tests {
         assert!(truth_cost(100, 11, false, 1e3).is_err());
     }
 }
+
+/// Planning calls `gpomcp curves --steps` prints (one CSV line each, ~20 bytes): a
+/// million is ~20 MB of output; past it the command is a memory and output hazard (2^32
+/// steps once tried to allocate 17 GB). An episode a config accepts by default has fewer
+/// (steps ≤ total_simulations and steps × total_simulations ≤ [`MAX_EPISODE_BUDGET`]
+/// give steps ≤ 316,227).
+pub const MAX_CURVE_STEPS: u32 = 1_000_000;
+
+/// Largest shape α or β of a beta allocation curve. The Beta CDF ([`statrs`]'s regularised
+/// incomplete beta: a continued fraction cut at 140 terms, which needs about
+/// √max(α, β) of them, times a ln Γ difference that cancels) was measured against
+/// SciPy's `betainc` at 1,300 points of (0, 1) over shape pairs of every ratio: its error
+/// is at most 2.4e-10 up to 10^4 (a rollout in 4·10^9), 4e-8 at 5·10^4, 1e-2 at 10^6,
+/// and from 10^8 on it leaves [0, 1] or returns 0 everywhere (every call then got the
+/// floor without a word). The grid search's values are 0.75 to 6.
+pub const MAX_BETA_SHAPE: f64 = 1e4;
+
+/// Smallest shape α or β of a beta allocation curve: the CDF's normaliser
+/// Γ(α+β)/(Γ(α)Γ(β)) ≈ αβ/(α+β) is subnormal below about 2e-308 (measured error 0.5 at
+/// α = β = 1e-308, and a CDF of 1 for 5e-324), while from 1e-300 on the measured error
+/// stays below 1.2e-13; the bound leaves those eight decades of margin.
+pub const MIN_BETA_SHAPE: f64 = 1e-300;
+
+/// `v` (the flag or key `key`) as a beta curve's shape: finite and within
+/// [[`MIN_BETA_SHAPE`], [`MAX_BETA_SHAPE`]], where the CDF is computed to ~1e-10.
+pub fn beta_shape(key: &str, v: f64) -> Result<f64, LimitError> {
+    if !(MIN_BETA_SHAPE..=MAX_BETA_SHAPE).contains(&v) {
+        return Err(LimitError::new(
+            key,
+            format!(
+                "must lie in [{MIN_BETA_SHAPE:e}, {MAX_BETA_SHAPE}] (where the Beta CDF is computed to ~1e-10; past it the allocation silently degrades to the floor), got {v:?}"
+            ),
+        ));
+    }
+    Ok(v)
+}
+
+/// `gpomcp curves --steps` and `--total`: at most [`MAX_CURVE_STEPS`] steps, and
+/// steps × total within [`MAX_EPISODE_BUDGET`] (the bound a config's episode has unless
+/// its `[limits]` raise it).
+pub fn curve_size(steps: u32, total: u32) -> Result<(), LimitError> {
+    at_most("--steps", steps.into(), MAX_CURVE_STEPS.into(), "steps")?;
+    let budget = u64::from(steps) * u64::from(total);
+    if budget > MAX_EPISODE_BUDGET {
+        return Err(LimitError::new(
+            "--total",
+            format!(
+                "steps × total = {steps} × {total} = {budget} exceeds the limit of {MAX_EPISODE_BUDGET} (an episode's budget)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Largest magnitude of the GP's prior mean, outputscale and noise variance (and the
+/// smallest outputscale). The map metrics square errors about as large as the prior mean
+/// (and the posterior's excursions, of the outputscale's order) and sum them over up to
+/// [`MAX_FIELD_CELLS`] cells: 1e100² · 2^24 ≈ 1.7e207 leaves a hundred decades below
+/// f64::MAX (1.8e308), where `gp.mean = 1e308` made `map_rmse` infinite (written as
+/// null). An outputscale of 1e-100 keeps its products with noise (≥ 1e-8 × it) normal.
+/// No physical quantity in any unit comes near either end.
+pub const MAX_GP_MAGNITUDE: f64 = 1e100;
+
+/// Smallest `gp.outputscale` (see [`MAX_GP_MAGNITUDE`]).
+pub const MIN_GP_OUTPUTSCALE: f64 = 1e-100;
+
+/// The most negative kernel exponent −h²/(2ℓ²) between neighbouring cells (h apart along
+/// an axis of lengthscale ℓ): the kernel's `exp` returns 0 below it
+/// ([`crate::gp::kexp::UNDERFLOW`]), so a smaller lengthscale makes neighbouring cells
+/// independent and, far smaller (ℓ² underflowing to 0), turns the kernel's diagonal into
+/// 0 × ∞ = NaN ("pivot² = NaN"). The bound is ℓ ≥ h / √1416 ≈ h / 37.6.
+pub const MIN_NEIGHBOUR_EXPONENT: f64 = crate::gp::kexp::UNDERFLOW;
+
+/// Requests of one `gpomcp bench --batches` size: the requests and their outputs take
+/// ~300 bytes each (~0.3 GB here), 16 times the default's largest batch (65,536); past
+/// 2^32 the request count wrapped and a batch that never ran was timed.
+pub const MAX_BENCH_BATCH: usize = 1 << 20;
+
+/// Real samples per belief of `gpomcp bench --n`: an episode's beliefs hold one sample per
+/// step (200 in the paper); a batch spreads over up to 64 beliefs, whose factors at 1,024
+/// samples are ~0.3 GB and take seconds to build (n = 100,000 grew without bound).
+pub const MAX_BENCH_SAMPLES: usize = 1024;
+
+/// Episodes (beliefs of 100 samples each) of `gpomcp bench --wave` and
+/// `--breakdown-episodes`: 16 times the default lockstep wave (245).
+pub const MAX_BENCH_EPISODES: usize = 4096;
+
+/// `--min-seconds` of `gpomcp bench`: an hour per cell of the table.
+pub const MAX_BENCH_SECONDS: f64 = 3600.0;

@@ -518,27 +518,18 @@ fn curves(
     actions: usize,
     plot: Option<PathBuf>,
 ) -> Result<()> {
-    use gpomcp::planner::allocation::{AllocationMode, RolloutAllocation};
-    if !(alpha.is_finite() && alpha > 0.0 && beta.is_finite() && beta > 0.0) {
-        bail!("--alpha and --beta must be finite and > 0 (got {alpha}, {beta})");
-    }
-    if steps < 2 {
-        bail!("--steps must be >= 2, got {steps}");
-    }
+    use gpomcp::planner::allocation::{checked_schedule, AllocationMode};
     let mode = match mode {
         "carry_over" => AllocationMode::CarryOver,
         "slice" => AllocationMode::Slice,
         other => bail!("--mode {other:?}: expected carry_over or slice"),
     };
-    let alloc = RolloutAllocation::Beta { alpha, beta, mode };
+    // Every flag is checked against its limit before anything is allocated or printed.
+    let schedule = checked_schedule(alpha, beta, mode, steps, total, actions)?;
     println!("step,allocated,cumulative");
     let mut used = 0u64;
     let mut cum = Vec::new();
-    for (u, n) in alloc
-        .schedule(steps, total, actions)
-        .into_iter()
-        .enumerate()
-    {
+    for (u, n) in schedule.into_iter().enumerate() {
         used += u64::from(n);
         println!("{u},{n},{used}");
         cum.push(used as f64);
@@ -587,6 +578,15 @@ fn bench(
     wave: usize,
     (breakdown_episodes, breakdown_steps): (usize, u32),
 ) -> Result<()> {
+    // Every size is checked before the first measurement (each error names its flag).
+    gpomcp::bench::check_sizes(&gpomcp::bench::BenchSizes {
+        batches,
+        ns,
+        min_seconds,
+        wave,
+        breakdown_episodes,
+        breakdown_steps,
+    })?;
     let max_n = ns.iter().copied().max().unwrap_or(200).max(100) as u32;
     println!("| backend | n | batch | s / batch | steps / s | first batch (s) |");
     println!("|---|---|---|---|---|---|");
@@ -614,7 +614,7 @@ fn bench(
         // Only a backend that times its waves (the GPU) has a breakdown to show.
         if breakdown_episodes > 0 && be.wave_timings().is_some() {
             let mut cfg = Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in>"))?;
-            cfg.episode.steps = breakdown_steps.max(2);
+            cfg.episode.steps = breakdown_steps;
             cfg.episode.total_simulations = 150 * cfg.episode.steps;
             breakdowns.push((
                 label,

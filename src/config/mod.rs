@@ -605,6 +605,88 @@ impl Default for EpisodeConfig {
     }
 }
 
+/// The `[gp]` key a lengthscale came from: `gp.lengthscales` when given per dimension.
+fn lengthscale_key(g: &GpConfig) -> &'static str {
+    if g.lengthscales.is_some() {
+        "gp.lengthscales"
+    } else {
+        "gp.lengthscale"
+    }
+}
+
+/// The GP's values within the magnitudes where its figures stay finite
+/// ([`crate::limits::MAX_GP_MAGNITUDE`]: `gp.mean = 1e308` made the map metrics ∞), and
+/// each lengthscale large enough that −1/(2ℓ²) is finite (ℓ² underflowing to 0 made the
+/// kernel's diagonal 0 × ∞ = NaN). Run after the basic checks (finite, > 0).
+fn check_gp_magnitudes(g: &GpConfig) -> Result<(), crate::limits::LimitError> {
+    use crate::limits::{LimitError, MAX_GP_MAGNITUDE, MIN_GP_OUTPUTSCALE};
+    if g.mean.abs() > MAX_GP_MAGNITUDE {
+        return Err(LimitError::new(
+            "gp.mean",
+            format!(
+                "|mean| must be at most {MAX_GP_MAGNITUDE:e} (so that squared errors over a whole grid stay finite), got {:?}",
+                g.mean
+            ),
+        ));
+    }
+    for (key, v, lo) in [
+        ("gp.outputscale", g.outputscale, MIN_GP_OUTPUTSCALE),
+        ("gp.noise", g.noise, 0.0),
+    ] {
+        if !(lo..=MAX_GP_MAGNITUDE).contains(&v) {
+            return Err(LimitError::new(
+                key,
+                format!(
+                    "must lie in [{lo:e}, {MAX_GP_MAGNITUDE:e}] (so that the GP's products and the metrics' squares stay finite and normal), got {v:?}"
+                ),
+            ));
+        }
+    }
+    for l in g.lengthscales.unwrap_or([g.lengthscale.unwrap_or(1.0); 3]) {
+        // The kernel's own factor (gp::Kernel::new); the grid's cell spacing bounds it
+        // further once the environment is known (check_lengthscales).
+        if !(-0.5 / (l * l)).is_finite() {
+            return Err(LimitError::new(
+                lengthscale_key(g),
+                format!("{l:e} is too small: 1/(2ℓ²) overflows, leaving the kernel's value at distance 0 undefined"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Each lengthscale against the loaded environment's cell spacing: along every axis with
+/// more than one cell, the kernel between neighbouring cells h apart, s · exp(−h²/(2ℓ²)),
+/// must not underflow to 0 ([`crate::limits::MIN_NEIGHBOUR_EXPONENT`]); below that the
+/// cells are independent to the GP and the planner has nothing to infer from. The
+/// exponent is computed as the kernel computes it (−1/(2ℓ²) · h · h). The error names
+/// `gp.lengthscale` (`gp.lengthscales` when per dimension).
+pub(crate) fn check_lengthscales(cfg: &Config, path: &Path) -> Result<(), ConfigError> {
+    let Some(env) = cfg.environment() else {
+        return Ok(());
+    };
+    let grid = env.grid();
+    let h = cfg.hyperparams();
+    for axis in 0..3 {
+        if grid.dims[axis] < 2 {
+            continue;
+        }
+        let (l, step) = (h.lengthscales[axis], grid.step[axis]);
+        let exponent = -0.5 / (l * l) * step * step;
+        if !(exponent >= crate::limits::MIN_NEIGHBOUR_EXPONENT) {
+            let min = step / (-2.0 * crate::limits::MIN_NEIGHBOUR_EXPONENT).sqrt();
+            return Err(ConfigError::Value {
+                path: path.to_path_buf(),
+                key: lengthscale_key(&cfg.gp).into(),
+                message: format!(
+                    "{l:e} is too small for the grid's cells ({step} apart along axis {axis}): the kernel between neighbouring cells, exp(-{step}²/(2ℓ²)), underflows to 0; use at least {min:.6e}"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Config {
     /// Reads, parses and validates a config file.
     pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
@@ -666,6 +748,7 @@ impl Config {
             }
             other => err("gp", other.to_string()),
         })?;
+        check_gp_magnitudes(g).map_err(|l| err(&l.key, l.message))?;
         if !(self.reward.c.is_finite() && self.reward.c >= 0.0) {
             return Err(err(
                 "reward.c",
@@ -729,9 +812,7 @@ impl Config {
                 ("episode.allocation.alpha", alpha),
                 ("episode.allocation.beta", beta),
             ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(err(key, format!("must be finite and > 0, got {v}")));
-                }
+                crate::limits::beta_shape(key, v).map_err(|l| err(&l.key, l.message))?;
             }
         }
         if let AllocationConfig::Adaptive { .. } = e.allocation {

@@ -46,12 +46,20 @@ pub fn csv_column(path: &Path, column: &str) -> Result<Vec<f64>, FigureError> {
     let mut out = Vec::new();
     for (line, rec) in rdr.records().enumerate() {
         let rec = rec.map_err(|e| read_error(path, format!("line {}: {e}", line + 2)))?;
-        let v = rec.get(idx).and_then(|t| t.parse().ok()).ok_or_else(|| {
-            read_error(
-                path,
-                format!("line {}: column {column:?} is not a number", line + 2),
-            )
-        })?;
+        // "inf" and "NaN" parse, but no figure can draw them.
+        let v = rec
+            .get(idx)
+            .and_then(|t| t.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| {
+                read_error(
+                    path,
+                    format!(
+                        "line {}: column {column:?} is not a finite number",
+                        line + 2
+                    ),
+                )
+            })?;
         out.push(v);
     }
     Ok(out)

@@ -58,6 +58,54 @@ pub fn cumulative_allocation(
 /// x from 0 and y in `0..y_max` (both f64).
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// Refuses an axis bound that is not a finite number: plotters' search for tick marks
+/// never ends on an infinite range (`plot` spun forever on a sweep whose rewards' std
+/// overflowed to ∞).
+fn finite_axis(path: &Path, axis: &str, lo: f64, hi: f64) -> Result<(), PlotError> {
+    if [lo, hi, hi - lo].iter().all(|v| v.is_finite()) {
+        return Ok(());
+    }
+    Err(PlotError {
+        path: path.display().to_string(),
+        message: format!(
+            "the {axis} axis would span {lo:e} to {hi:e}, beyond what can be drawn (a value, or its mean ± std over seeds, overflows the floating-point range)"
+        ),
+    })
+}
+
+/// The least and greatest of `values` (from f64::MAX and f64::MIN); NaN if any value is
+/// NaN, which min and max would skip and the range check must see.
+fn extent(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values.into_iter().fold((f64::MAX, f64::MIN), |(a, b), v| {
+        if v.is_nan() || a.is_nan() {
+            (f64::NAN, f64::NAN)
+        } else {
+            (a.min(v), b.max(v))
+        }
+    })
+}
+
+/// `lo..hi` widened on both sides by `frac` of its span (at least `min_pad`; when that
+/// is lost in rounding, as around 1e200, by a billionth of the values' magnitude), and
+/// checked to be finite ([`finite_axis`]).
+fn padded_range(
+    path: &Path,
+    axis: &str,
+    (lo, hi): (f64, f64),
+    frac: f64,
+    min_pad: f64,
+) -> Result<std::ops::Range<f64>, PlotError> {
+    finite_axis(path, axis, lo, hi)?;
+    let pad = ((hi - lo) * frac).max(min_pad);
+    let (mut a, mut b) = (lo - pad, hi + pad);
+    if !(b > a) {
+        let pad = lo.abs().max(hi.abs()) * 1e-9;
+        (a, b) = (lo - pad, hi + pad);
+    }
+    finite_axis(path, axis, a, b)?;
+    Ok(a..b)
+}
+
 fn step_chart<'a, 'b>(
     root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
     path: &Path,
@@ -67,6 +115,8 @@ fn step_chart<'a, 'b>(
     y_desc: &str,
 ) -> Result<Chart<'a, 'b>, PlotError> {
     let e = err(path);
+    finite_axis(path, "step", 0.0, x_max)?;
+    finite_axis(path, y_desc, 0.0, y_max)?;
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 20))
@@ -321,18 +371,11 @@ pub fn metric_vs_key(
     points: &[(f64, f64, f64)],
 ) -> Result<(), PlotError> {
     let e = err(path);
-    let (mut x0, mut x1) = points
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let pad = ((x1 - x0) * 0.05).max(1e-9);
-    x0 -= pad;
-    x1 += pad;
-    let (mut y0, mut y1) = points.iter().fold((f64::MAX, f64::MIN), |(a, b), p| {
-        (a.min(p.1 - p.2), b.max(p.1 + p.2))
-    });
-    let ypad = ((y1 - y0) * 0.08).max(1e-9);
-    y0 -= ypad;
-    y1 += ypad;
+    let (x0, x1) = extent(points.iter().map(|p| p.0));
+    let x = padded_range(path, key, (x0, x1), 0.05, 1e-9)?;
+    let (y0, _) = extent(points.iter().map(|p| p.1 - p.2));
+    let (_, y1) = extent(points.iter().map(|p| p.1 + p.2));
+    let y = padded_range(path, metric, (y0, y1), 0.08, 1e-9)?;
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let mut chart = ChartBuilder::on(&root)
@@ -343,7 +386,7 @@ pub fn metric_vs_key(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
+        .build_cartesian_2d(x, y)
         .map_err(|x| e(&x))?;
     chart
         .configure_mesh()

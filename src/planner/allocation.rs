@@ -31,6 +31,8 @@
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{Beta, ContinuousCDF};
 
+use crate::limits::LimitError;
+
 /// What happens to the rollouts of steps skipped by plan commitment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -77,7 +79,7 @@ impl RolloutAllocation {
         used: u64,
         num_actions: usize,
     ) -> u32 {
-        let floor = u32::try_from(num_actions + 2).unwrap_or(u32::MAX);
+        let floor = u32::try_from(num_actions.saturating_add(2)).unwrap_or(u32::MAX);
         let raw = match *self {
             Self::Fixed => total / steps,
             // The call's cap; its stopping rule may end it earlier. Actions still to
@@ -116,6 +118,31 @@ impl RolloutAllocation {
             })
             .collect()
     }
+}
+
+/// The schedule `gpomcp curves` prints ([`RolloutAllocation::schedule`] of the beta curve),
+/// its inputs first checked against their limits: α and β within
+/// [[`crate::limits::MIN_BETA_SHAPE`], [`crate::limits::MAX_BETA_SHAPE`]] (where the CDF
+/// is accurate; past them it silently gave every call the floor), steps ≥ 2 and the
+/// steps and budget within [`crate::limits::curve_size`]. Errors name the flag.
+pub fn checked_schedule(
+    alpha: f64,
+    beta: f64,
+    mode: AllocationMode,
+    steps: u32,
+    total: u32,
+    actions: usize,
+) -> Result<Vec<u32>, LimitError> {
+    crate::limits::beta_shape("--alpha", alpha)?;
+    crate::limits::beta_shape("--beta", beta)?;
+    if steps < 2 {
+        return Err(LimitError::new(
+            "--steps",
+            format!("must be >= 2 (one action needs two samples), got {steps}"),
+        ));
+    }
+    crate::limits::curve_size(steps, total)?;
+    Ok(RolloutAllocation::Beta { alpha, beta, mode }.schedule(steps, total, actions))
 }
 
 /// Added before rounding down an allocation: far above the CDF's error, far below one
