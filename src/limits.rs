@@ -224,69 +224,6 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
     Ok(cost)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn cells_along_refuses_before_the_cast_wraps() {
-        assert_eq!(cells_along("k", 10.0, 3.0).unwrap(), 4);
-        assert_eq!(cells_along("k", 0.0, 3.0).unwrap(), 1);
-        // 1e-8 m cells over 10 m: 1e9 + 1 cells, past u32's reach after +1 in some
-        // layouts and far past the grid's limit.
-        let e = cells_along("environment.cell_size", 10.0, 1e-8).unwrap_err();
-        assert_eq!(e.key, "environment.cell_size");
-        assert!(e.message.contains("16777216"), "{e}");
-        assert!(cells_along("k", 1e300, 3.0).is_err());
-        assert!(cells_along("k", f64::INFINITY, 3.0).is_err());
-        // Exactly at the limit: 2^24 cells.
-        assert_eq!(
-            cells_along("k", (MAX_FIELD_CELLS - 1) as f64, 1.0).unwrap() as u64,
-            MAX_FIELD_CELLS
-        );
-    }
-
-    #[test]
-    fn products_overflow_into_errors() {
-        assert_eq!(product_at_most("k", &[3, 4, 5], 60, "cells").unwrap(), 60);
-        assert!(product_at_most("k", &[3, 4, 5], 59, "cells").is_err());
-        let e = product_at_most("k", &[u64::MAX, 2], u64::MAX, "bytes").unwrap_err();
-        assert!(e.message.contains("overflows"), "{e}");
-    }
-
-    #[test]
-    fn seeds_threads_and_budgets() {
-        assert_eq!(seed_range("--seeds", 0, 5).unwrap(), 0..5);
-        assert!(seed_range("--seeds", 5, 5).is_err());
-        assert!(seed_range("--seeds", 0, 10_000_000_000).is_err());
-        assert!(seed_range("--seeds", 0, u64::MAX).is_err());
-        assert_eq!(
-            seed_range("--seeds", 7, 7 + MAX_SEEDS).unwrap().count() as u64,
-            MAX_SEEDS
-        );
-        assert_eq!(threads(0).unwrap(), 0);
-        assert!(threads(100_000).is_err());
-        // 200 × 30,000 = 6e6, the paper's budget, is well inside.
-        assert_eq!(
-            episode_budget(200, 30_000, MAX_EPISODE_BUDGET).unwrap(),
-            6_000_000
-        );
-        let e = episode_budget(u32::MAX, u32::MAX, MAX_EPISODE_BUDGET).unwrap_err();
-        assert!(e.message.contains("18446744065119617025"), "{e}");
-        assert!(episode_budget(u32::MAX, u32::MAX, u64::MAX).is_ok());
-    }
-
-    #[test]
-    fn truth_cost_counts_squares_for_gp() {
-        // 4096 × 4096 cells × 1500² samples = 3.77e13.
-        let e = truth_cost(4096 * 4096, 1500, true, MAX_TRUTH_COST).unwrap_err();
-        assert!(e.message.contains("3.775e13"), "{e}");
-        assert_eq!(truth_cost(100, 10, true, 1e4).unwrap(), 1e4);
-        assert_eq!(truth_cost(100, 10, false, 1e3).unwrap(), 1e3);
-        assert!(truth_cost(100, 11, false, 1e3).is_err());
-    }
-}
-
 /// Planning calls `gpomcp curves --steps` prints (one CSV line each, ~20 bytes): a
 /// million is ~20 MB of output; past it the command is a memory and output hazard (2^32
 /// steps once tried to allocate 17 GB). An episode a config accepts by default has fewer
@@ -375,3 +312,66 @@ pub const MAX_BENCH_EPISODES: usize = 4096;
 
 /// `--min-seconds` of `gpomcp bench`: an hour per cell of the table.
 pub const MAX_BENCH_SECONDS: f64 = 3600.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_along_refuses_before_the_cast_wraps() {
+        assert_eq!(cells_along("k", 10.0, 3.0).unwrap(), 4);
+        assert_eq!(cells_along("k", 0.0, 3.0).unwrap(), 1);
+        // 1e-8 m cells over 10 m: 1e9 + 1 cells, past u32's reach after +1 in some
+        // layouts and far past the grid's limit.
+        let e = cells_along("environment.cell_size", 10.0, 1e-8).unwrap_err();
+        assert_eq!(e.key, "environment.cell_size");
+        assert!(e.message.contains("16777216"), "{e}");
+        assert!(cells_along("k", 1e300, 3.0).is_err());
+        assert!(cells_along("k", f64::INFINITY, 3.0).is_err());
+        // Exactly at the limit: 2^24 cells.
+        assert_eq!(
+            cells_along("k", (MAX_FIELD_CELLS - 1) as f64, 1.0).unwrap() as u64,
+            MAX_FIELD_CELLS
+        );
+    }
+
+    #[test]
+    fn products_overflow_into_errors() {
+        assert_eq!(product_at_most("k", &[3, 4, 5], 60, "cells").unwrap(), 60);
+        assert!(product_at_most("k", &[3, 4, 5], 59, "cells").is_err());
+        let e = product_at_most("k", &[u64::MAX, 2], u64::MAX, "bytes").unwrap_err();
+        assert!(e.message.contains("overflows"), "{e}");
+    }
+
+    #[test]
+    fn seeds_threads_and_budgets() {
+        assert_eq!(seed_range("--seeds", 0, 5).unwrap(), 0..5);
+        assert!(seed_range("--seeds", 5, 5).is_err());
+        assert!(seed_range("--seeds", 0, 10_000_000_000).is_err());
+        assert!(seed_range("--seeds", 0, u64::MAX).is_err());
+        assert_eq!(
+            seed_range("--seeds", 7, 7 + MAX_SEEDS).unwrap().count() as u64,
+            MAX_SEEDS
+        );
+        assert_eq!(threads(0).unwrap(), 0);
+        assert!(threads(100_000).is_err());
+        // 200 × 30,000 = 6e6, the paper's budget, is well inside.
+        assert_eq!(
+            episode_budget(200, 30_000, MAX_EPISODE_BUDGET).unwrap(),
+            6_000_000
+        );
+        let e = episode_budget(u32::MAX, u32::MAX, MAX_EPISODE_BUDGET).unwrap_err();
+        assert!(e.message.contains("18446744065119617025"), "{e}");
+        assert!(episode_budget(u32::MAX, u32::MAX, u64::MAX).is_ok());
+    }
+
+    #[test]
+    fn truth_cost_counts_squares_for_gp() {
+        // 4096 × 4096 cells × 1500² samples = 3.77e13.
+        let e = truth_cost(4096 * 4096, 1500, true, MAX_TRUTH_COST).unwrap_err();
+        assert!(e.message.contains("3.775e13"), "{e}");
+        assert_eq!(truth_cost(100, 10, true, 1e4).unwrap(), 1e4);
+        assert_eq!(truth_cost(100, 10, false, 1e3).unwrap(), 1e3);
+        assert!(truth_cost(100, 11, false, 1e3).is_err());
+    }
+}

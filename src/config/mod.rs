@@ -673,7 +673,7 @@ pub(crate) fn check_lengthscales(cfg: &Config, path: &Path) -> Result<(), Config
         }
         let (l, step) = (h.lengthscales[axis], grid.step[axis]);
         let exponent = -0.5 / (l * l) * step * step;
-        if !(exponent >= crate::limits::MIN_NEIGHBOUR_EXPONENT) {
+        if exponent.is_nan() || exponent < crate::limits::MIN_NEIGHBOUR_EXPONENT {
             let min = step / (-2.0 * crate::limits::MIN_NEIGHBOUR_EXPONENT).sqrt();
             return Err(ConfigError::Value {
                 path: path.to_path_buf(),

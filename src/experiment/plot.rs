@@ -98,7 +98,7 @@ fn padded_range(
     finite_axis(path, axis, lo, hi)?;
     let pad = ((hi - lo) * frac).max(min_pad);
     let (mut a, mut b) = (lo - pad, hi + pad);
-    if !(b > a) {
+    if b <= a {
         let pad = lo.abs().max(hi.abs()) * 1e-9;
         (a, b) = (lo - pad, hi + pad);
     }

@@ -13,7 +13,7 @@ use gpomcp::planner::allocation::{checked_schedule, AllocationMode};
 fn shape() -> impl Strategy<Value = f64> {
     prop_oneof![
         4 => (-3.0f64..4.0).prop_map(|e| 10f64.powf(e)),
-        1 => (0.5f64..10.0),
+        1 => 0.5f64..10.0,
         1 => Just(MIN_BETA_SHAPE),
         1 => Just(MAX_BETA_SHAPE),
         1 => Just(f64::from_bits(MAX_BETA_SHAPE.to_bits() + 1)),
