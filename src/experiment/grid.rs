@@ -127,11 +127,10 @@ impl GridSearch {
             if vals.is_empty() {
                 return Err(err(key, "must list at least one value".into()));
             }
-            if let Some(v) = vals.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
-                return Err(err(
-                    key,
-                    format!("every value must be finite and > 0, got {v}"),
-                ));
+            // The shapes the Beta CDF computes accurately (limits::beta_shape): past them
+            // every call would silently get the floor.
+            for v in vals {
+                crate::limits::beta_shape(key, *v).map_err(|l| err(&l.key, l.message))?;
             }
         }
         if spec.seeds.is_empty() {

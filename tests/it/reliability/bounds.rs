@@ -203,6 +203,25 @@ fn beta_shapes_past_the_cdfs_accuracy_are_refused() {
         "[episode]\nsteps = 25\ntotal_simulations = 500\nallocation = { kind = \"beta\", alpha = 10000.0, beta = 1e-300 }\n",
     );
     build(dir.path(), &text).unwrap();
+
+    // A grid-search file: refused when it is read, naming its key.
+    let base = crate::common::repo("configs/test-small.toml");
+    for (grid, key) in [
+        ("alpha = [1.0, 1e308]\nbeta = [1.0]", "grid_search.alpha"),
+        ("alpha = [1.0]\nbeta = [2.0, 10000.000000000002]", "grid_search.beta"),
+    ] {
+        let p = dir.path().join("grid.toml");
+        std::fs::write(
+            &p,
+            format!(
+                "[grid_search]\nbase = {:?}\n{grid}\nseeds = [0]\nmode = \"carry_over\"\n",
+                base.display().to_string()
+            ),
+        )
+        .unwrap();
+        let e = gpomcp::experiment::grid::GridSearch::from_path(&p).unwrap_err();
+        assert_eq!(key_of(&e), key, "{e}");
+    }
 }
 
 /// configs/test-small.toml's environment and GP with `rest` appended (a `[gp]` in `rest`
