@@ -208,7 +208,10 @@ fn beta_shapes_past_the_cdfs_accuracy_are_refused() {
     let base = crate::common::repo("configs/test-small.toml");
     for (grid, key) in [
         ("alpha = [1.0, 1e308]\nbeta = [1.0]", "grid_search.alpha"),
-        ("alpha = [1.0]\nbeta = [2.0, 10000.000000000002]", "grid_search.beta"),
+        (
+            "alpha = [1.0]\nbeta = [2.0, 10000.000000000002]",
+            "grid_search.beta",
+        ),
     ] {
         let p = dir.path().join("grid.toml");
         std::fs::write(
