@@ -213,17 +213,13 @@ mod reference_tests {
         // 0.9⁶ = 0.531441. (4, 4): F = Σ_{j=4..7} C(7,j) x^j (1−x)^{7−j}, e.g. at 0.1:
         // 35·1e-4·0.729 + 21·1e-5·0.81 + 7·1e-6·0.9 + 1e-7 = 0.002728.
         // (0.75, 0.75) has no closed form: the table's 10 decimals, and 40-digit mpmath
-        // (betainc(0.75, 0.75, 0, x, regularized=True)) written out with 17 digits. The
+        // (betainc(0.75, 0.75, 0, x, regularized=True)) rounded to the nearest f64. The
         // tolerance is relative 1e-12 (the polynomial cases are exact; a wrong 10th
         // decimal of the table fails), the table itself to half a unit of its last decimal.
         let table = [
             (6.0, 1.0, [1e-6, 0.015625, 0.531441]),
             (4.0, 4.0, [0.002728, 0.5, 0.997272]),
-            (
-                0.75,
-                0.75,
-                [0.141_494_096_372_073_42, 0.5, 0.858_505_903_627_926_6],
-            ),
+            (0.75, 0.75, [0.1414940963720734, 0.5, 0.8585059036279266]),
         ];
         for (a, b, want) in table {
             for (x, f) in [0.1, 0.5, 0.9].into_iter().zip(want) {

@@ -90,7 +90,7 @@ mod tests {
     fn welch_ttest_matches_scipy() {
         // Two references per case: REFERENCE.md's SciPy table (10 decimals), and the same
         // statistics in 40-digit arithmetic (mpmath: the Welch–Satterthwaite df and
-        // p = I_{df/(df+t²)}(df/2, 1/2), written out with 20 digits). The table is checked
+        // p = I_{df/(df+t²)}(df/2, 1/2), rounded to the nearest f64). The table is checked
         // to half a unit of its last decimal, the high-precision values to a relative
         // 1e-12: either way a wrong tenth decimal fails (the table once gave df =
         // 7.9399810963, off by 6e-9, and an absolute 1e-8 let the copy pass).
@@ -100,11 +100,7 @@ mod tests {
                 &[12.1, 14.3, 13.8, 15.2, 12.9, 14.7],
                 &[11.0, 12.2, 11.7, 13.1, 10.9, 12.5, 11.8, 12.0],
                 [3.5844248166, 7.9399810903, 0.0072316409],
-                [
-                    3.584_424_816_595_095_6,
-                    7.939_981_090_316_231_5,
-                    0.007_231_640_946_797_309,
-                ],
+                [3.584424816595096, 7.939981090316231, 0.007231640946797309],
             ),
             (
                 &[5.0, 5.1, 4.9],
@@ -113,11 +109,7 @@ mod tests {
                 // and mpmath agrees, which rounds to ...264 at 10 decimals: the table's
                 // last digit is off by one, so the rounded correct value is used here.
                 [-0.3779644730, 3.2347188264, 0.7289110484],
-                [
-                    -0.377_964_473_009_227_23,
-                    3.234_718_826_405_868,
-                    0.728_911_048_404_604_3,
-                ],
+                [-0.37796447300922725, 3.234718826405868, 0.7289110484046043],
             ),
         ];
         // Half a unit of the table's 10th decimal, plus the rounding of the decimal itself.
