@@ -492,8 +492,10 @@ impl Episode {
                 accumulated,
             });
         }
+        // The episode moves only once the belief has taken the sample: a refused sample
+        // leaves the episode where it was.
+        backend.observe(self.belief, cell, value)?;
         self.cell = cell;
-        backend.observe(self.belief, self.cell, value)?;
         self.accumulated = accumulated;
         self.budget = self.budget.saturating_sub(1).max(1);
         self.step += 1;

@@ -224,7 +224,8 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
     Ok(cost)
 }
 
-/// Largest magnitude of a value observed live (`serve`, `online::Planner`). The belief's
+/// Largest magnitude of a value observed live (`serve`, `online::Planner`) and of a value
+/// in a field's data file (so a field `run` takes can be replayed live). The belief's
 /// mean is a weighted sum of the samples (weights at most 10^4 √n, the noise being at
 /// least 10^-8 × outputscale) and the planner squares returns in its commitment tests:
 /// values up to 10^100 keep means near 10^110 and their squares near 10^220 at worst, far
@@ -305,13 +306,6 @@ pub const MAX_GP_MAGNITUDE: f64 = 1e100;
 
 /// Smallest `gp.outputscale` (see [`MAX_GP_MAGNITUDE`]).
 pub const MIN_GP_OUTPUTSCALE: f64 = 1e-100;
-
-/// The most negative kernel exponent −h²/(2ℓ²) between neighbouring cells (h apart along
-/// an axis of lengthscale ℓ): the kernel's `exp` returns 0 below it
-/// ([`crate::gp::kexp::UNDERFLOW`]), so a smaller lengthscale makes neighbouring cells
-/// independent and, far smaller (ℓ² underflowing to 0), turns the kernel's diagonal into
-/// 0 × ∞ = NaN ("pivot² = NaN"). The bound is ℓ ≥ h / √1416 ≈ h / 37.6.
-pub const MIN_NEIGHBOUR_EXPONENT: f64 = crate::gp::kexp::UNDERFLOW;
 
 /// Requests of one `gpomcp bench --batches` size: the requests and their outputs take
 /// ~300 bytes each (~0.3 GB here), 16 times the default's largest batch (65,536); past

@@ -61,8 +61,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         Ok(())
     })()
     .map_err(|e: std::io::Error| e.to_string())
-    // Checked again just before the rename: the path may have changed while writing.
-    .and_then(|()| destination(path).map(drop))
+    // Checked again just before the rename: the path may have changed while writing (a
+    // link re-pointed elsewhere is refused too, not renamed over its old target).
+    .and_then(|()| match destination(path)? {
+        now if now == target => Ok(()),
+        now => Err(format!(
+            "it changed while being written (it now leads to {}); nothing was replaced",
+            now.display()
+        )),
+    })
     .and_then(|()| std::fs::rename(&tmp, &target).map_err(|e| e.to_string()));
     written.map_err(|m| {
         let _ = std::fs::remove_file(&tmp);

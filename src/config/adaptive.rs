@@ -133,12 +133,9 @@ pub fn resolve(a: &AllocationConfig) -> Option<AdaptiveAllocation> {
     })
 }
 
-/// The checks that need the loaded environment, run once its field is loaded: the GP's
-/// lengthscales against the grid's cell spacing ([`super::check_lengthscales`]), and an
-/// adaptive episode must fit every call's floor K + 2 into its budget:
+/// An adaptive episode must fit every call's floor K + 2 into its budget:
 /// `total_simulations ≥ (steps − 1) · (K + 2)` (K from the loaded environment).
 pub fn check_budget(cfg: &Config, path: &Path) -> Result<(), ConfigError> {
-    super::check_lengthscales(cfg, path)?;
     if resolve(&cfg.episode.allocation).is_none() {
         return Ok(());
     }

@@ -643,45 +643,15 @@ fn check_gp_magnitudes(g: &GpConfig) -> Result<(), crate::limits::LimitError> {
         }
     }
     for l in g.lengthscales.unwrap_or([g.lengthscale.unwrap_or(1.0); 3]) {
-        // The kernel's own factor (gp::Kernel::new); the grid's cell spacing bounds it
-        // further once the environment is known (check_lengthscales).
+        // The kernel's own factor (gp::Kernel::new). Only its overflow is refused: a
+        // lengthscale merely small against the cell spacing makes the kernel between
+        // cells exactly 0 (the kernel's exp returns 0 below e^-708), which computes
+        // correctly and ran before; 1/(2ℓ²) = ∞ makes the value at distance 0 ∞ · 0 = NaN.
         if !(-0.5 / (l * l)).is_finite() {
             return Err(LimitError::new(
                 lengthscale_key(g),
                 format!("{l:e} is too small: 1/(2ℓ²) overflows, leaving the kernel's value at distance 0 undefined"),
             ));
-        }
-    }
-    Ok(())
-}
-
-/// Each lengthscale against the loaded environment's cell spacing: along every axis with
-/// more than one cell, the kernel between neighbouring cells h apart, s · exp(−h²/(2ℓ²)),
-/// must not underflow to 0 ([`crate::limits::MIN_NEIGHBOUR_EXPONENT`]); below that the
-/// cells are independent to the GP and the planner has nothing to infer from. The
-/// exponent is computed as the kernel computes it (−1/(2ℓ²) · h · h). The error names
-/// `gp.lengthscale` (`gp.lengthscales` when per dimension).
-pub(crate) fn check_lengthscales(cfg: &Config, path: &Path) -> Result<(), ConfigError> {
-    let Some(env) = cfg.environment() else {
-        return Ok(());
-    };
-    let grid = env.grid();
-    let h = cfg.hyperparams();
-    for axis in 0..3 {
-        if grid.dims[axis] < 2 {
-            continue;
-        }
-        let (l, step) = (h.lengthscales[axis], grid.step[axis]);
-        let exponent = -0.5 / (l * l) * step * step;
-        if exponent.is_nan() || exponent < crate::limits::MIN_NEIGHBOUR_EXPONENT {
-            let min = step / (-2.0 * crate::limits::MIN_NEIGHBOUR_EXPONENT).sqrt();
-            return Err(ConfigError::Value {
-                path: path.to_path_buf(),
-                key: lengthscale_key(&cfg.gp).into(),
-                message: format!(
-                    "{l:e} is too small for the grid's cells ({step} apart along axis {axis}): the kernel between neighbouring cells, exp(-{step}²/(2ℓ²)), underflows to 0; use at least {min:.6e}"
-                ),
-            });
         }
     }
     Ok(())

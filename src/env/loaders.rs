@@ -269,7 +269,9 @@ fn checked(path: &Path, s: Samples, context: &str) -> Result<Samples, LoadError>
     Ok(s)
 }
 
-/// Every coordinate finite and every axis's extent (max − min) a finite number of metres.
+/// Every value within ±[`crate::limits::MAX_OBSERVED_VALUE`] (so a field `run` takes can
+/// be replayed live through `serve`), every coordinate finite and every axis's extent
+/// (max − min) a finite number of metres.
 /// Two finite coordinates can still be an infinite distance apart (−1.7e308 and 1.7e308):
 /// caught here, by axis and values, instead of later as an infinite cell count or as a
 /// non-finite point of the GP.
@@ -287,6 +289,17 @@ fn finite_extent(path: &Path, s: &Samples) -> Result<(), LoadError> {
                 ),
             });
         }
+    }
+    let limit = crate::limits::MAX_OBSERVED_VALUE;
+    if let Some(k) = s.values.iter().position(|v| !(v.abs() <= limit)) {
+        return Err(LoadError::Data {
+            path: path.to_path_buf(),
+            message: format!(
+                "sample {}: value {:e} is beyond ±{limit:e}, the limit on a field value (the same as on a live observation)",
+                k + 1,
+                s.values[k]
+            ),
+        });
     }
     let (lo, hi) = s.bounds();
     if let Some(d) = (0..3).find(|&d| !s.is_empty() && !(hi[d] - lo[d]).is_finite()) {

@@ -447,63 +447,63 @@ fn plot_of_extreme_values_ends_with_an_error_or_a_figure() {
 }
 
 #[test]
-fn lengthscales_too_small_for_the_grid_are_refused_naming_the_key() {
+fn lengthscales_whose_square_underflows_are_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let gp = |ls: &str| {
         gp_config(&format!(
             "mean = 0.02\noutputscale = 0.03\n{ls}\nnoise = 0.003"
         ))
     };
-    // 1e-300 passed and failed later with "pivot² = NaN" (ℓ² underflows to 0).
+    // 1e-300 passed and failed later with "pivot² = NaN": ℓ² underflows to 0, so the
+    // kernel's factor −1/(2ℓ²) is −∞ and its value at distance 0 is ∞ · 0.
     for (ls, key) in [
         ("lengthscale = 1e-300", "gp.lengthscale"),
         ("lengthscales = [4.0, 4.0, 1e-300]", "gp.lengthscales"),
-        ("lengthscale = 1e-100", "gp.lengthscale"),
+        ("lengthscale = 1e-160", "gp.lengthscale"),
     ] {
         let e = build(dir.path(), &gp(ls)).unwrap_err();
         assert_eq!(key_of(&e), key, "{ls}: {e}");
         assert!(e.to_string().contains("c.toml"), "{e}");
         assert!(!e.to_string().contains("NaN"), "{e}");
     }
-    // The bound: the kernel between neighbouring cells h apart, exp(−h²/(2ℓ²)), must not
-    // fall below e^−708, where the kernel's exp returns 0: ℓ ≥ h / √1416. The dynamic
-    // function's cells are 0.6 apart in x and y and 0.15 in t.
-    for (h, ls) in [
-        (0.6, "lengthscale = {}".to_string()),
-        (0.15, "lengthscales = [4.0, 4.0, {}]".to_string()),
-    ] {
-        let min = h / 1416f64.sqrt();
-        let at = gp(&ls.replace("{}", &format!("{:?}", min * (1.0 + 1e-12))));
-        build(dir.path(), &at).unwrap();
-        let past = gp(&ls.replace("{}", &format!("{:?}", min * (1.0 - 1e-12))));
-        let e = build(dir.path(), &past).unwrap_err();
-        let key = if ls.starts_with("lengthscales") {
-            "gp.lengthscales"
-        } else {
-            "gp.lengthscale"
-        };
-        assert_eq!(key_of(&e), key, "{e}");
-        assert!(e.to_string().contains(&format!("{h} apart")), "{e}");
-    }
-    // A field's grid (3 m cells), ground truth by GP interpolation: refused before the
-    // truth is computed, naming the key.
+    // The bound is where 0.5/ℓ² overflows: ℓ² ≥ 0.5 / f64::MAX, ℓ ≈ 5.3e-155. Just above
+    // it the kernel between distinct cells is exactly 0 (independent cells, which the
+    // engine computes correctly and ran before): such a config is not refused, and an
+    // episode of it gives finite results.
+    let smallest = (0.5 / f64::MAX).sqrt() * (1.0 + 1e-12);
+    assert!((-0.5 / (smallest * smallest)).is_finite());
+    let text = gp(&format!("lengthscale = {smallest:?}"));
+    build(dir.path(), &text).unwrap();
+    let cfg = dir.path().join("tiny-l.toml");
+    std::fs::write(&cfg, &text).unwrap();
+    let out = dir.path().join("out");
+    let o = crate::common::gpomcp()
+        .args(["run", "--seed", "0", "--backend", "cpu", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        summary["accumulated_reward"].as_f64().unwrap().is_finite(),
+        "{summary}"
+    );
+    // A field with ground truth by GP interpolation: refused before the truth is computed.
     write(
         dir.path(),
         "s.csv",
         b"x,y,value\n0,0,1\n10,0,2\n0,10,3\n10,10,4\n",
     );
-    let field = |ls: f64| {
-        format!(
-            "[environment]\nkind = \"field\"\ndata = \"s.csv\"\ncell_size = 3.0\ninterpolation = \"gp\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nnoise = 0.01\nlengthscale = {ls:?}\n[episode]\nsteps = 10\ntotal_simulations = 50\n"
-        )
-    };
-    for ls in [1e-300, 3.0 / 1416f64.sqrt() * (1.0 - 1e-12)] {
-        let e = build(dir.path(), &field(ls)).unwrap_err();
-        assert_eq!(key_of(&e), "gp.lengthscale", "{e}");
-    }
-    build(dir.path(), &field(3.0 / 1416f64.sqrt() * (1.0 + 1e-12))).unwrap();
+    let field = format!(
+        "[environment]\nkind = \"field\"\ndata = \"s.csv\"\ncell_size = 3.0\ninterpolation = \"gp\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nnoise = 0.01\nlengthscale = 1e-300\n[episode]\nsteps = 10\ntotal_simulations = 50\n"
+    );
+    let e = build(dir.path(), &field).unwrap_err();
+    assert_eq!(key_of(&e), "gp.lengthscale", "{e}");
     // A sweep's override is checked the same way.
-    let pairs = vec![("gp.lengthscale".to_string(), toml::Value::Float(1e-3))];
+    let pairs = vec![("gp.lengthscale".to_string(), toml::Value::Float(1e-300))];
     let e = crate::common::small().with_overrides(&pairs).unwrap_err();
     assert!(
         matches!(&e, ConfigError::Value { key, .. } if key == "gp.lengthscale"),

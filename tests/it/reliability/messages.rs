@@ -143,3 +143,20 @@ fn the_device_check_finds_the_binary_in_cargo_target_dir() {
         "the binary in CARGO_TARGET_DIR did not run: {all}"
     );
 }
+
+#[test]
+fn a_field_value_beyond_the_live_limit_names_the_file_and_sample() {
+    // `serve` refuses values beyond ±1e100; a data file holding one is refused when it is
+    // loaded, so every field `run` takes can be replayed live.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.csv");
+    std::fs::write(&p, "x,y,value\n0,0,1\n10,0,-1e200\n0,10,3\n").unwrap();
+    let o = gpomcp().args(["fit", "--data"]).arg(&p).output().unwrap();
+    let e = error_line(&fails(&o));
+    assert!(e.contains("huge.csv") && e.contains("sample 2"), "{e}");
+    assert!(e.contains("-1e200") && e.contains("1e100"), "{e}");
+    // At the limit it loads.
+    std::fs::write(&p, "x,y,value\n0,0,1\n10,0,-1e100\n0,10,3\n").unwrap();
+    let s = gpomcp::env::loaders::load_scattered_csv(&p, &Default::default()).unwrap();
+    assert_eq!(s.values[1], -1e100);
+}

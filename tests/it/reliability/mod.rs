@@ -272,13 +272,19 @@ fn a_raster_csv_with_a_byte_order_mark_loads() {
 
 #[test]
 fn an_overflowing_reward_is_an_error_naming_the_step() {
+    use gpomcp::env::field::{GridSize, Interpolation, StaticField};
     let dir = tempfile::tempdir().unwrap();
     // Every value 1e307: the accumulated reward passes f64::MAX (1.8e308) at the 18th
-    // sample (step 17, counting the start sample as step 0).
+    // sample (step 17, counting the start sample as step 0). A data file holding such
+    // values is refused when it is loaded (beyond ±1e100, `limits::MAX_OBSERVED_VALUE`):
+    // the episode's own guard is reached through a field built in process (as a library
+    // user or the Python binding can).
     let mut csv = String::from("x,y,value\n");
+    let mut points = Vec::new();
     for i in 0..4 {
         for j in 0..4 {
             csv.push_str(&format!("{},{},1e307\n", i * 3, j * 3));
+            points.push([f64::from(i * 3), f64::from(j * 3), 0.0]);
         }
     }
     write(dir.path(), "big.csv", csv.as_bytes());
@@ -286,8 +292,28 @@ fn an_overflowing_reward_is_an_error_naming_the_step() {
         "steps = 10\ntotal_simulations = 50",
         "steps = 30\ntotal_simulations = 60",
     );
+    let e = build(dir.path(), &text).unwrap_err();
+    assert_eq!(key_of(&e), "environment.data", "{e}");
+    assert!(e.to_string().contains("big.csv"), "{e}");
+    // The same episode over a field of small values, its ground truth replaced.
+    write(dir.path(), "big.csv", csv.replace("1e307", "1").as_bytes());
     let cfg = build(dir.path(), &text).unwrap();
-    let e = gpomcp::runner::run_episode(&cfg.build().unwrap(), 0).unwrap_err();
+    let mut scenario = cfg.build().unwrap();
+    let samples = gpomcp::env::loaders::Samples {
+        values: vec![1e307; points.len()],
+        points,
+        three_d: false,
+    };
+    let field = StaticField::new(
+        "big",
+        &samples,
+        GridSize::CellSize(1.0),
+        None,
+        Interpolation::Knn { k: 10 },
+    )
+    .unwrap();
+    scenario.env = std::sync::Arc::new(field);
+    let e = gpomcp::runner::run_episode(&scenario, 0).unwrap_err();
     match e {
         gpomcp::episode::EpisodeError::NonFiniteReward { step, .. } => assert_eq!(step, 17),
         other => panic!("expected NonFiniteReward, got {other}"),
