@@ -178,25 +178,9 @@ pub fn prepare_run(
             found: listing(&names),
         }),
         Existing::Force => {
-            let foreign: Vec<String> = names
-                .iter()
-                .filter(|n| !is_run_output(n) || !only_run_files(&dir.join(n)))
-                .cloned()
-                .collect();
-            if !foreign.is_empty() {
-                return Err(OutDirError::Foreign {
-                    dir: dir.to_path_buf(),
-                    found: listing(&foreign),
-                });
-            }
-            for n in &names {
-                let p = dir.join(n);
-                if p.is_dir() {
-                    std::fs::remove_dir_all(&p).map_err(io(&p))?;
-                } else {
-                    std::fs::remove_file(&p).map_err(io(&p))?;
-                }
-            }
+            clear_ours(dir, &names, |n| {
+                is_run_output(n) && only_run_files(&dir.join(n))
+            })?;
             Ok(Vec::new())
         }
         Existing::Resume => {
@@ -360,21 +344,7 @@ pub fn prepare_suite(
             found: listing(&names),
         }),
         Existing::Force => {
-            let foreign: Vec<String> = names.iter().filter(|n| !ours(n)).cloned().collect();
-            if !foreign.is_empty() {
-                return Err(OutDirError::Foreign {
-                    dir: dir.to_path_buf(),
-                    found: listing(&foreign),
-                });
-            }
-            for n in &names {
-                let p = dir.join(n);
-                if p.is_dir() {
-                    std::fs::remove_dir_all(&p).map_err(io(&p))?;
-                } else {
-                    std::fs::remove_file(&p).map_err(io(&p))?;
-                }
-            }
+            clear_ours(dir, &names, &ours)?;
             Ok(none)
         }
         Existing::Resume => {
@@ -427,6 +397,31 @@ fn only_run_files(path: &Path) -> bool {
             .iter()
             .all(|n| matches!(n.as_str(), "steps.csv" | "summary.json") || is_temp_name(n))
     })
+}
+
+/// `--force`: removes the entries `names` of `dir`, all of them gpomcp's own by `ours`;
+/// refuses (removing nothing) when any is not.
+fn clear_ours(
+    dir: &Path,
+    names: &[String],
+    ours: impl Fn(&String) -> bool,
+) -> Result<(), OutDirError> {
+    let foreign: Vec<String> = names.iter().filter(|n| !ours(n)).cloned().collect();
+    if !foreign.is_empty() {
+        return Err(OutDirError::Foreign {
+            dir: dir.to_path_buf(),
+            found: listing(&foreign),
+        });
+    }
+    for n in names {
+        let p = dir.join(n);
+        if p.is_dir() {
+            std::fs::remove_dir_all(&p).map_err(io(&p))?;
+        } else {
+            std::fs::remove_file(&p).map_err(io(&p))?;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
