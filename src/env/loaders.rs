@@ -291,7 +291,7 @@ fn finite_extent(path: &Path, s: &Samples) -> Result<(), LoadError> {
         }
     }
     let limit = crate::limits::MAX_OBSERVED_VALUE;
-    if let Some(k) = s.values.iter().position(|v| !(v.abs() <= limit)) {
+    if let Some(k) = s.values.iter().position(|v| v.is_nan() || v.abs() > limit) {
         return Err(LoadError::Data {
             path: path.to_path_buf(),
             message: format!(

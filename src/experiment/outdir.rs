@@ -344,7 +344,7 @@ pub fn prepare_suite(
             found: listing(&names),
         }),
         Existing::Force => {
-            clear_ours(dir, &names, &ours)?;
+            clear_ours(dir, &names, ours)?;
             Ok(none)
         }
         Existing::Resume => {
