@@ -497,7 +497,7 @@ fn lengthscales_whose_square_underflows_are_refused_naming_the_key() {
         "s.csv",
         b"x,y,value\n0,0,1\n10,0,2\n0,10,3\n10,10,4\n",
     );
-    let field = format!(
+    let field = String::from(
         "[environment]\nkind = \"field\"\ndata = \"s.csv\"\ncell_size = 3.0\ninterpolation = \"gp\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nnoise = 0.01\nlengthscale = 1e-300\n[episode]\nsteps = 10\ntotal_simulations = 50\n"
     );
     let e = build(dir.path(), &field).unwrap_err();
