@@ -16,7 +16,7 @@ use gpomcp::gp::fit::{fit, FitOptions};
 use gpomcp::results::{write_atomic, write_episode, Aggregate};
 use gpomcp::rollout::gpu::PrecisionChoice;
 use gpomcp::rollout::BackendKind;
-use gpomcp::runner::{run_episodes, Execution, Job};
+use gpomcp::runner::{run_episodes, Execution, Job, Overrides};
 
 /// The built-in default: the paper's baseline planner on the dynamic function.
 const DEFAULT_CONFIG: &str = include_str!("../configs/dynamic-baseline.toml");
@@ -336,7 +336,14 @@ fn run(
         cfg.gpu_precision = p.into();
     }
     let scenario = cfg.build()?;
-    let exec = Execution::for_scenario(&scenario, backend.map(Into::into), None, threads);
+    let exec = Execution::for_scenario(
+        &scenario,
+        Overrides {
+            backend: backend.map(Into::into),
+            precision: None,
+            threads,
+        },
+    )?;
     let multi = seeds.is_some();
     // One writer per directory, and never into an earlier run's results unless told how.
     let _lock = gpomcp::experiment::outdir::lock(&out)?;
@@ -468,11 +475,15 @@ fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
         .filter(|j| shard.contains(j.index))
         .count();
     let pb = progress(total as u64, "episodes");
-    let exec = Execution {
-        backend: backend.map_or(search.base.backend, Into::into),
-        threads,
-        precision: search.base.gpu_precision,
-    };
+    let exec = Execution::resolve(
+        search.base.backend,
+        search.base.gpu_precision,
+        Overrides {
+            backend: backend.map(Into::into),
+            precision: None,
+            threads,
+        },
+    )?;
     let outcome = run_sweep(&search, shard, &out, resume, exec, || pb.inc(1))?;
     pb.finish_and_clear();
     eprintln!("{}", outcome.backend);

@@ -2,7 +2,7 @@
 
 The engine is Rust (``gpomcp._gpomcp``); this package re-exports it:
 
-- ``run(config, seeds=range(5), backend="auto")``: whole episodes, as ``gpomcp run``
+- ``run(config, seeds=range(5), backend=None)``: whole episodes, as ``gpomcp run``
   (one summary dict per seed, the numbers of the CLI's summary.json);
 - ``sweep(config, out)``: a sweep file over any config keys, as ``gpomcp sweep`` (the same
   crash-safe, resumable ``results.jsonl``; one dict per finished episode);
@@ -30,7 +30,7 @@ __all__ = ["Field", "Planner", "fit", "run", "sweep"]
 def run(
     config: Config,
     seeds: Iterable[int] = range(5),
-    backend: str = "auto",
+    backend: str | None = None,
     threads: int = 0,
     field: Field | None = None,
     records: bool = False,
@@ -39,6 +39,8 @@ def run(
 
     ``config`` is a path, TOML text or a dict with the TOML structure; ``field`` (a
     ``Field``) replaces the config's environment; ``records=True`` adds each episode's
-    per-step rows (steps.csv) under ``"records"``.
+    per-step rows (steps.csv) under ``"records"``. ``backend`` ("auto", "cpu" or
+    "gpu") overrides the config's ``backend`` key, as ``--backend`` does; left out, the
+    key (default "auto") decides. ``threads`` (0 = all cores) is bounded as ``--threads``.
     """
     return _run(config, [int(s) for s in seeds], backend, threads, field, records)

@@ -12,7 +12,7 @@ Config = Union[str, PathLike[str], Mapping[str, Any]]
 def run(
     config: Config,
     seeds: Sequence[int] | None = None,
-    backend: str = "auto",
+    backend: str | None = None,
     threads: int = 0,
     field: Field | None = None,
     records: bool = False,
@@ -22,7 +22,7 @@ def sweep(
     out: Union[str, PathLike[str]],
     resume: bool = False,
     shard: str | None = None,
-    backend: str = "auto",
+    backend: str | None = None,
     threads: int = 0,
 ) -> list[dict[str, Any]]: ...
 def fit(

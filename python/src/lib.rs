@@ -19,7 +19,7 @@ use gpomcp::env::Environment;
 use gpomcp::episode::EpisodeResult;
 use gpomcp::gp::Hyperparams;
 use gpomcp::rollout::BackendKind;
-use gpomcp::runner::{run_episodes, Execution, Job};
+use gpomcp::runner::{run_episodes, Execution, Job, Overrides};
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
@@ -76,11 +76,15 @@ fn with_field(mut cfg: Config, field: Option<&Field>) -> Config {
     cfg
 }
 
-fn backend_kind(name: &str) -> PyResult<BackendKind> {
+/// A `backend=` argument; `None` (not passed) leaves the config's `backend` key in force.
+fn backend_kind(name: Option<&str>) -> PyResult<Option<BackendKind>> {
+    let Some(name) = name else {
+        return Ok(None);
+    };
     match name {
-        "auto" => Ok(BackendKind::Auto),
-        "cpu" => Ok(BackendKind::Cpu),
-        "gpu" => Ok(BackendKind::Gpu),
+        "auto" => Ok(Some(BackendKind::Auto)),
+        "cpu" => Ok(Some(BackendKind::Cpu)),
+        "gpu" => Ok(Some(BackendKind::Gpu)),
         other => Err(value_error(format!(
             "backend {other:?}: expected \"auto\", \"cpu\" or \"gpu\""
         ))),
@@ -91,12 +95,12 @@ fn backend_kind(name: &str) -> PyResult<BackendKind> {
 /// parallel, one single-thread backend each; GPU: all seeds in lockstep), and returns each
 /// episode's summary.json as a dict (with its per-step records when `records=True`).
 #[pyfunction]
-#[pyo3(signature = (config, seeds=None, backend="auto", threads=0, field=None, records=false))]
+#[pyo3(signature = (config, seeds=None, backend=None, threads=0, field=None, records=false))]
 fn run(
     py: Python<'_>,
     config: &Bound<'_, PyAny>,
     seeds: Option<Vec<u64>>,
-    backend: &str,
+    backend: Option<&str>,
     threads: usize,
     field: Option<PyRef<'_, Field>>,
     records: bool,
@@ -106,8 +110,13 @@ fn run(
     if seeds.is_empty() {
         return Err(value_error("seeds: need at least one seed"));
     }
-    let kind = backend_kind(backend)?;
+    let over = Overrides {
+        backend: backend_kind(backend)?,
+        precision: None,
+        threads,
+    };
     let scenario = cfg.build().map_err(value_error)?;
+    let exec = Execution::for_scenario(&scenario, over).map_err(value_error)?;
     let results: Vec<EpisodeResult> = py
         .allow_threads(|| -> Result<_, String> {
             let jobs: Vec<Job> = seeds
@@ -117,7 +126,6 @@ fn run(
                     seed,
                 })
                 .collect();
-            let exec = Execution::for_scenario(&scenario, Some(kind), None, threads);
             run_episodes(&jobs, exec, |_, _| {}, |_, _| {})
                 .map(|ran| ran.results)
                 .map_err(|e| e.to_string())
@@ -670,30 +678,35 @@ impl Planner {
 /// returns every finished episode's result line (the shard's, earlier runs' included) as
 /// a dict, in job order.
 #[pyfunction]
-#[pyo3(signature = (config, out, resume=false, shard=None, backend="auto", threads=0))]
+#[pyo3(signature = (config, out, resume=false, shard=None, backend=None, threads=0))]
 fn sweep(
     py: Python<'_>,
     config: PathBuf,
     out: PathBuf,
     resume: bool,
     shard: Option<String>,
-    backend: &str,
+    backend: Option<&str>,
     threads: usize,
 ) -> PyResult<Vec<PyObject>> {
     use gpomcp::experiment::grid::Shard;
-    let kind = backend_kind(backend)?;
+    let backend = backend_kind(backend)?;
     let search = gpomcp::experiment::sweep::Sweep::from_path(&config).map_err(value_error)?;
+    let exec = Execution::resolve(
+        search.base.backend,
+        search.base.gpu_precision,
+        Overrides {
+            backend,
+            precision: None,
+            threads,
+        },
+    )
+    .map_err(value_error)?;
     let shard = match shard {
         Some(s) => Shard::parse(&s).map_err(value_error)?,
         None => Shard::ALL,
     };
     let outcome = py
         .allow_threads(|| {
-            let exec = Execution {
-                backend: kind,
-                threads,
-                precision: search.base.gpu_precision,
-            };
             gpomcp::experiment::run::run_sweep(&search, shard, &out, resume, exec, || {})
         })
         .map_err(value_error)?;

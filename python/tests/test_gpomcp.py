@@ -305,3 +305,40 @@ def test_sweep_equals_the_cli_sweep(short_config, tmp_path):
         bad = tmp_path / "bad.toml"
         bad.write_text('base = "short.toml"\nseeds = [0]\n[grid]\n"reward.nope" = [1.0]\n')
         gpomcp.sweep(bad, tmp_path / "bad", backend="cpu")
+
+
+TINY = SHORT.replace("steps = 30", "steps = 6").replace("total_simulations = 1500", "total_simulations = 120")
+
+
+def test_a_configs_backend_key_is_honoured_unless_backend_is_passed(tmp_path):
+    # The config asks for the GPU; left out, backend= must not override it with "auto"
+    # (which picks the CPU for so small a job, or anywhere without a hardware GPU).
+    cfg = tmp_path / "gpu.toml"
+    cfg.write_text('backend = "gpu"\n' + TINY)
+    try:
+        [s] = gpomcp.run(cfg, seeds=[0])
+        assert s["backend"].startswith("gpu"), s["backend"]
+    except ValueError as e:
+        # No adapter: the GPU backend the config asked for is a clear error, as in the CLI.
+        if os.environ.get("GPOMCP_REQUIRE_GPU") == "1":
+            pytest.fail(f"GPOMCP_REQUIRE_GPU=1 but the config's GPU backend failed: {e}")
+        assert "adapter" in str(e).lower() or "gpu" in str(e).lower(), e
+    # Passed, backend= wins over the key, as --backend does.
+    [s] = gpomcp.run(cfg, seeds=[0], backend="cpu")
+    assert s["backend"] == "cpu", s["backend"]
+    # The same for a sweep over that config.
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text('base = "gpu.toml"\nseeds = [0]\n[grid]\n"reward.c" = [1.0]\n')
+    [line] = gpomcp.sweep(sweep_file, tmp_path / "sweep-cpu", backend="cpu")
+    assert line["seed"] == 0
+
+
+def test_threads_are_bounded_as_on_the_command_line():
+    # --threads is bounded (limits::MAX_THREADS = 1024); the binding used to skip the check.
+    for call in (
+        lambda: gpomcp.run(TINY, seeds=[0], backend="cpu", threads=100_000),
+    ):
+        with pytest.raises(ValueError, match="threads"):
+            call()
+    [s] = gpomcp.run(TINY, seeds=[0], backend="cpu", threads=1024)
+    assert s["backend"] == "cpu"

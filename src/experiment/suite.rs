@@ -75,6 +75,8 @@ pub enum SuiteError {
     Plot(#[from] crate::experiment::plot::PlotError),
     #[error(transparent)]
     OutDir(#[from] super::outdir::OutDirError),
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// One configuration's outcome.
@@ -119,14 +121,8 @@ pub fn suite_files(
 }
 
 /// How a suite's episodes execute: each config's own `backend` and `gpu_precision` unless
-/// these override them.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct SuiteExecution {
-    pub backend: Option<crate::rollout::BackendKind>,
-    pub precision: Option<crate::rollout::gpu::PrecisionChoice>,
-    /// CPU threads (0 = all cores).
-    pub threads: usize,
-}
+/// these override them ([`Execution::resolve`]).
+pub type SuiteExecution = crate::runner::Overrides;
 
 /// Runs `suite` over `seeds` (episodes in parallel on the CPU, lockstep on the GPU —
 /// except the wallclock suite, which runs one episode after another on one CPU thread, as
@@ -177,7 +173,7 @@ pub fn run_suite(
         let exec = if sequential {
             Execution::SEQUENTIAL_CPU
         } else {
-            Execution::for_scenario(scenario, how.backend, how.precision, how.threads)
+            Execution::for_scenario(scenario, how)?
         };
         let started = Instant::now();
         let todo: Vec<u64> = seeds

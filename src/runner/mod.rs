@@ -29,20 +29,38 @@ pub struct Execution {
     pub precision: PrecisionChoice,
 }
 
+/// A caller's choices over what a config asks for: command-line flags, a Python call's
+/// arguments, a suite's options. `None` leaves the config's key in force.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Overrides {
+    pub backend: Option<BackendKind>,
+    pub precision: Option<PrecisionChoice>,
+    /// CPU threads (0 = all cores).
+    pub threads: usize,
+}
+
 impl Execution {
-    /// The execution a scenario asks for (its config's `backend` and `gpu_precision`), with
-    /// a command line's choices taking precedence.
+    /// The one place where an execution is decided: the config's `backend` and
+    /// `gpu_precision` unless the caller chose otherwise, and the thread count checked
+    /// against its limit (every caller — the CLI, the suites, Python — gets both).
+    pub fn resolve(
+        backend: BackendKind,
+        precision: PrecisionChoice,
+        over: Overrides,
+    ) -> Result<Self, crate::limits::LimitError> {
+        Ok(Self {
+            backend: over.backend.unwrap_or(backend),
+            threads: crate::limits::threads(over.threads)?,
+            precision: over.precision.unwrap_or(precision),
+        })
+    }
+
+    /// [`Execution::resolve`] over a scenario's config.
     pub fn for_scenario(
         scenario: &Scenario,
-        backend: Option<BackendKind>,
-        precision: Option<PrecisionChoice>,
-        threads: usize,
-    ) -> Self {
-        Self {
-            backend: backend.unwrap_or(scenario.backend),
-            threads,
-            precision: precision.unwrap_or(scenario.gpu_precision),
-        }
+        over: Overrides,
+    ) -> Result<Self, crate::limits::LimitError> {
+        Self::resolve(scenario.backend, scenario.gpu_precision, over)
     }
 
     /// One episode after another on one CPU thread (the paper's wall-clock setting).
