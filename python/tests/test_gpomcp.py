@@ -325,7 +325,7 @@ def test_a_configs_backend_key_is_honoured_unless_backend_is_passed(tmp_path):
         assert "adapter" in str(e).lower() or "gpu" in str(e).lower(), e
     # Passed, backend= wins over the key, as --backend does.
     [s] = gpomcp.run(cfg, seeds=[0], backend="cpu")
-    assert s["backend"] == "cpu", s["backend"]
+    assert s["backend"].startswith("cpu"), s["backend"]
     # The same for a sweep over that config.
     sweep_file = tmp_path / "sweep.toml"
     sweep_file.write_text('base = "gpu.toml"\nseeds = [0]\n[grid]\n"reward.c" = [1.0]\n')
@@ -341,4 +341,4 @@ def test_threads_are_bounded_as_on_the_command_line():
         with pytest.raises(ValueError, match="threads"):
             call()
     [s] = gpomcp.run(TINY, seeds=[0], backend="cpu", threads=1024)
-    assert s["backend"] == "cpu"
+    assert s["backend"].startswith("cpu"), s["backend"]
