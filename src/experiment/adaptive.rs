@@ -4,8 +4,8 @@
 
 use std::path::Path;
 
+use super::outcome::{paired, ConfigOutcome, SuiteError};
 use super::plot::PlotError;
-use super::suite::{paired, ConfigOutcome, SuiteError};
 
 /// Steps of the moving average in the per-step allocation figure: a single call's
 /// simulations jump with its stopping rule, so the raw series hides the trend.

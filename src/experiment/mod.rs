@@ -4,9 +4,12 @@
 pub mod adaptive;
 pub mod figures;
 pub mod grid;
+pub mod jsonl;
+pub mod outcome;
 pub mod outdir;
 pub mod plot;
 pub mod results;
 pub mod run;
+pub mod spec;
 pub mod suite;
 pub mod sweep;

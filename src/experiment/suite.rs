@@ -6,12 +6,14 @@ use std::time::Instant;
 
 use std::sync::Mutex;
 
+use super::outcome::paired;
+pub use super::outcome::{ConfigOutcome, SuiteError};
 use super::outdir::Existing;
-use crate::config::{Config, ConfigError};
+use crate::config::Config;
 use crate::episode::EpisodeSummary;
 use crate::planner::baselines::PlannerKind;
-use crate::results::{write_atomic, write_episode, Aggregate, PairedDiff, WriteError};
-use crate::runner::{run_episodes, Execution, Job, RunnerError};
+use crate::results::{write_atomic, write_episode, Aggregate, WriteError};
+use crate::runner::{run_episodes, Execution, Job};
 
 /// The suites and the configurations (file stems, without the environment prefix) each runs.
 pub const SUITES: &[(&str, &[&str])] = &[
@@ -57,41 +59,6 @@ const DERIVED: &[(&str, PlannerKind)] = &[
     ("greedy", PlannerKind::Greedy),
     ("lawnmower", PlannerKind::Lawnmower),
 ];
-
-/// Errors of a suite.
-#[derive(Debug, thiserror::Error)]
-pub enum SuiteError {
-    #[error(
-        "unknown experiment {0:?} (known: allocation, commitment, combined, wallclock, baselines, adaptive)"
-    )]
-    Unknown(String),
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error(transparent)]
-    Runner(#[from] RunnerError),
-    #[error(transparent)]
-    Write(#[from] WriteError),
-    #[error(transparent)]
-    Plot(#[from] crate::experiment::plot::PlotError),
-    #[error(transparent)]
-    OutDir(#[from] super::outdir::OutDirError),
-    #[error(transparent)]
-    Limit(#[from] crate::limits::LimitError),
-}
-
-/// One configuration's outcome.
-#[derive(Debug, Clone)]
-pub struct ConfigOutcome {
-    pub name: String,
-    pub aggregate: Aggregate,
-    pub mean_planning_calls: f64,
-    /// Every seed's summary, in seed order (for the paired comparisons).
-    pub summaries: Vec<EpisodeSummary>,
-    /// Wall time of all its episodes run one after another on one thread (wallclock suite).
-    pub sequential_seconds: Option<f64>,
-    /// Seeds of an earlier run kept by `--resume` (not run again).
-    pub kept: usize,
-}
 
 /// The config files of `suite` for environment `env` in `configs`, each with the planner
 /// that replaces the file's own (baseline planners run on `{env}-baseline.toml`).
@@ -267,20 +234,4 @@ pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
         s.push('\n');
     }
     s
-}
-
-/// The paired difference of `o` to `reference` in accumulated reward over their common seeds.
-pub(crate) fn paired(o: &ConfigOutcome, reference: &ConfigOutcome) -> Option<PairedDiff> {
-    let pairs: Vec<(f64, f64)> = o
-        .summaries
-        .iter()
-        .filter_map(|s| {
-            reference
-                .summaries
-                .iter()
-                .find(|r| r.seed == s.seed)
-                .map(|r| (s.accumulated_reward, r.accumulated_reward))
-        })
-        .collect();
-    PairedDiff::of(&pairs)
 }

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use super::results::{fingerprint, EpisodeLine, Header};
+use super::jsonl::{fingerprint, EpisodeLine, Header};
 use crate::config::{Config, ConfigError};
 use crate::episode::EpisodeResult;
 use crate::scenario::Scenario;
@@ -248,7 +248,7 @@ impl Sweep {
         ))
         .expect("a sweep serialises");
         Ok(Self {
-            canonical: format!("{spec}{}{}", super::grid::BASE_MARKER, base.to_toml()),
+            canonical: format!("{spec}{}{}", super::spec::BASE_MARKER, base.to_toml()),
             keys: axes.iter().map(|(k, _)| k.clone()).collect(),
             base,
             combos,
@@ -273,7 +273,7 @@ impl Sweep {
     }
 
     /// The header of this sweep's results file for `shard`.
-    pub fn header(&self, shard: super::grid::Shard) -> Header {
+    pub fn header(&self, shard: super::spec::Shard) -> Header {
         Header {
             format: "gpomcp-results".into(),
             config_hash: fingerprint(&self.canonical),
@@ -453,10 +453,10 @@ impl JobList {
     /// too large.
     pub fn from_canonical(text: &str) -> Result<Option<Self>, String> {
         let spec = text
-            .split_once(super::grid::BASE_MARKER)
+            .split_once(super::spec::BASE_MARKER)
             .map_or(text, |(s, _)| s);
         let (axes, seeds, grid_search) =
-            if let Ok(g) = toml::from_str::<super::grid::GridSearchSpec>(spec) {
+            if let Ok(g) = toml::from_str::<super::spec::GridSearchSpec>(spec) {
                 let floats = |v: &[f64]| v.iter().map(|&x| toml::Value::Float(x)).collect();
                 (
                     vec![

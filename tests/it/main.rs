@@ -25,4 +25,5 @@ mod raster;
 mod reliability;
 mod serve;
 mod simd;
+mod structure;
 mod time_field;
