@@ -303,27 +303,6 @@ pub fn load_fit_samples(
     Ok((samples, f))
 }
 
-/// Loads survey samples in `format`.
-/// `raster_cell` is the spacing of raster formats (metres between cells).
-pub fn load_samples(
-    file: &Path,
-    format: DataFormat,
-    columns: &CsvColumns,
-    mission_steps: Option<[f64; 2]>,
-    raster_cell: f64,
-) -> Result<crate::env::loaders::Samples, crate::env::loaders::LoadError> {
-    let opts = LoadOptions {
-        columns: columns.clone(),
-        mission_steps,
-        raster: crate::env::loaders::RasterOptions {
-            cell: raster_cell,
-            ..Default::default()
-        },
-        variable: None,
-    };
-    load_samples_with(file, format, &opts).map(|(s, _)| s)
-}
-
 /// `interpolation = "knn" | "gp"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
