@@ -307,7 +307,7 @@ fn run(
     gpomcp::limits::threads(threads)?;
     let (mut cfg, stem) = match &config {
         Some(p) => (
-            Config::from_path(p)?,
+            load_config(p)?,
             p.file_stem()
                 .and_then(|s| s.to_str())
                 .unwrap_or("run")
@@ -434,7 +434,7 @@ fn run(
 
 fn serve(config: Option<PathBuf>, seed: Option<u64>) -> Result<()> {
     let cfg = match &config {
-        Some(p) => Config::from_path(p)?,
+        Some(p) => load_config(p)?,
         None => Config::from_toml(
             DEFAULT_CONFIG,
             Path::new("<built-in dynamic-baseline.toml>"),
@@ -460,6 +460,7 @@ fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()> {
     } else {
         GridSearch::from_path(config)?.sweep()?
     };
+    say_detected(&search.base);
     let shard = match shard {
         Some(s) => Shard::parse(&s).map_err(anyhow::Error::msg)?,
         None => Shard::ALL,
@@ -1011,6 +1012,21 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Says which format a config's data file was read as, when it was detected from the
+/// file's content (the library reports it in the config; the binary prints it).
+fn say_detected(cfg: &Config) {
+    if let Some((file, format)) = &cfg.detected_format {
+        eprintln!("{}: detected format {format}", file.display());
+    }
+}
+
+/// A config file, read and validated, its detected data format said.
+fn load_config(path: &Path) -> Result<Config> {
+    let cfg = Config::from_path(path)?;
+    say_detected(&cfg);
+    Ok(cfg)
 }
 
 /// The error and its causes on one line, leaving out a cause whose text the line already

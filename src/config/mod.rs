@@ -71,6 +71,11 @@ pub struct Config {
     /// The loaded field of a `kind = "field"` environment (not a key).
     #[serde(skip)]
     pub field: Option<LoadedField>,
+    /// The data file and the format detected from its content, when the config left
+    /// `format` at "auto" (not a key): the library reports it, a caller says it (the CLI
+    /// prints `FILE: detected format F`).
+    #[serde(skip)]
+    pub detected_format: Option<(PathBuf, crate::env::loaders::FileFormat)>,
 }
 
 /// Which environment to sample.
@@ -911,7 +916,7 @@ impl Config {
             let field = StaticField::time_varying(&name, &frames, *ts, *start)
                 .map_err(|e| err("environment.time_step", e.to_string()))?;
             if *format == DataFormat::Auto {
-                eprintln!("{}: detected format {fmt}", file.display());
+                self.detected_format = Some((file.clone(), fmt));
             }
             self.field = Some(LoadedField(Arc::new(field)));
             return Ok(());
@@ -925,7 +930,7 @@ impl Config {
         let (samples, detected) = load_samples_with(&file, *format, &opts)
             .map_err(|e| err("environment.data", e.to_string()))?;
         if *format == DataFormat::Auto {
-            eprintln!("{}: detected format {detected}", file.display());
+            self.detected_format = Some((file.clone(), detected));
         }
         let how = match interpolation {
             InterpolationKind::Knn => Interpolation::Knn { k: *k },

@@ -160,3 +160,38 @@ fn a_field_value_beyond_the_live_limit_names_the_file_and_sample() {
     let s = gpomcp::env::loaders::load_scattered_csv(&p, &Default::default()).unwrap();
     assert_eq!(s.values[1], -1e100);
 }
+
+#[test]
+fn a_detected_format_is_reported_by_the_library_and_said_by_the_cli() {
+    // The library does not print: it records the detection in the config, and `run`
+    // says it. A config naming its format records nothing.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("s.csv"),
+        "x,y,value\n0,0,1\n10,0,2\n0,10,3\n10,10,4\n",
+    )
+    .unwrap();
+    let text = |format: &str| {
+        format!(
+            "[environment]\nkind = \"field\"\ndata = \"s.csv\"\n{format}\n[gp]\nmean = 0.0\noutputscale = 1.0\nnoise = 0.01\nlengthscale = 3.0\n[episode]\nsteps = 4\ntotal_simulations = 40\n"
+        )
+    };
+    let path = dir.path().join("c.toml");
+    let cfg = gpomcp::config::Config::from_toml(&text(""), &path).unwrap();
+    let (file, format) = cfg.detected_format.expect("auto-detected");
+    assert_eq!(file, dir.path().join("s.csv"));
+    assert_eq!(format, gpomcp::env::loaders::FileFormat::Csv);
+    let cfg = gpomcp::config::Config::from_toml(&text("format = \"csv\""), &path).unwrap();
+    assert_eq!(cfg.detected_format, None);
+    std::fs::write(&path, text("")).unwrap();
+    let o = gpomcp()
+        .args(["run", "--backend", "cpu", "--config"])
+        .arg(&path)
+        .arg("--out")
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert_eq!(e.matches("detected format csv").count(), 1, "{e}");
+}
