@@ -413,10 +413,12 @@ fn number_text(f: f64) -> String {
 fn first_equal(values: &[toml::Value]) -> Option<(&toml::Value, &toml::Value)> {
     let mut seen: std::collections::HashMap<String, usize> = Default::default();
     for (i, v) in values.iter().enumerate() {
-        if let Some(&j) = seen.get(&same_value_text(v)) {
-            return Some((&values[j], v));
+        match seen.entry(same_value_text(v)) {
+            std::collections::hash_map::Entry::Occupied(o) => return Some((&values[*o.get()], v)),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(i);
+            }
         }
-        seen.insert(same_value_text(v), i);
     }
     None
 }

@@ -205,7 +205,7 @@ mod reference_tests {
     // The Beta(6, 1) and Beta(4, 4) CDFs are polynomials, so the allocation checks use
     // closed forms rather than the crate's `beta_cdf`.
     use super::*;
-    use crate::planner::testing::assert_close;
+    use crate::planner::testing::{assert_close, assert_close_rel};
 
     #[test]
     fn beta_cdf_matches_scipy() {
@@ -223,10 +223,11 @@ mod reference_tests {
         ];
         for (a, b, want) in table {
             for (x, f) in [0.1, 0.5, 0.9].into_iter().zip(want) {
-                let got = beta_cdf(a, b, x);
-                assert!(
-                    (got - f).abs() <= 1e-12 * f,
-                    "Beta({a}, {b}) at {x}: got {got:e}, want {f:e} (relative 1e-12)"
+                assert_close_rel(
+                    beta_cdf(a, b, x),
+                    f,
+                    1e-12,
+                    &format!("Beta({a}, {b}) at {x}"),
                 );
             }
         }

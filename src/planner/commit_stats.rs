@@ -76,7 +76,7 @@ mod tests {
     // Expected numbers come from the SciPy table in REFERENCE.md or from hand calculations
     // written out beside each check.
     use super::*;
-    use crate::planner::testing::assert_close;
+    use crate::planner::testing::{assert_close, assert_close_rel};
 
     /// Mean and unbiased sample variance of a raw sample.
     fn summary(xs: &[f64]) -> (f64, f64, u32) {
@@ -129,13 +129,6 @@ mod tests {
             assert_close_rel(s.df, exact[1], 1e-12, "swapped df");
             assert_close_rel(s.p, exact[2], 1e-12, "swapped p");
         }
-    }
-
-    fn assert_close_rel(got: f64, want: f64, rel: f64, what: &str) {
-        assert!(
-            (got - want).abs() <= rel * want.abs(),
-            "{what}: got {got:e}, want {want:e} (relative tolerance {rel:e})"
-        );
     }
 
     #[test]

@@ -539,6 +539,14 @@ pub(crate) mod testing {
             "{what}: got {got}, want {want} (tolerance {tol})"
         );
     }
+
+    /// |got − want| ≤ rel · |want|: for reference values of any magnitude.
+    pub fn assert_close_rel(got: f64, want: f64, rel: f64, what: &str) {
+        assert!(
+            (got - want).abs() <= rel * want.abs(),
+            "{what}: got {got:e}, want {want:e} (relative tolerance {rel:e})"
+        );
+    }
 }
 
 #[cfg(test)]

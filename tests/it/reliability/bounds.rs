@@ -356,20 +356,10 @@ fn sweep_line(c: f64, seed: u64, reward: f64) -> EpisodeLine {
     let mut params = serde_json::Map::new();
     params.insert("reward.c".into(), serde_json::json!(c));
     EpisodeLine {
-        key: format!("reward.c={c},seed={seed}"),
-        alpha: None,
-        beta: None,
         params: Some(params),
-        seed,
-        accumulated_reward: reward,
-        total_simulations: 10,
-        planning_calls: 2,
-        steps: 3,
-        wall_seconds: 0.5,
-        map_rmse: Some(0.1),
-        map_mae: Some(0.05),
         reward_curve: vec![1.0, reward],
         simulation_curve: vec![0, 10],
+        ..super::line(&format!("reward.c={c},seed={seed}"), seed, reward)
     }
 }
 

@@ -12,18 +12,9 @@ use gpomcp::experiment::sweep::Sweep;
 use super::{dynamic_config, key_of, write};
 
 /// A sweep file `sweep.toml` over a tiny dynamic base (`base.toml`: 6 steps of 30
-/// simulations), with `grid` as the `[grid]` table's lines.
+/// simulations), with `grid` as the `[grid]` table's lines and seed 0.
 fn sweep_file(dir: &Path, grid: &str) -> PathBuf {
-    write(
-        dir,
-        "base.toml",
-        dynamic_config("steps = 6\ntotal_simulations = 30", "").as_bytes(),
-    );
-    write(
-        dir,
-        "sweep.toml",
-        format!("base = \"base.toml\"\nseeds = [0]\n[grid]\n{grid}\n").as_bytes(),
-    )
+    super::sweep_files(dir, grid, "[0]")
 }
 
 fn message(e: &ConfigError) -> String {
