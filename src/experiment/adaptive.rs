@@ -6,6 +6,7 @@ use std::path::Path;
 
 use super::outcome::{paired, ConfigOutcome, SuiteError};
 use super::plot::PlotError;
+use super::seeds::seed_dir;
 
 /// Steps of the moving average in the per-step allocation figure: a single call's
 /// simulations jump with its stopping rule, so the raw series hides the trend.
@@ -98,10 +99,7 @@ pub fn allocation_figure(out: &Path, outcomes: &[ConfigOutcome]) -> Result<(), S
         let mut ps = Vec::new();
         let mut cu = Vec::new();
         for s in &o.summaries {
-            let f = out
-                .join(&o.name)
-                .join(format!("seed-{}", s.seed))
-                .join("steps.csv");
+            let f = seed_dir(&out.join(&o.name), s.seed).join("steps.csv");
             ps.push(moving_average(&column(&f, "simulations")?, SMOOTHING));
             cu.push(column(&f, "total_simulations")?);
         }

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::plot::PlotError;
 use super::results::{load, EpisodeLine, ResultsError};
+use super::seeds::seed_dir;
 use crate::config::{Config, ConfigError};
 
 /// Errors of drawing a directory's figures.
@@ -117,7 +118,7 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
         .map_err(|e| read_error(dir, e))?
         .filter_map(|e| e.ok())
         .map(|e| e.path())
-        .filter(|p| p.join("seed-0").join("steps.csv").exists())
+        .filter(|p| seed_dir(p, 0).join("steps.csv").exists())
         .map(|p| {
             (
                 p.file_name()
@@ -169,13 +170,16 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
     made.push(p);
     // Trajectories of seed 0 over the field's maximum over time (the bump's track):
     // drawn for the dynamic function only, whose field is known without its data.
-    if environment_of(&methods[0].1.join("seed-0/summary.json"))?.as_deref() == Some("dynamic") {
+    if environment_of(&seed_dir(&methods[0].1, 0).join("summary.json"))?.as_deref()
+        == Some("dynamic")
+    {
         let env = crate::env::dynamic::DynamicFunction::new();
         let field = crate::env::dynamic::max_over_time(&env);
         let mut panels = Vec::new();
         for (name, p) in &methods {
-            let xs = csv_column(&p.join("seed-0/steps.csv"), "ix")?;
-            let ys = csv_column(&p.join("seed-0/steps.csv"), "iy")?;
+            let steps = seed_dir(p, 0).join("steps.csv");
+            let xs = csv_column(&steps, "ix")?;
+            let ys = csv_column(&steps, "iy")?;
             panels.push((
                 format!("{name}, seed 0"),
                 xs.iter()

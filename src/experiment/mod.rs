@@ -10,6 +10,7 @@ pub mod outdir;
 pub mod plot;
 pub mod results;
 pub mod run;
+pub mod seeds;
 pub mod spec;
 pub mod suite;
 pub mod sweep;

@@ -6,6 +6,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
+use super::seeds::{seed_digits, seed_dir};
 use crate::episode::EpisodeSummary;
 
 /// The lock file every writer of a directory holds (it stays behind, empty of meaning
@@ -118,9 +119,7 @@ impl Existing {
 /// Whether `name` is a file or directory `run` writes.
 fn is_run_output(name: &str) -> bool {
     matches!(name, "steps.csv" | "summary.json" | LOCK_FILE)
-        || name
-            .strip_prefix("seed-")
-            .is_some_and(|s| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+        || seed_digits(name).is_some()
         || is_temp_name(name)
 }
 
@@ -197,7 +196,7 @@ pub fn prepare_run(
             let mut kept = Vec::new();
             for &seed in seeds {
                 let d = if per_seed {
-                    dir.join(format!("seed-{seed}"))
+                    seed_dir(dir, seed)
                 } else {
                     dir.to_path_buf()
                 };
@@ -230,10 +229,7 @@ fn finished(d: &Path, config: &str, seed: u64) -> Result<Option<EpisodeSummary>,
 
 /// The seed of a `seed-N` name.
 fn seed_of(name: &str) -> Option<u64> {
-    name.strip_prefix("seed-")
-        .filter(|s| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))?
-        .parse()
-        .ok()
+    seed_digits(name)?.parse().ok()
 }
 
 /// The `seed-N` directories of `dir` whose seed is not in `seeds`: a resumed run would
@@ -374,11 +370,7 @@ pub fn prepare_suite(
                 .map(|(name, config)| {
                     let mut kept = Vec::new();
                     for &seed in seeds {
-                        kept.extend(finished(
-                            &dir.join(name).join(format!("seed-{seed}")),
-                            config,
-                            seed,
-                        )?);
+                        kept.extend(finished(&seed_dir(&dir.join(name), seed), config, seed)?);
                     }
                     Ok(kept)
                 })

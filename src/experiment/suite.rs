@@ -2,55 +2,99 @@
 //! markdown table of the outcome (Figs. 3 and 4 and the appendix's wall-clock table).
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
-
-use std::sync::Mutex;
 
 use super::outcome::paired;
 pub use super::outcome::{ConfigOutcome, SuiteError};
 use super::outdir::Existing;
+use super::seeds::{run_seeds, Layout, SeedsError};
 use crate::config::Config;
-use crate::episode::EpisodeSummary;
 use crate::planner::baselines::PlannerKind;
-use crate::results::{write_atomic, write_episode, Aggregate, WriteError};
-use crate::runner::{run_episodes, Execution, Job};
+use crate::results::write_atomic;
+use crate::runner::Execution;
 
-/// The suites and the configurations (file stems, without the environment prefix) each runs.
-pub const SUITES: &[(&str, &[&str])] = &[
-    (
-        "allocation",
-        &["baseline", "beta-uct", "beta-ugapeb", "beta-sr"],
-    ),
-    (
-        "commitment",
-        &[
-            "baseline",
-            "ttest-0.05",
-            "ttest-0.1",
-            "ugapec-5",
-            "ugapec-10",
-        ],
-    ),
-    ("combined", &["baseline", "combined"]),
-    ("wallclock", &["baseline", "combined"]),
-    (
-        "baselines",
-        &["baseline", "combined", "random-walk", "greedy", "lawnmower"],
-    ),
-    // Adaptive allocation (issue 15) beside fixed, the environment's best searched curve,
-    // beta(6, 1) and the combined method; see `super::adaptive`.
-    (
-        "adaptive",
-        &[
-            "baseline",
-            "best-curve",
-            "beta-6-1",
-            "adaptive",
-            "combined",
-            "combined-adaptive",
-        ],
-    ),
-];
+/// The paper's comparison suites (`gpomcp experiment SUITE`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Suite {
+    /// Fig. 3a: rollout allocation.
+    Allocation,
+    /// Figs. 3d-e: plan commitment.
+    Commitment,
+    /// Fig. 4: the combined method.
+    Combined,
+    /// The appendix's wall-clock table (one episode after another on one CPU thread).
+    Wallclock,
+    /// Random walk, greedy and lawnmower beside the baseline and the combined method.
+    Baselines,
+    /// Adaptive allocation (issue 15) beside fixed, the environment's best searched curve,
+    /// beta(6, 1) and the combined method; see `super::adaptive`.
+    Adaptive,
+}
+
+impl Suite {
+    /// Every suite, in the order the CLI's help lists them.
+    pub const ALL: [Suite; 6] = [
+        Suite::Allocation,
+        Suite::Commitment,
+        Suite::Combined,
+        Suite::Wallclock,
+        Suite::Baselines,
+        Suite::Adaptive,
+    ];
+
+    /// The suite's name on the command line and in its table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Suite::Allocation => "allocation",
+            Suite::Commitment => "commitment",
+            Suite::Combined => "combined",
+            Suite::Wallclock => "wallclock",
+            Suite::Baselines => "baselines",
+            Suite::Adaptive => "adaptive",
+        }
+    }
+
+    /// The configurations (file stems, without the environment prefix) the suite runs.
+    pub fn configs(self) -> &'static [&'static str] {
+        match self {
+            Suite::Allocation => &["baseline", "beta-uct", "beta-ugapeb", "beta-sr"],
+            Suite::Commitment => &[
+                "baseline",
+                "ttest-0.05",
+                "ttest-0.1",
+                "ugapec-5",
+                "ugapec-10",
+            ],
+            Suite::Combined | Suite::Wallclock => &["baseline", "combined"],
+            Suite::Baselines => &["baseline", "combined", "random-walk", "greedy", "lawnmower"],
+            Suite::Adaptive => &[
+                "baseline",
+                "best-curve",
+                "beta-6-1",
+                "adaptive",
+                "combined",
+                "combined-adaptive",
+            ],
+        }
+    }
+}
+
+impl std::fmt::Display for Suite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Suite {
+    type Err = SuiteError;
+
+    /// A suite by its name; [`SuiteError::Unknown`] lists the known ones.
+    fn from_str(s: &str) -> Result<Self, SuiteError> {
+        Suite::ALL
+            .into_iter()
+            .find(|suite| suite.name() == s)
+            .ok_or_else(|| SuiteError::Unknown(s.to_string()))
+    }
+}
 
 /// Suite entries that are not files of their own: the environment's baseline config with
 /// `[planner] kind` replaced by a baseline planner.
@@ -63,15 +107,12 @@ const DERIVED: &[(&str, PlannerKind)] = &[
 /// The config files of `suite` for environment `env` in `configs`, each with the planner
 /// that replaces the file's own (baseline planners run on `{env}-baseline.toml`).
 pub fn suite_files(
-    suite: &str,
+    suite: Suite,
     env: &str,
     configs: &Path,
-) -> Result<Vec<(String, PathBuf, Option<PlannerKind>)>, SuiteError> {
-    let (_, names) = SUITES
-        .iter()
-        .find(|(s, _)| *s == suite)
-        .ok_or_else(|| SuiteError::Unknown(suite.to_string()))?;
-    Ok(names
+) -> Vec<(String, PathBuf, Option<PlannerKind>)> {
+    suite
+        .configs()
         .iter()
         .map(|n| {
             let stem = format!("{env}-{n}");
@@ -84,12 +125,21 @@ pub fn suite_files(
                 None => (stem.clone(), configs.join(format!("{stem}.toml")), None),
             }
         })
-        .collect())
+        .collect()
 }
 
 /// How a suite's episodes execute: each config's own `backend` and `gpu_precision` unless
 /// these override them ([`Execution::resolve`]).
 pub type SuiteExecution = crate::runner::Overrides;
+
+impl From<SeedsError> for SuiteError {
+    fn from(e: SeedsError) -> Self {
+        match e {
+            SeedsError::Runner(e) => SuiteError::Runner(e),
+            SeedsError::Write(e) => SuiteError::Write(e),
+        }
+    }
+}
 
 /// Runs `suite` over `seeds` (episodes in parallel on the CPU, lockstep on the GPU —
 /// except the wallclock suite, which runs one episode after another on one CPU thread, as
@@ -101,7 +151,7 @@ pub type SuiteExecution = crate::runner::Overrides;
 /// [`Existing::Resume`] keeps the seeds finished under the same config and runs the rest
 /// (the tables cover them all), [`Existing::Force`] clears gpomcp's own results first.
 pub fn run_suite(
-    suite: &str,
+    suite: Suite,
     env: &str,
     configs: &Path,
     seeds: &[u64],
@@ -109,8 +159,7 @@ pub fn run_suite(
     out: &Path,
     existing: Existing,
 ) -> Result<Vec<ConfigOutcome>, SuiteError> {
-    let files = suite_files(suite, env, configs)?;
-    let loaded: Vec<(String, crate::scenario::Scenario)> = files
+    let loaded: Vec<(String, crate::scenario::Scenario)> = suite_files(suite, env, configs)
         .into_iter()
         .map(|(name, path, kind)| {
             let mut cfg = Config::from_path(&path)?;
@@ -120,7 +169,7 @@ pub fn run_suite(
             Ok((name, cfg.build()?))
         })
         .collect::<Result<_, SuiteError>>()?;
-    let sequential = suite == "wallclock";
+    let sequential = suite == Suite::Wallclock;
     // Every config is read and built before the directory is touched; then one writer,
     // and never into an earlier run's results unless told how.
     let _lock = super::outdir::lock(out)?;
@@ -142,42 +191,10 @@ pub fn run_suite(
         } else {
             Execution::for_scenario(scenario, how)?
         };
-        let started = Instant::now();
-        let todo: Vec<u64> = seeds
-            .iter()
-            .copied()
-            .filter(|s| !kept.iter().any(|k| k.seed == *s))
-            .collect();
-        let jobs: Vec<Job> = todo.iter().map(|&seed| Job { scenario, seed }).collect();
-        // Each episode's files are written the moment it ends.
-        let write_error: Mutex<Option<WriteError>> = Mutex::new(None);
-        let ran = run_episodes(
-            &jobs,
-            exec,
-            |_, _| {},
-            |i, r| {
-                let dir = out.join(name).join(format!("seed-{}", todo[i]));
-                if let Err(e) = write_episode(&dir, r) {
-                    write_error
-                        .lock()
-                        .expect("no writer panicked")
-                        .get_or_insert(e);
-                }
-            },
-        )?;
-        if let Some(e) = write_error.into_inner().expect("no writer panicked") {
-            return Err(e.into());
-        }
         let kept_count = kept.len();
-        let mut summaries: Vec<EpisodeSummary> = kept;
-        summaries.extend(ran.results.into_iter().map(|r| r.summary));
-        summaries.sort_by_key(|s| s.seed);
-        let elapsed = started.elapsed().as_secs_f64();
-        let aggregate = Aggregate::of(&summaries);
-        write_atomic(
-            &out.join(name).join("summary.json"),
-            &serde_json::to_vec_pretty(&aggregate).expect("aggregates serialise"),
-        )?;
+        let dir = out.join(name);
+        let ran = run_seeds(scenario, seeds, kept, exec, Layout::PerSeed(&dir), |_| {})?;
+        let summaries = ran.summaries;
         outcomes.push(ConfigOutcome {
             name: name.clone(),
             mean_planning_calls: summaries
@@ -185,14 +202,14 @@ pub fn run_suite(
                 .map(|s| s.planning_calls as f64)
                 .sum::<f64>()
                 / summaries.len() as f64,
-            aggregate,
+            aggregate: ran.aggregate,
             summaries,
-            sequential_seconds: sequential.then_some(elapsed),
+            sequential_seconds: sequential.then_some(ran.seconds),
             kept: kept_count,
         });
     }
     let mut text = table(suite, seeds, &outcomes);
-    if suite == "adaptive" {
+    if suite == Suite::Adaptive {
         text.push_str(&super::adaptive::comparisons(&outcomes));
         super::adaptive::allocation_figure(out, &outcomes)?;
     }
@@ -201,13 +218,14 @@ pub fn run_suite(
 }
 
 /// The suite's markdown table.
-pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
+pub fn table(suite: Suite, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
+    let wallclock = suite == Suite::Wallclock;
     let reference = outcomes.first();
     let mut s = format!(
         "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in accumulated reward to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution).\n\n| config | accumulated reward (mean ± std) | Δ reward (paired 95 % CI) | map RMSE (mean ± std) | total simulations (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|---|{}\n",
         reference.map_or("", |o| o.name.as_str()),
-        if suite == "wallclock" { " all episodes, one thread (s) |" } else { "" },
-        if suite == "wallclock" { "---|" } else { "" },
+        if wallclock { " all episodes, one thread (s) |" } else { "" },
+        if wallclock { "---|" } else { "" },
     );
     for o in outcomes {
         let a = &o.aggregate;
@@ -234,4 +252,19 @@ pub fn table(suite: &str, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
         s.push('\n');
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_suite_parses_from_its_name_and_an_unknown_name_lists_the_known() {
+        for suite in Suite::ALL {
+            assert_eq!(suite.name().parse::<Suite>().unwrap(), suite);
+        }
+        let e = "bogus".parse::<Suite>().unwrap_err().to_string();
+        let known: Vec<&str> = Suite::ALL.iter().map(|s| s.name()).collect();
+        assert!(e.contains(&format!("(known: {})", known.join(", "))), "{e}");
+    }
 }

@@ -285,7 +285,14 @@ fn find_circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>
     None
 }
 
-fn library_files() -> BTreeMap<Vec<String>, String> {
+/// The binary's files: `src/main.rs` (its crate root) and `src/cli/`.
+fn is_binary(rel: &Path) -> bool {
+    rel == Path::new("main.rs") || rel.starts_with("cli")
+}
+
+/// The `.rs` files of `src/` for which `keep` (given the path under `src/`) holds, by
+/// module path.
+fn src_files(keep: impl Fn(&Path) -> bool) -> BTreeMap<Vec<String>, String> {
     let root = crate::common::repo("src");
     let mut files = BTreeMap::new();
     let mut dirs = vec![root.clone()];
@@ -296,14 +303,24 @@ fn library_files() -> BTreeMap<Vec<String>, String> {
                 dirs.push(p);
             } else if p.extension().is_some_and(|x| x == "rs") {
                 let rel = p.strip_prefix(&root).unwrap();
-                // The binary is its own crate, above the library: it cannot close a loop.
-                if rel != Path::new("main.rs") {
-                    files.insert(module_of(rel), std::fs::read_to_string(&p).unwrap());
+                if keep(rel) {
+                    let module = if rel == Path::new("main.rs") {
+                        Vec::new()
+                    } else {
+                        module_of(rel)
+                    };
+                    files.insert(module, std::fs::read_to_string(&p).unwrap());
                 }
             }
         }
     }
     files
+}
+
+/// The library's files. The binary is its own crate, above the library: it cannot close
+/// a loop there, and its `crate::` names its own root, not the library's.
+fn library_files() -> BTreeMap<Vec<String>, String> {
+    src_files(|rel| !is_binary(rel))
 }
 
 #[test]
@@ -350,5 +367,19 @@ fn the_library_has_no_import_circle() {
     );
     if let Some(c) = find_circle(&graph) {
         panic!("an import circle in src/: {}", c.join(" -> "));
+    }
+}
+
+#[test]
+fn the_binary_has_no_import_circle() {
+    // The binary's own files (`main.rs` as its root, `cli/`), read the same way: `crate::`
+    // there is the binary's root; its `gpomcp::` paths name the library, not a file here.
+    let files = src_files(is_binary);
+    assert!(files.contains_key(&Vec::new()), "no main.rs");
+    assert!(files.len() > 3, "{} files", files.len());
+    let graph = arrows(&files);
+    assert!(graph["cli::run"].contains("cli::print"), "{graph:?}");
+    if let Some(c) = find_circle(&graph) {
+        panic!("an import circle in the binary: {}", c.join(" -> "));
     }
 }
