@@ -82,9 +82,22 @@ fn describe(adapters: &[wgpu::Adapter]) -> String {
         .join(", ")
 }
 
-/// One adapter as wgpu's Vulkan backend reports it.
+/// The graphics APIs the GPU backend looks for adapters on: Vulkan (Linux, Windows, and
+/// Android; CI tests it on Mesa lavapipe), Metal (macOS; Apple GPUs have no f64, so
+/// `auto` picks f32 there) and DX12 (Windows without a Vulkan driver). wgpu compiles
+/// Metal only on Apple targets and DX12 only on Windows; elsewhere these bits find
+/// nothing. OpenGL ES is left out: it has no f64 and no storage-buffer guarantees a
+/// compute workload of this size needs, and where it would be the only API, lavapipe
+/// (software Vulkan) runs the same shaders with f64.
+pub const BACKENDS: wgpu::Backends = wgpu::Backends::VULKAN
+    .union(wgpu::Backends::METAL)
+    .union(wgpu::Backends::DX12);
+
+/// One adapter as wgpu reports it.
 #[derive(Debug, Clone)]
 pub struct AdapterReport {
+    /// The graphics API it was found on (`Vulkan`, `Metal`, `Dx12`).
+    pub backend: String,
     pub name: String,
     pub device_type: String,
     pub driver: String,
@@ -95,13 +108,13 @@ pub struct AdapterReport {
     pub chosen: bool,
 }
 
-/// Every adapter wgpu's Vulkan backend sees, the one `--backend gpu` picks marked.
+/// Every adapter wgpu sees on [`BACKENDS`], the one `--backend gpu` picks marked.
 pub fn list_adapters() -> Vec<AdapterReport> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
+        backends: BACKENDS,
         ..wgpu::InstanceDescriptor::new_without_display_handle()
     });
-    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let adapters = pollster::block_on(instance.enumerate_adapters(BACKENDS));
     let best = adapters
         .iter()
         .enumerate()
@@ -113,6 +126,7 @@ pub fn list_adapters() -> Vec<AdapterReport> {
         .map(|(i, a)| {
             let info = a.get_info();
             AdapterReport {
+                backend: format!("{:?}", info.backend),
                 name: info.name.clone(),
                 device_type: format!("{:?}", info.device_type),
                 driver: format!("{} {}", info.driver, info.driver_info),
@@ -136,10 +150,10 @@ fn rank(a: &wgpu::Adapter) -> u8 {
 
 pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<Device, GpuError> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-        backends: wgpu::Backends::VULKAN,
+        backends: BACKENDS,
         ..wgpu::InstanceDescriptor::new_without_display_handle()
     });
-    let adapters = pollster::block_on(instance.enumerate_adapters(wgpu::Backends::VULKAN));
+    let adapters = pollster::block_on(instance.enumerate_adapters(BACKENDS));
     let seen = describe(&adapters);
     let adapter = adapters
         .into_iter()
