@@ -46,7 +46,7 @@ fn load_config(py: Python<'_>, config: &Bound<'_, PyAny>) -> PyResult<Config> {
             .map_err(value_error);
     }
     if let Ok(s) = config.downcast::<PyString>() {
-        let s = s.to_str()?.to_string();
+        let s = s.to_cow()?.into_owned();
         if s.contains('=') || s.contains('\n') {
             return py
                 .allow_threads(|| Config::from_toml(&s, Path::new("<config string>")))
