@@ -1,5 +1,5 @@
 //! `gpomcp bench` (the throughput, lockstep-wave and wave-breakdown tables) and
-//! `gpomcp adapters` (the Vulkan adapters wgpu sees).
+//! `gpomcp adapters` (the adapters wgpu sees on Vulkan, Metal and DX12).
 
 use std::path::Path;
 
@@ -103,13 +103,14 @@ fn print_breakdowns(breakdowns: &[(String, WaveBreakdown)], breakdown_steps: u32
 pub fn adapters() -> Result<()> {
     let all = gpomcp::rollout::gpu::device::list_adapters();
     if all.is_empty() {
-        println!("no Vulkan adapter (install a driver, e.g. apt-get install mesa-vulkan-drivers libvulkan1)");
+        println!("no GPU adapter on Vulkan, Metal or DX12 (on Linux install a Vulkan driver, e.g. apt-get install mesa-vulkan-drivers libvulkan1)");
     }
     for a in &all {
         println!(
-            "{}{} ({}, {}; driver {}) SHADER_F64: {}",
+            "{}{} [{}] ({}, {}; driver {}) SHADER_F64: {}",
             if a.chosen { "chosen: " } else { "adapter: " },
             a.name,
+            a.backend,
             a.device_type,
             if a.hardware { "hardware" } else { "software" },
             a.driver.trim(),

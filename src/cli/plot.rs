@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use gpomcp::planner::allocation::{checked_schedule, AllocationMode};
 
 use super::args::CurvesArgs;
@@ -56,16 +56,7 @@ pub fn plot(dir: &Path, png: bool) -> Result<()> {
     for p in &made {
         println!("{}", p.display());
         if png {
-            let out = p.with_extension("png");
-            let status = std::process::Command::new("rsvg-convert")
-                .arg("-o")
-                .arg(&out)
-                .arg(p)
-                .status()
-                .context("--png needs rsvg-convert (apt-get install librsvg2-bin)")?;
-            if !status.success() {
-                bail!("rsvg-convert failed on {}", p.display());
-            }
+            let out = gpomcp::experiment::png::svg_file_to_png(p)?;
             println!("{}", out.display());
         }
     }

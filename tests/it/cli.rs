@@ -306,6 +306,26 @@ fn experiment_suite_writes_a_table_per_config() {
             "{f}"
         );
     }
+    // --png: each figure's PNG beside it, rendered in-process at the SVG's own size (its
+    // width and height attributes), not blank.
+    let listed = run_ok(&["plot", out.to_str().unwrap(), "--png"]);
+    for f in ["reward", "rollouts", "trajectories"] {
+        let png = out.join(format!("{f}.png"));
+        assert!(listed.contains(&png.display().to_string()), "{listed}");
+        let img = resvg::tiny_skia::Pixmap::decode_png(&std::fs::read(&png).unwrap()).unwrap();
+        let svg = std::fs::read_to_string(out.join(format!("{f}.svg"))).unwrap();
+        let attr = |name: &str| -> u32 {
+            let at = svg.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+            svg[at..at + svg[at..].find('"').unwrap()].parse().unwrap()
+        };
+        assert_eq!(
+            (img.width(), img.height()),
+            (attr("width"), attr("height")),
+            "{f}"
+        );
+        let dark = img.pixels().iter().filter(|p| p.red() < 128).count();
+        assert!(dark > 1000, "{f}.png: {dark} dark pixels");
+    }
     let err = run_err(&["experiment", "bogus", "--configs", cfgs.to_str().unwrap()]);
     assert!(err.contains("unknown experiment"), "{err}");
 }
