@@ -9,8 +9,8 @@
 //!   CPU, lockstep on the GPU, [`runner::lockstep`]).
 //! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
-//! - [`online`]: the same loop for live use (samples from the caller); [`serve`] puts it
-//!   on JSON lines.
+//! - [`live`]: the same loop for live use (samples from the caller, [`live::planner`]);
+//!   [`live::serve`] puts it on JSON lines.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
 //! - [`rollout`]: the batched simulation boundary, its CPU backend and its WGSL backend.
 //! - [`gp`]: the Gaussian-process posterior, fantasy conditioning, fitting;
@@ -29,15 +29,21 @@ pub mod bench;
 pub mod config;
 pub mod env;
 pub mod episode;
+pub mod episode_files;
 pub mod experiment;
 pub mod gp;
 pub mod limits;
+pub mod live;
 pub mod metrics;
-pub mod online;
 pub mod planner;
 pub mod results;
 pub mod rollout;
 pub mod runner;
 pub mod scenario;
-pub mod serve;
 pub mod simd;
+pub mod stats;
+
+// The paths of the live planner and its JSON-lines server before they moved into `live/`
+// (the binary, the Python binding and the tests name them).
+pub use live::planner as online;
+pub use live::serve;

@@ -518,7 +518,11 @@ fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
     // an input is refused with nothing written.
     gpomcp::experiment::results::check_out_not_input(&files, &out.join("results.jsonl"))?;
     let _lock = gpomcp::experiment::outdir::lock(out)?;
-    let episodes = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"), partial)?;
+    let merged = gpomcp::experiment::results::merge(&files, &out.join("results.jsonl"), partial)?;
+    for note in &merged.notes {
+        eprintln!("{note}");
+    }
+    let episodes = merged.episodes;
     let table = top_table(&episodes, 5);
     write_atomic(&out.join("top.md"), table.as_bytes())?;
     println!(

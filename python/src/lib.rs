@@ -652,12 +652,8 @@ impl Planner {
     #[getter]
     fn grid(&self, py: Python<'_>) -> PyResult<PyObject> {
         let g = self.with(py, |p| Ok(p.grid().clone()))?;
-        to_py(
-            py,
-            &serde_json::json!({
-                "dims": g.dims, "origin": g.origin, "step": g.step, "actions": g.actions,
-            }),
-        )
+        // Through a JSON value, whose keys are sorted: the dict's key order stays as it was.
+        to_py(py, &serde_json::json!(g))
     }
 
     /// Steps of budget left (samples still to take, plus one).

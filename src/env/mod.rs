@@ -14,8 +14,10 @@ pub type CellId = u32;
 /// A regular 3-D grid with a finite action set.
 ///
 /// A 2-D environment uses `dims[2] == 1`; a time-varying one advances its time axis with
-/// every action (the action offsets say so explicitly).
-#[derive(Debug, Clone, PartialEq)]
+/// every action (the action offsets say so explicitly). It serialises as its four fields
+/// (`dims`, `origin`, `step`, `actions`): what `serve`'s `info` and Python's
+/// `Planner.grid` show.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Grid {
     /// Number of cells along each axis.
     pub dims: [u32; 3],

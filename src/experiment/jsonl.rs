@@ -1,5 +1,5 @@
 //! The results file's format: its header line, one JSON line per finished episode, and
-//! the configuration fingerprint that ties them. Below the writer (`results.rs`), the
+//! the configuration fingerprint that ties them. Below the writer (`results_file.rs`), the
 //! sweep and the grid search, which all speak it.
 
 use serde::{Deserialize, Serialize};

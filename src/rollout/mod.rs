@@ -215,6 +215,9 @@ pub struct MadeBackend {
     pub message: String,
     /// What `auto` resolved to ([`BackendKind::Cpu`] or [`BackendKind::Gpu`]).
     pub kind: BackendKind,
+    /// The arithmetic the simulations run in (the CPU's is always f64): with `kind`, the
+    /// backend's identity in a results header.
+    pub precision: gpu::Precision,
 }
 
 /// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
@@ -238,6 +241,7 @@ pub fn make_backend(
                 backend: Box::new(b),
                 message,
                 kind: BackendKind::Cpu,
+                precision: Precision::F64,
             })
         }
         BackendKind::Gpu => {
@@ -249,6 +253,7 @@ pub fn make_backend(
                 }
             }
             Ok(MadeBackend {
+                precision: b.precision(),
                 backend: Box::new(b),
                 message,
                 kind: BackendKind::Gpu,
@@ -273,6 +278,7 @@ pub fn make_backend(
                                 b.name()
                             );
                             Ok(MadeBackend {
+                                precision: b.precision(),
                                 backend: Box::new(b),
                                 message,
                                 kind: BackendKind::Gpu,
@@ -287,6 +293,7 @@ pub fn make_backend(
                                 backend: Box::new(cpu::CpuBackend::from_env(threads)?),
                                 message,
                                 kind: BackendKind::Cpu,
+                                precision: Precision::F64,
                             })
                         }
                     }
@@ -308,6 +315,7 @@ pub fn make_backend(
                         backend: Box::new(b),
                         message,
                         kind: BackendKind::Cpu,
+                        precision: Precision::F64,
                     })
                 }
             }

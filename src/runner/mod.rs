@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use crate::episode::{EpisodeError, EpisodeResult, StepRecord};
 use crate::rollout::cpu::CpuBackend;
-use crate::rollout::gpu::{GpuError, PrecisionChoice};
+use crate::rollout::gpu::{GpuError, Precision, PrecisionChoice};
 use crate::rollout::{make_backend, BackendKind, RolloutBackend};
 
 use crate::scenario::Scenario;
@@ -155,9 +155,9 @@ impl Runner {
     /// The backend and arithmetic the episodes compute in, as results headers name them:
     /// ("cpu", "f64"), ("gpu", "f64") or ("gpu", "f32").
     pub fn identity(&self) -> (&'static str, &'static str) {
-        match self.made.kind {
-            BackendKind::Gpu if self.made.backend.label() == "gpu-f32" => ("gpu", "f32"),
-            BackendKind::Gpu => ("gpu", "f64"),
+        match (self.made.kind, self.made.precision) {
+            (BackendKind::Gpu, Precision::F32) => ("gpu", "f32"),
+            (BackendKind::Gpu, Precision::F64) => ("gpu", "f64"),
             _ => ("cpu", "f64"),
         }
     }

@@ -345,7 +345,7 @@ fn the_library_has_no_import_circle() {
     let graph = arrows(&files);
     // The reader sees the real structure: the results writer uses the JSONL format.
     assert!(
-        graph["experiment::results"].contains("experiment::jsonl"),
+        graph["experiment::results_file"].contains("experiment::jsonl"),
         "{graph:?}"
     );
     if let Some(c) = find_circle(&graph) {

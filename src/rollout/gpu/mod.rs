@@ -6,8 +6,8 @@
 //! factor row per real sample), precompute every cell within reach of a planning call's
 //! root ([`table`], solved by `solve_cells` once per call and reused by every wave of the
 //! call), and evaluate batches of simulation requests in one submission per page
-//! (`rollout`). Batches that exceed the dispatch or binding limits are split, never
-//! refused.
+//! (`rollout`; encoded, submitted and read back in `wave.rs`). Batches that exceed the
+//! dispatch or binding limits are split, never refused.
 //!
 //! Numbers: the factor L and β come from the same f64 [`Gp`] as the CPU backend. In f64
 //! the shader follows the CPU backend's order of operations (the same dot-product
@@ -20,8 +20,9 @@ pub mod device;
 pub mod layout;
 pub mod page;
 pub mod table;
+mod wave;
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use wgpu::util::DeviceExt;
 
@@ -36,6 +37,7 @@ use crate::env::{CellId, Grid};
 use crate::gp::{Gp, Hyperparams};
 use layout::{BeliefMeta, Bytes, WORKGROUP};
 use page::{Page, PageDims};
+use wave::InFlight;
 
 /// Host-side state of one belief.
 struct GpuBelief {
@@ -78,22 +80,6 @@ pub struct GpuBackend {
     timings: WaveTimings,
 }
 
-/// A staging buffer and the bytes of it to read back.
-type Staged = (wgpu::Buffer, u64);
-
-/// A submitted wave: what [`GpuBackend::collect`] needs to wait for and decode it.
-struct InFlight {
-    index: wgpu::SubmissionIndex,
-    readbacks: Vec<Staged>,
-    /// Buffers the submission reads, alive until it is done.
-    keep: Vec<wgpu::Buffer>,
-    /// (page, staging buffers of that page), in submission order.
-    staged: Vec<(usize, usize)>,
-    by_page: Vec<Vec<usize>>,
-    /// Steps of each request.
-    steps: Vec<usize>,
-}
-
 fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
@@ -125,10 +111,6 @@ fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
         binding,
         resource: buffer.as_entire_binding(),
     }
-}
-
-fn device_error(what: &str, e: impl std::fmt::Display) -> BackendError {
-    BackendError::Device(format!("{what}: {e}"))
 }
 
 impl GpuBackend {
@@ -254,239 +236,11 @@ impl GpuBackend {
         })
     }
 
-    /// Waits for the device and reads `buffers` (each fully mapped) back.
-    fn read_back(
-        &mut self,
-        buffers: &[Staged],
-        index: Option<wgpu::SubmissionIndex>,
-    ) -> Result<Vec<Vec<u8>>, BackendError> {
-        let t = Instant::now();
-        for (staging, size) in buffers {
-            staging.map_async(wgpu::MapMode::Read, 0..*size, |_| {});
-        }
-        self.dev
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: index,
-                timeout: None,
-            })
-            .map_err(|e| device_error("waiting for the device", e))?;
-        self.timings.dispatch += t.elapsed();
-        let t = Instant::now();
-        let mut out = Vec::with_capacity(buffers.len());
-        for (staging, size) in buffers {
-            let view = staging
-                .get_mapped_range(0..*size)
-                .map_err(|e| device_error("reading results back", e))?;
-            out.push(view.to_vec());
-            drop(view);
-            staging.unmap();
-        }
-        self.timings.readback += t.elapsed();
-        Ok(out)
-    }
-
-    /// Solves the tables of every dirty belief of `page` (one dispatch).
-    fn solve_dirty(
-        &mut self,
-        page: usize,
-        encoder: &mut wgpu::CommandEncoder,
-    ) -> Vec<wgpu::Buffer> {
-        let jobs: Vec<u32> = self
-            .beliefs
-            .iter_mut()
-            .flatten()
-            .filter(|b| b.page == page && b.dirty)
-            .map(|b| {
-                b.dirty = false;
-                b.local
-            })
-            .collect();
-        if jobs.is_empty() {
-            return Vec::new();
-        }
-        let p = &self.pages[page];
-        let uniform = self.uniform(&p.dims, jobs.len() as u32);
-        let jobs_buf = self.init("solve jobs", bytemuck::cast_slice(&jobs));
-        let bind = self
-            .dev
-            .device
-            .create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("solve"),
-                layout: &self.dev.solve.get_bind_group_layout(0),
-                entries: &[
-                    entry(0, &uniform),
-                    entry(1, &p.meta),
-                    entry(2, &p.table_v),
-                    entry(3, &p.table_c),
-                    entry(4, &p.samples),
-                    entry(5, &p.factor),
-                    entry(6, &jobs_buf),
-                ],
-            });
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("solve_cells"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.dev.solve);
-        pass.set_bind_group(0, &bind, &[]);
-        // One y row per belief; jobs.len() ≤ page capacity ≤ 256 < the 65,535 limit.
-        pass.dispatch_workgroups(p.dims.cell_cap.div_ceil(WORKGROUP), jobs.len() as u32, 1);
-        drop(pass);
-        vec![uniform, jobs_buf]
-    }
-
-    /// Encodes the requests `idx` (all on `page`): the page's pending table solve, then
-    /// the rollout dispatches (split at the output binding's limit) and the copies of their
-    /// outputs to staging buffers, returned with the buffers the submission must keep.
-    fn encode_page(
-        &mut self,
-        page: usize,
-        requests: &[SimRequest],
-        idx: &[usize],
-        encoder: &mut wgpu::CommandEncoder,
-    ) -> Result<(Vec<Staged>, Vec<wgpu::Buffer>), BackendError> {
-        let prec = self.dev.precision;
-        let mut keep = self.solve_dirty(page, encoder);
-        // Requests per dispatch: bounded by the output binding and by 65,535 × 65,535
-        // workgroups (never reached before the binding limit).
-        let out_bytes = MAX_STEPS as u64 * prec.step_out_bytes();
-        let chunk = ((self.max_binding() / out_bytes) as usize).clamp(1, 1 << 20);
-        let mut readbacks = Vec::new();
-        let dims = self.pages[page].dims;
-        for part in idx.chunks(chunk) {
-            let mut words: Vec<u32> = vec![0; part.len()];
-            for (k, &i) in part.iter().enumerate() {
-                let r = &requests[i];
-                words[k] = words.len() as u32;
-                let b = self.belief(r.belief)?;
-                words.extend_from_slice(&[b.local, r.path.len() as u32, r.rollout_depth, r.key]);
-                words.extend_from_slice(&r.path);
-            }
-            let uniform = self.uniform(&dims, part.len() as u32);
-            let jobs = self.init("requests", bytemuck::cast_slice(&words));
-            let size = part.len() as u64 * out_bytes;
-            let outs = storage(&self.dev.device, "outs", size);
-            let staging = self.staging(size);
-            let p = &self.pages[page];
-            let bind = self
-                .dev
-                .device
-                .create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("rollout"),
-                    layout: &self.dev.rollout.get_bind_group_layout(0),
-                    entries: &[
-                        entry(0, &uniform),
-                        entry(1, &p.meta),
-                        entry(2, &p.table_v),
-                        entry(3, &p.table_c),
-                        entry(6, &jobs),
-                        entry(7, &p.hash),
-                        entry(8, &outs),
-                    ],
-                });
-            let groups = (part.len() as u32).div_ceil(WORKGROUP);
-            let gx = groups.min(self.dev.limits.max_compute_workgroups_per_dimension.max(1));
-            let gy = groups.div_ceil(gx);
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("rollout"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.dev.rollout);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(gx, gy, 1);
-            drop(pass);
-            self.dispatches += 1;
-            encoder.copy_buffer_to_buffer(&outs, 0, &staging, 0, size);
-            readbacks.push((staging, size));
-            keep.extend([uniform, jobs, outs]);
-        }
-        Ok((readbacks, keep))
-    }
-
     fn belief(&self, id: u32) -> Result<&GpuBelief, BackendError> {
         self.beliefs
             .get(id as usize)
             .and_then(Option::as_ref)
             .ok_or(BackendError::UnknownBelief(id))
-    }
-
-    /// Evaluates requests and returns, per request, (reward, cell) of every step.
-    fn evaluate(
-        &mut self,
-        requests: &[SimRequest],
-    ) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
-        let pending = self.submit(requests)?;
-        self.collect(pending)
-    }
-
-    /// Encodes every page's work for `requests` into one submission and submits it.
-    fn submit(&mut self, requests: &[SimRequest]) -> Result<InFlight, BackendError> {
-        self.timings.waves += 1;
-        let mut by_page: Vec<Vec<usize>> = vec![Vec::new(); self.pages.len()];
-        for (i, r) in requests.iter().enumerate() {
-            if r.num_steps() > self.max_depth as usize {
-                return Err(BackendError::Capacity(format!(
-                    "a simulation of {} steps; the GPU backend was sized for {}",
-                    r.num_steps(),
-                    self.max_depth
-                )));
-            }
-            by_page[self.belief(r.belief)?.page].push(i);
-        }
-        let t = Instant::now();
-        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
-        let mut staged = Vec::new();
-        let mut keep = Vec::new();
-        let mut readbacks = Vec::new();
-        for (page, idx) in by_page.iter().enumerate() {
-            if idx.is_empty() {
-                continue;
-            }
-            let (r, k) = self.encode_page(page, requests, idx, &mut encoder)?;
-            staged.push((page, r.len()));
-            keep.extend(k);
-            readbacks.extend(r);
-        }
-        let index = self.dev.queue.submit([encoder.finish()]);
-        self.timings.upload += t.elapsed();
-        Ok(InFlight {
-            index,
-            readbacks,
-            keep,
-            staged,
-            by_page,
-            steps: requests.iter().map(SimRequest::num_steps).collect(),
-        })
-    }
-
-    /// Waits for one submission (not for later ones) and decodes its outputs.
-    fn collect(&mut self, f: InFlight) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
-        let bytes = self.read_back(&f.readbacks, Some(f.index))?;
-        drop(f.keep);
-        let t = Instant::now();
-        let prec = self.dev.precision;
-        let mut out = vec![Vec::new(); f.steps.len()];
-        let mut chunks = bytes.iter();
-        for (page, parts) in f.staged {
-            let mut steps = Vec::with_capacity(f.by_page[page].len() * MAX_STEPS as usize);
-            for b in chunks.by_ref().take(parts) {
-                steps.extend(layout::decode_step_outs(prec, b));
-            }
-            for (k, &i) in f.by_page[page].iter().enumerate() {
-                let n = f.steps[i];
-                let row = &steps[k * MAX_STEPS as usize..k * MAX_STEPS as usize + n];
-                if let Some(s) = row.iter().find(|s| !s.0.is_finite()) {
-                    return Err(BackendError::Device(format!(
-                        "GPU rollout of request {i} visited cell {} outside the precomputed reach of its root (begin_call's max_depth was too small)",
-                        s.1
-                    )));
-                }
-                out[i] = row.to_vec();
-            }
-        }
-        self.timings.readback += t.elapsed();
-        Ok(out)
     }
 
     /// The shader's exp of each value (the kernel's exp: f64 from + and × only, or the

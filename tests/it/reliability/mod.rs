@@ -475,8 +475,16 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
     assert!(!out.exists());
     // --partial merges them and says so in the header.
     let merged = results::merge(&[s0.clone(), s1.clone()], &out, true).unwrap();
-    assert_eq!(merged.len(), 6);
+    assert_eq!(merged.episodes.len(), 6);
     assert_eq!(results::load(&out).unwrap().header.shard, "partial");
+    // The library returns the note the CLI prints (it prints nothing itself).
+    assert_eq!(merged.notes.len(), 1, "{:?}", merged.notes);
+    assert!(
+        merged.notes[0].starts_with("merge: partial: 6 of 8 jobs present (")
+            && merged.notes[0].contains("job indices 3, 7"),
+        "{:?}",
+        merged.notes
+    );
     // A shard that is itself unfinished is named.
     let s2 = dir.path().join("s2.jsonl");
     write_file(
@@ -498,8 +506,9 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
         &[k(1), k(3), k(5), k(7)],
     );
     let merged = results::merge(&[s0, dir.path().join("s3.jsonl")], &out, false).unwrap();
-    assert_eq!(merged.len(), 8);
+    assert_eq!(merged.episodes.len(), 8);
     assert_eq!(results::load(&out).unwrap().header.shard, "merged");
+    assert!(merged.notes.is_empty(), "{:?}", merged.notes);
 }
 
 fn sweep_files(dir: &Path, grid: &str, seeds: &str) -> PathBuf {

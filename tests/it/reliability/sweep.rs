@@ -205,6 +205,7 @@ fn lines_of_another_search_are_refused_by_merge_and_resume() {
     assert_eq!(
         results::merge(&[s0.clone(), s1.clone()], &out, false)
             .unwrap()
+            .episodes
             .len(),
         2
     );
@@ -356,7 +357,7 @@ fn a_sweeps_lines_are_checked_against_its_parameters() {
         &dir.path().join("t.jsonl"),
         false,
     );
-    assert_eq!(merged.unwrap().len(), 4);
+    assert_eq!(merged.unwrap().episodes.len(), 4);
 }
 
 #[test]

@@ -18,7 +18,7 @@
 //!
 //! A request line is at most [`MAX_SERVE_REQUEST_BYTES`] (1 MiB, its newline excluded); a
 //! longer one is answered with an error and skipped without being held in memory. A
-//! refused request changes nothing (see [`crate::online`]). No answer carries a null or a
+//! refused request changes nothing (see [`super::planner`]). No answer carries a null or a
 //! non-finite number where a number is due: such an answer is an error instead. The one
 //! exception is a plan's `commit_tests`, where NaN ("no second arm to test against") and
 //! +∞ (UGapE's bound while an arm is unpulled) are meaningful: they are written as the
@@ -30,8 +30,8 @@ use std::time::Instant;
 use serde::Deserialize;
 use serde_json::{json, Value};
 
+use super::planner::{OnlineError, Planner};
 use crate::limits::MAX_SERVE_REQUEST_BYTES;
-use crate::online::Planner;
 
 #[derive(Deserialize)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -122,58 +122,65 @@ fn test_value(t: f64) -> Value {
     }
 }
 
+/// The requests a line may hold, for the message refusing one that holds none of them.
+const EXPECTED: &str =
+    r#"{"observe": {...}}, {"plan": {}}, {"belief": {...}}, {"info": {}}, {"reset": {...}}"#;
+
 fn answer(planner: &mut Planner, line: &str) -> Result<Value, String> {
-    let req: Request = serde_json::from_str(line).map_err(|e| {
-        format!(
-            "bad request: {e} (expected one of {{\"observe\": {{...}}}}, {{\"plan\": {{}}}}, \
-             {{\"belief\": {{...}}}}, {{\"info\": {{}}}}, {{\"reset\": {{...}}}})"
-        )
-    })?;
-    let err = |e: crate::online::OnlineError| e.to_string();
+    let req: Request = serde_json::from_str(line)
+        .map_err(|e| format!("bad request: {e} (expected one of {EXPECTED})"))?;
+    let err = |e: OnlineError| e.to_string();
     match req {
-        Request::Observe(o) => {
-            let observed = match (o.position, o.cell) {
-                (Some(p), None) => planner.observe(&p, o.value).map_err(err)?,
-                (None, Some(c)) => {
-                    let cell = planner.cell_of(c).map_err(err)?;
-                    planner.observe_cell(cell, o.value).map_err(err)?
-                }
-                _ => return Err("observe: give exactly one of `position` and `cell`".into()),
-            };
-            Ok(json!({ "observed": observed }))
-        }
-        Request::Plan(Empty {}) => {
-            let plan = planner.plan().map_err(err)?;
-            let tests: Vec<Value> = plan.commit_tests.iter().map(|&t| test_value(t)).collect();
-            let mut v = json!(plan);
-            v["commit_tests"] = json!(tests);
-            Ok(json!({ "plan": v }))
-        }
+        Request::Observe(o) => observe(planner, o),
+        Request::Plan(Empty {}) => plan(planner),
         Request::Belief(b) => {
             let (mean, std) = planner.belief(&b.positions).map_err(err)?;
             Ok(json!({ "belief": { "mean": mean, "std": std } }))
         }
-        Request::Info(Empty {}) => {
-            let g = planner.grid();
-            let start = planner.start_cell();
-            Ok(json!({ "info": {
-                "dims": g.dims,
-                "origin": g.origin,
-                "step": g.step,
-                "actions": g.actions,
-                "start_cell": g.coords(start),
-                "start_position": g.point(start),
-                "seed": planner.seed(),
-                "samples": planner.records().len(),
-                "budget": planner.budget(),
-            }}))
-        }
+        Request::Info(Empty {}) => Ok(json!({ "info": info(planner) })),
         Request::Reset(r) => {
             let seed = r.seed.unwrap_or(planner.seed());
             planner.reset(seed).map_err(err)?;
             Ok(json!({ "reset": { "seed": seed } }))
         }
     }
+}
+
+/// `observe`: a sample at a position or at a cell (exactly one of them).
+fn observe(planner: &mut Planner, o: ObserveRequest) -> Result<Value, String> {
+    let err = |e: OnlineError| e.to_string();
+    let observed = match (o.position, o.cell) {
+        (Some(p), None) => planner.observe(&p, o.value).map_err(err)?,
+        (None, Some(c)) => {
+            let cell = planner.cell_of(c).map_err(err)?;
+            planner.observe_cell(cell, o.value).map_err(err)?
+        }
+        _ => return Err("observe: give exactly one of `position` and `cell`".into()),
+    };
+    Ok(json!({ "observed": observed }))
+}
+
+/// `plan`: the plan, its commitment tests written as [`test_value`]s.
+fn plan(planner: &mut Planner) -> Result<Value, String> {
+    let plan = planner.plan().map_err(|e| e.to_string())?;
+    let tests: Vec<Value> = plan.commit_tests.iter().map(|&t| test_value(t)).collect();
+    let mut v = json!(plan);
+    v["commit_tests"] = json!(tests);
+    Ok(json!({ "plan": v }))
+}
+
+/// `info`: the grid (its own serialisation: dims, origin, step, actions), the start cell
+/// and its position, the seed, the samples taken and the budget left.
+fn info(planner: &Planner) -> Value {
+    let g = planner.grid();
+    let start = planner.start_cell();
+    let mut info = json!(g);
+    info["start_cell"] = json!(g.coords(start));
+    info["start_position"] = json!(g.point(start));
+    info["seed"] = json!(planner.seed());
+    info["samples"] = json!(planner.records().len());
+    info["budget"] = json!(planner.budget());
+    info
 }
 
 /// Serves requests from `input` until it ends, one reply line each on `output`.
