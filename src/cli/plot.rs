@@ -34,14 +34,14 @@ pub fn curves(args: CurvesArgs) -> Result<()> {
         cum.push(used as f64);
     }
     eprintln!(
-        "{} planning calls, {used} rollouts in all (budget {total})",
+        "{} planning calls, {used} simulations in all (budget {total})",
         steps - 1
     );
     if let Some(p) = plot {
         gpomcp::experiment::plot::band(
             &p,
-            &format!("beta({alpha}, {beta}) allocation, {mode:?}: cumulative rollouts"),
-            "rollouts used",
+            &format!("beta({alpha}, {beta}) allocation, {mode:?}: cumulative simulations"),
+            "simulations used",
             &[("cumulative".to_string(), vec![cum])],
         )?;
         println!("plot in {}", p.display());

@@ -108,7 +108,7 @@ pub fn run(args: RunArgs) -> Result<()> {
 /// One seed's line.
 fn say_seed(s: &EpisodeSummary) {
     println!(
-        "seed {:>3}: accumulated reward {:.4}, {} steps, {} rollouts, {:.2} s, map RMSE {}",
+        "seed {:>3}: accumulated reward {:.4}, {} steps, {} simulations, {:.2} s, map RMSE {}",
         s.seed,
         s.accumulated_reward,
         s.steps,

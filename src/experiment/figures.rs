@@ -160,11 +160,12 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
         &reward,
     )?;
     made.push(p);
+    // The file keeps its first name; what it plots is the `total_simulations` column.
     let p = dir.join("rollouts.svg");
     super::plot::band(
         &p,
-        "Rollouts used (mean ± std over seeds)",
-        "rollouts",
+        "Simulations used (mean ± std over seeds)",
+        "simulations",
         &rollouts,
     )?;
     made.push(p);

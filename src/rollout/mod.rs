@@ -223,6 +223,11 @@ pub struct MadeBackend {
 /// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
 /// `max_samples` and `max_depth` size the GPU backend's buffers; `precision` picks the
 /// GPU's arithmetic; `workload` is what `auto` decides for ([`select`]).
+/// What a run on the CPU backend is: the runner gives every episode its own one-thread
+/// backend (what `summary.json` records as `cpu (1 thread)`) and spreads episodes over
+/// its pool, so a CPU message never names the pool's size as the backend's.
+const CPU_EPISODES: &str = "cpu, one thread per episode";
+
 pub fn make_backend(
     kind: BackendKind,
     threads: usize,
@@ -236,7 +241,7 @@ pub fn make_backend(
     match kind {
         BackendKind::Cpu => {
             let b = cpu::CpuBackend::from_env(threads)?;
-            let message = format!("backend: {}", b.name());
+            let message = format!("backend: {CPU_EPISODES}");
             Ok(MadeBackend {
                 backend: Box::new(b),
                 message,
@@ -286,7 +291,7 @@ pub fn make_backend(
                         }
                         Some(why) => {
                             let message = format!(
-                                "backend (auto): cpu ({cores} thread(s)) over {}: {why} (--backend gpu forces the GPU)",
+                                "backend (auto): {CPU_EPISODES}, over {}: {why} (--backend gpu forces the GPU)",
                                 b.adapter_name()
                             );
                             Ok(MadeBackend {
@@ -305,11 +310,10 @@ pub fn make_backend(
                         // the install of the driver that was just found.
                         gpu::GpuError::NoAdapter { seen, .. } if seen.contains("(Cpu)") => {
                             format!(
-                                "backend (auto): {} — software adapter found, not used for auto (use --backend gpu): {seen}",
-                                b.name()
+                                "backend (auto): {CPU_EPISODES} — software adapter found, not used for auto (use --backend gpu): {seen}"
                             )
                         }
-                        _ => format!("backend (auto): {} — no hardware GPU ({e})", b.name()),
+                        _ => format!("backend (auto): {CPU_EPISODES} — no hardware GPU ({e})"),
                     };
                     Ok(MadeBackend {
                         backend: Box::new(b),

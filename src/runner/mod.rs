@@ -184,9 +184,10 @@ impl Runner {
                     threads: self.threads,
                     message: e.to_string(),
                 })?;
+            let pool_threads = pool.current_num_threads();
             message = format!(
-                "{message}; episodes in parallel on {} thread(s)",
-                pool.current_num_threads()
+                "{message}; at most {} at a time on {pool_threads} thread(s)",
+                jobs.len().clamp(1, pool_threads)
             );
             let results: Vec<Result<Option<EpisodeResult>, EpisodeError>> = pool.install(|| {
                 jobs.par_iter()
