@@ -20,6 +20,12 @@ pub const MAX_THREADS: usize = 1024;
 /// memory before anything runs.
 pub const MAX_SWEEP_JOBS: u64 = 1_000_000;
 
+/// The largest `planner.rollouts_per_leaf` (K) and `planner.simulations_per_wave` (W)
+/// accepted: a lockstep wave holds episodes × W × K rollouts, and beyond these the tree
+/// sees too few waves per call to be a search at all.
+pub const MAX_ROLLOUTS_PER_LEAF: u32 = 1024;
+pub const MAX_SIMULATIONS_PER_WAVE: u32 = 1024;
+
 /// Default bound on an episode's budget, `episode.steps × episode.total_simulations`
 /// (every rollout of every step is a GP rollout; the paper's 200 × 30,000 = 6·10^6 runs
 /// in about half a second). Raised by `limits.max_episode_budget`.

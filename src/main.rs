@@ -700,9 +700,6 @@ fn fit_data(
     variable: Option<String>,
     frame_interval: Option<f64>,
 ) -> Result<()> {
-    if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
-        bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
-    }
     let columns = gpomcp::env::loaders::CsvColumns {
         value: value_column.to_string(),
         ..Default::default()
@@ -712,10 +709,7 @@ fn fit_data(
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
     };
-    if let Some(v) = nodata.filter(|v| !v.is_finite()) {
-        bail!("--nodata must be finite (NaN is always no data), got {v}");
-    }
-    let load = gpomcp::config::LoadOptions {
+    let load = gpomcp::env::loaders::LoadOptions {
         columns,
         mission_steps: steps,
         raster: gpomcp::env::loaders::RasterOptions {
@@ -724,11 +718,13 @@ fn fit_data(
             npz_array,
         },
         variable,
+        frame_interval,
     };
-    if let Some(dt) = frame_interval.filter(|dt| !(dt.is_finite() && *dt > 0.0)) {
-        bail!("--frame-interval must be finite and > 0, got {dt}");
+    // The loaders' one check of these options, its keys spelled as the flags.
+    if let Err(e) = load.validate() {
+        bail!("--{} {}", e.key.replace('_', "-"), e.message);
     }
-    let (s, detected) = gpomcp::config::load_fit_samples(data, format, &load, frame_interval)?;
+    let (s, detected) = gpomcp::env::loaders::load_fit_samples(data, format, &load)?;
     if format == gpomcp::config::DataFormat::Auto {
         eprintln!("{}: detected format {detected}", data.display());
     }

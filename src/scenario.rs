@@ -1,14 +1,15 @@
-//! The world an episode runs in, built once from a [`Config`]: the environment, the GP,
-//! the reward, the planner and its budget. A [`Config`] is data (what the file says); a
-//! [`Scenario`] is what the episode needs, with every derived value (the horizon, the
-//! allocation, the commitment rule) resolved and checked.
+//! The world an episode runs in, built once from a [`Config`](crate::config::Config) by
+//! [`Config::build`](crate::config::Config::build): the environment, the GP, the reward,
+//! the planner and its budget. A config is data (what the file says); a [`Scenario`] is
+//! what the episode needs, with every derived value (the horizon, the allocation, the
+//! commitment rule) resolved and checked. (It names no config type, so the config can
+//! build it without an import circle.)
 //!
 //! Many episodes share one scenario (a grid search builds one per combination, not one
 //! per seed): it is cheap to clone, its environment and config text are shared.
 
 use std::sync::Arc;
 
-use crate::config::{Config, ConfigError};
 use crate::env::Environment;
 use crate::gp::Hyperparams;
 use crate::planner::allocation::RolloutAllocation;
@@ -69,80 +70,5 @@ impl Scenario {
             rollouts_per_leaf: self.settings.rollouts_per_leaf.max(1),
             noise_ratio: self.hyperparams.noise / self.hyperparams.outputscale,
         }
-    }
-}
-
-impl Config {
-    /// The scenario this config describes. A `kind = "field"` environment must have its
-    /// data loaded (as [`Config::from_toml`] does); a config assembled by hand without it
-    /// is an error naming the key, never a panic.
-    pub fn build(&self) -> Result<Scenario, ConfigError> {
-        let env = self.environment().ok_or_else(|| ConfigError::Value {
-            path: self
-                .source
-                .clone()
-                .unwrap_or_else(|| "<config>".into()),
-            key: "environment.data".into(),
-            message: "the field's data is not loaded (build the config with Config::from_toml or Config::from_path)".into(),
-        })?;
-        Ok(Scenario {
-            env,
-            hyperparams: self.hyperparams(),
-            reward: self.reward_spec(),
-            planner: self.planner.kind,
-            settings: self.search_settings(),
-            allocation: self.rollout_allocation(),
-            commitment: self.plan_commitment(),
-            steps: self.episode.steps,
-            total_simulations: self.episode.total_simulations,
-            seed: self.seed,
-            backend: self.backend,
-            gpu_precision: self.gpu_precision,
-            config_toml: self.to_toml().into(),
-        })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const SMALL: &str = r#"
-[environment]
-kind = "dynamic"
-[gp]
-mean = 0.0
-outputscale = 1.0
-lengthscale = 2.0
-noise = 0.01
-[episode]
-steps = 7
-total_simulations = 60
-"#;
-
-    #[test]
-    fn build_resolves_the_config() {
-        let cfg = Config::from_toml(SMALL, "small.toml".as_ref()).unwrap();
-        let s = cfg.build().unwrap();
-        assert_eq!(s.env.name(), "dynamic");
-        assert_eq!((s.steps, s.total_simulations), (7, 60));
-        assert_eq!(s.hyperparams.lengthscales, [2.0; 3]);
-        // The defaults gamma 0.8, threshold 0.005: 0.8^23 = 0.0059 >= 0.005 > 0.8^24 =
-        // 0.0047, so 24 rewarded steps.
-        assert_eq!(s.settings.horizon, 24);
-        assert!(s.config_toml.contains("total_simulations = 60"));
-    }
-
-    #[test]
-    fn a_field_without_its_data_is_an_error_not_a_panic() {
-        let mut cfg = Config::from_toml(SMALL, "small.toml".as_ref()).unwrap();
-        cfg.environment = toml::from_str(
-            r#"kind = "field"
-data = "nowhere.csv"
-cell_size = 1.0"#,
-        )
-        .unwrap();
-        let e = cfg.build().unwrap_err().to_string();
-        assert!(e.contains("environment.data"), "{e}");
     }
 }

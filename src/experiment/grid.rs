@@ -17,10 +17,12 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::jsonl::{fingerprint, EpisodeLine, Header};
-use super::sweep::{Combo, LineStyle, Sweep};
+use super::jsonl::{fingerprint, Header};
+use super::sweep::{Combo, LineStyle, Sweep, SweepJob};
+use crate::config::file::{relative, value_error};
 use crate::config::{AllocationConfig, Config, ConfigError};
 
+pub use super::ranking::{rank_curves, top_table, CurveResult};
 pub use super::spec::{GridSearchSpec, Shard, BASE_MARKER};
 
 #[derive(Debug, Deserialize)]
@@ -28,8 +30,6 @@ pub use super::spec::{GridSearchSpec, Shard, BASE_MARKER};
 struct GridSearchFile {
     grid_search: GridSearchSpec,
 }
-
-pub use super::sweep::Job;
 
 /// A loaded grid search.
 #[derive(Debug, Clone)]
@@ -41,20 +41,9 @@ pub struct GridSearch {
 impl GridSearch {
     /// Reads a grid-search file and its base configuration.
     pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let file: GridSearchFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
+        let file: GridSearchFile = crate::config::file::read(path)?;
         let spec = file.grid_search;
-        let err = |key: &str, message: String| ConfigError::Value {
-            path: path.to_path_buf(),
-            key: key.into(),
-            message,
-        };
+        let err = value_error(path);
         for (key, vals) in [
             ("grid_search.alpha", &spec.alpha),
             ("grid_search.beta", &spec.beta),
@@ -97,13 +86,12 @@ impl GridSearch {
             "jobs (alpha × beta × seeds)",
         )
         .map_err(|l| err(&l.key, l.message))?;
-        let base_path = path.parent().unwrap_or(Path::new(".")).join(&spec.base);
-        let base = Config::from_path(&base_path)?;
+        let base = Config::from_path(&relative(path, &spec.base))?;
         Ok(Self { spec, base })
     }
 
     /// Every job, in order (alpha-major, then beta, then seed).
-    pub fn jobs(&self) -> Result<Vec<Job>, ConfigError> {
+    pub fn jobs(&self) -> Result<Vec<SweepJob>, ConfigError> {
         Ok(self.sweep()?.jobs())
     }
 
@@ -167,74 +155,4 @@ impl GridSearch {
             ),
         }
     }
-}
-
-/// Mean ± std of the final accumulated reward of one curve.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CurveResult {
-    pub alpha: f64,
-    pub beta: f64,
-    pub runs: usize,
-    pub mean: f64,
-    /// Sample standard deviation (n − 1; 0 for one run).
-    pub std: f64,
-    pub mean_simulations: f64,
-}
-
-/// Results per curve, best mean first.
-pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
-    let mut groups: Vec<((f64, f64), Vec<&EpisodeLine>)> = Vec::new();
-    for e in episodes {
-        let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
-        match groups.iter_mut().find(|(k, _)| *k == curve) {
-            Some((_, v)) => v.push(e),
-            None => groups.push((curve, vec![e])),
-        }
-    }
-    let mut out: Vec<CurveResult> = groups
-        .into_iter()
-        .map(|((alpha, beta), v)| {
-            let n = v.len() as f64;
-            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
-            CurveResult {
-                alpha,
-                beta,
-                runs: v.len(),
-                mean,
-                std,
-                mean_simulations: v.iter().map(|e| e.total_simulations as f64).sum::<f64>() / n,
-            }
-        })
-        .collect();
-    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
-    out
-}
-
-/// A markdown table of the `top` best curves, plus the linear curve (1, 1) if present;
-/// for a sweep's lines (with `params`), [`super::sweep::sweep_table`].
-pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
-    if episodes.iter().any(|e| e.params.is_some()) {
-        return super::sweep::sweep_table(episodes, top);
-    }
-    let ranked = rank_curves(episodes);
-    let mut s = String::from(
-        "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean simulations |\n|---|---|---|---|---|---|\n",
-    );
-    for (i, c) in ranked.iter().enumerate() {
-        let linear = c.alpha == 1.0 && c.beta == 1.0;
-        if i < top || linear {
-            s.push_str(&format!(
-                "| {}{} | {} | {} | {:.3} ± {:.3} | {} | {:.0} |\n",
-                i + 1,
-                if linear { " (linear)" } else { "" },
-                c.alpha,
-                c.beta,
-                c.mean,
-                c.std,
-                c.runs,
-                c.mean_simulations
-            ));
-        }
-    }
-    s
 }

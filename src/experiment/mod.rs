@@ -8,6 +8,7 @@ pub mod jsonl;
 pub mod outcome;
 pub mod outdir;
 pub mod plot;
+pub mod ranking;
 pub mod results;
 pub mod run;
 pub mod spec;

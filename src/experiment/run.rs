@@ -6,7 +6,7 @@ use std::sync::Mutex;
 
 use super::grid::{GridSearch, Shard};
 use super::results::{EpisodeLine, ResultsError, ResultsWriter};
-use super::sweep::{Job, Sweep};
+use super::sweep::{Sweep, SweepJob};
 use crate::config::ConfigError;
 use crate::runner::{Execution, Runner, RunnerError};
 
@@ -75,7 +75,7 @@ pub fn run_sweep(
     } else {
         Default::default()
     };
-    let todo: Vec<Job> = search
+    let todo: Vec<SweepJob> = search
         .jobs()
         .into_iter()
         .filter(|j| shard.contains(j.index) && !finished.contains(&j.key))
@@ -89,7 +89,7 @@ pub fn run_sweep(
     let (writer, done) = ResultsWriter::open(&path, &header, resume)?;
     // Jobs whose line was dropped by the repair run again too.
     let done_keys: std::collections::HashSet<&str> = done.iter().map(|e| e.key.as_str()).collect();
-    let todo: Vec<Job> = search
+    let todo: Vec<SweepJob> = search
         .jobs()
         .into_iter()
         .filter(|j| shard.contains(j.index) && !done_keys.contains(j.key.as_str()))

@@ -23,9 +23,13 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use super::jsonl::{fingerprint, EpisodeLine, Header};
+use super::spec::BASE_MARKER;
+use crate::config::file::{relative, value_error};
 use crate::config::{Config, ConfigError};
 use crate::episode::EpisodeResult;
 use crate::scenario::Scenario;
+
+pub use super::ranking::{marginal, rank_combos, sweep_table, ComboResult};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -57,9 +61,10 @@ impl Combo {
     }
 }
 
-/// One episode of a sweep.
+/// One episode of a sweep (its place in the job list; the runner's
+/// [`crate::runner::Job`] is what runs it).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Job {
+pub struct SweepJob {
     /// Position in the full job list (what `--shard` splits on).
     pub index: usize,
     /// Index into [`Sweep::combos`].
@@ -105,150 +110,14 @@ pub fn value_text(v: &toml::Value) -> String {
 impl Sweep {
     /// Reads a sweep file and its base config, and builds every combination's config.
     pub fn from_path(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let file: SweepFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
-            path: path.to_path_buf(),
-            message: e.to_string().trim_end().to_string(),
-        })?;
-        let err = |key: &str, message: String| ConfigError::Value {
-            path: path.to_path_buf(),
-            key: key.into(),
-            message,
-        };
-        if file.seeds.is_empty() {
-            return Err(err("seeds", "must list at least one seed".into()));
-        }
-        if file.grid.is_empty() {
-            return Err(err("grid", "must name at least one key to sweep".into()));
-        }
-        // "reward" and "reward.c" both swept: the dotted key would silently override part
-        // of the table in every combination (keys apply in sorted order), so two rows
-        // would show one run's numbers. The same key spelled twice is TOML's own error.
-        if let Some((first, second)) =
-            crate::config::overlapping_keys(file.grid.keys().map(String::as_str))
-        {
-            return Err(err(
-                &format!("grid.\"{second}\""),
-                format!(
-                    "overlaps grid.\"{first}\": one names a part of the other, which would be silently overridden in every combination; sweep the table or the keys inside it, not both"
-                ),
-            ));
-        }
-        let mut axes = Vec::new();
-        for (key, values) in &file.grid {
-            let values = match values {
-                toml::Value::Array(v) if !v.is_empty() => v.clone(),
-                // `reward.c = [...]` unquoted under [grid] is TOML for a table `reward`.
-                toml::Value::Table(_) => return Err(err(
-                    &format!("grid.\"{key}\""),
-                    "is a table, not an array of values: quote a dotted key (\"reward.c\" = [...])"
-                        .into(),
-                )),
-                _ => {
-                    return Err(err(
-                        &format!("grid.\"{key}\""),
-                        "must be a non-empty array of values".into(),
-                    ))
-                }
-            };
-            axes.push((key.clone(), values));
-        }
-        // A repeated value or seed would make two jobs of one key (1 and 1.0 print alike),
-        // which no results file can hold; values the config takes as equal (-0.0 and 0.0,
-        // also inside an inline table) would run one configuration twice under two labels.
-        for (key, values) in &axes {
-            if let Some(v) = first_repeat(values.iter().map(value_text)) {
-                return Err(err(
-                    &format!("grid.\"{key}\""),
-                    format!("the value {v} appears twice"),
-                ));
-            }
-            if let Some((a, b)) = first_equal(values) {
-                return Err(err(
-                    &format!("grid.\"{key}\""),
-                    format!(
-                        "the values {} and {} are equal (a config takes -0.0 as 0.0 and 1 as 1.0): one configuration would run twice under two labels",
-                        inline_text(a),
-                        inline_text(b)
-                    ),
-                ));
-            }
-        }
-        if let Some(s) = first_repeat(file.seeds.iter().map(u64::to_string)) {
-            return Err(err("seeds", format!("seed {s} appears twice")));
-        }
-        let mut sizes: Vec<u64> = axes.iter().map(|(_, v)| v.len() as u64).collect();
-        sizes.push(file.seeds.len() as u64);
-        crate::limits::product_at_most(
-            "grid",
-            &sizes,
-            crate::limits::MAX_SWEEP_JOBS,
-            "jobs (the values of every key × seeds)",
-        )
-        .map_err(|l| err(&l.key, l.message))?;
-        let base_path = path.parent().unwrap_or(Path::new(".")).join(&file.base);
-        let base = Config::from_path(&base_path)?;
-        let mut combos = Vec::new();
-        for params in cartesian(&axes) {
-            let config = base.with_overrides(&params).map_err(|e| match e {
-                // Name the sweep file too: the key is the sweep's, the base only its target.
-                ConfigError::Value { key, message, .. } => err(&format!("grid.\"{key}\""), message),
-                other => other,
-            })?;
-            combos.push(Combo::new(params, config)?);
-        }
-        // Different values can still build one configuration (an inline table that spells
-        // out a default another leaves out): two labels of one run, refused alike.
-        let mut seen: std::collections::HashMap<String, usize> = Default::default();
-        for (i, combo) in combos.iter().enumerate() {
-            // A fingerprint per combination, not its text: a million combinations' texts
-            // would hold gigabytes. A fingerprint match is confirmed on the texts.
-            let identity = config_identity(&combo.config);
-            match seen.entry(fingerprint(&identity)) {
-                std::collections::hash_map::Entry::Vacant(v) => {
-                    v.insert(i);
-                }
-                std::collections::hash_map::Entry::Occupied(o) => {
-                    let other = &combos[*o.get()];
-                    if config_identity(&other.config) == identity {
-                        return Err(err(
-                            "grid",
-                            format!(
-                                "the combinations {} and {} give the same configuration; each must differ",
-                                combo_text(&other.params),
-                                combo_text(&combo.params)
-                            ),
-                        ));
-                    }
-                }
-            }
-        }
-        let spec = toml::to_string(&toml::Value::Table(
-            [
-                (
-                    "base".to_string(),
-                    toml::Value::String(file.base.display().to_string()),
-                ),
-                (
-                    "seeds".to_string(),
-                    toml::Value::Array(
-                        file.seeds
-                            .iter()
-                            .map(|&s| toml::Value::Integer(s as i64))
-                            .collect(),
-                    ),
-                ),
-                ("grid".to_string(), toml::Value::Table(file.grid.clone())),
-            ]
-            .into_iter()
-            .collect(),
-        ))
-        .expect("a sweep serialises");
+        let file: SweepFile = crate::config::file::read(path)?;
+        let err = value_error(path);
+        let axes = file.axes(&err)?;
+        let base = Config::from_path(&relative(path, &file.base))?;
+        let combos = combos(&base, &axes, &err)?;
+        all_distinct(&combos, &err)?;
         Ok(Self {
-            canonical: format!("{spec}{}{}", super::spec::BASE_MARKER, base.to_toml()),
+            canonical: format!("{}{}{}", file.canonical(), BASE_MARKER, base.to_toml()),
             keys: axes.iter().map(|(k, _)| k.clone()).collect(),
             base,
             combos,
@@ -258,17 +127,17 @@ impl Sweep {
     }
 
     /// Every job, in order: combinations, then seeds.
-    pub fn jobs(&self) -> Vec<Job> {
+    pub fn jobs(&self) -> Vec<SweepJob> {
         job_list(self.combos.iter().map(|c| c.params.as_slice()), &self.seeds)
     }
 
     /// The configuration of one job.
-    pub fn config_for(&self, job: &Job) -> &Config {
+    pub fn config_for(&self, job: &SweepJob) -> &Config {
         &self.combos[job.combo].config
     }
 
     /// The scenario a job runs.
-    pub fn scenario_for(&self, job: &Job) -> &Scenario {
+    pub fn scenario_for(&self, job: &SweepJob) -> &Scenario {
         &self.combos[job.combo].scenario
     }
 
@@ -286,7 +155,7 @@ impl Sweep {
     }
 
     /// The results line of a finished job.
-    pub fn episode_line(&self, job: &Job, r: &EpisodeResult) -> EpisodeLine {
+    pub fn episode_line(&self, job: &SweepJob, r: &EpisodeResult) -> EpisodeLine {
         let params = &self.combos[job.combo].params;
         let number = |name: &str| {
             params
@@ -317,11 +186,177 @@ impl Sweep {
     }
 }
 
+/// A sweep file's `err(key, message)`.
+type KeyError<'a> = dyn Fn(&str, String) -> ConfigError + 'a;
+
+impl SweepFile {
+    /// The swept keys and their values, checked: at least one seed and one key, no two
+    /// keys of one subtree, non-empty arrays, no value or seed twice, and a job list
+    /// within [`crate::limits::MAX_SWEEP_JOBS`].
+    fn axes(&self, err: &KeyError) -> Result<Vec<(String, Vec<toml::Value>)>, ConfigError> {
+        if self.seeds.is_empty() {
+            return Err(err("seeds", "must list at least one seed".into()));
+        }
+        if self.grid.is_empty() {
+            return Err(err("grid", "must name at least one key to sweep".into()));
+        }
+        // "reward" and "reward.c" both swept: the dotted key would silently override part
+        // of the table in every combination (keys apply in sorted order), so two rows
+        // would show one run's numbers. The same key spelled twice is TOML's own error.
+        if let Some((first, second)) =
+            crate::config::overlapping_keys(self.grid.keys().map(String::as_str))
+        {
+            return Err(err(
+                &format!("grid.\"{second}\""),
+                format!(
+                    "overlaps grid.\"{first}\": one names a part of the other, which would be silently overridden in every combination; sweep the table or the keys inside it, not both"
+                ),
+            ));
+        }
+        let mut axes = Vec::new();
+        for (key, values) in &self.grid {
+            let values = match values {
+                toml::Value::Array(v) if !v.is_empty() => v.clone(),
+                // `reward.c = [...]` unquoted under [grid] is TOML for a table `reward`.
+                toml::Value::Table(_) => return Err(err(
+                    &format!("grid.\"{key}\""),
+                    "is a table, not an array of values: quote a dotted key (\"reward.c\" = [...])"
+                        .into(),
+                )),
+                _ => {
+                    return Err(err(
+                        &format!("grid.\"{key}\""),
+                        "must be a non-empty array of values".into(),
+                    ))
+                }
+            };
+            axes.push((key.clone(), values));
+        }
+        no_repeats(&axes, &self.seeds, err)?;
+        let mut sizes: Vec<u64> = axes.iter().map(|(_, v)| v.len() as u64).collect();
+        sizes.push(self.seeds.len() as u64);
+        crate::limits::product_at_most(
+            "grid",
+            &sizes,
+            crate::limits::MAX_SWEEP_JOBS,
+            "jobs (the values of every key × seeds)",
+        )
+        .map_err(|l| err(&l.key, l.message))?;
+        Ok(axes)
+    }
+
+    /// The file's canonical text (before the base marker in a results header).
+    fn canonical(&self) -> String {
+        toml::to_string(&toml::Value::Table(
+            [
+                (
+                    "base".to_string(),
+                    toml::Value::String(self.base.display().to_string()),
+                ),
+                (
+                    "seeds".to_string(),
+                    toml::Value::Array(
+                        self.seeds
+                            .iter()
+                            .map(|&s| toml::Value::Integer(s as i64))
+                            .collect(),
+                    ),
+                ),
+                ("grid".to_string(), toml::Value::Table(self.grid.clone())),
+            ]
+            .into_iter()
+            .collect(),
+        ))
+        .expect("a sweep serialises")
+    }
+}
+
+/// No value of a key and no seed twice. A repeated value or seed would make two jobs of
+/// one key (1 and 1.0 print alike), which no results file can hold; values the config
+/// takes as equal (-0.0 and 0.0, also inside an inline table) would run one configuration
+/// twice under two labels.
+fn no_repeats(
+    axes: &[(String, Vec<toml::Value>)],
+    seeds: &[u64],
+    err: &KeyError,
+) -> Result<(), ConfigError> {
+    for (key, values) in axes {
+        if let Some(v) = first_repeat(values.iter().map(value_text)) {
+            return Err(err(
+                &format!("grid.\"{key}\""),
+                format!("the value {v} appears twice"),
+            ));
+        }
+        if let Some((a, b)) = first_equal(values) {
+            return Err(err(
+                &format!("grid.\"{key}\""),
+                format!(
+                    "the values {} and {} are equal (a config takes -0.0 as 0.0 and 1 as 1.0): one configuration would run twice under two labels",
+                    inline_text(a),
+                    inline_text(b)
+                ),
+            ));
+        }
+    }
+    if let Some(s) = first_repeat(seeds.iter().map(u64::to_string)) {
+        return Err(err("seeds", format!("seed {s} appears twice")));
+    }
+    Ok(())
+}
+
+/// Every combination's config, built from `base` and validated.
+fn combos(
+    base: &Config,
+    axes: &[(String, Vec<toml::Value>)],
+    err: &KeyError,
+) -> Result<Vec<Combo>, ConfigError> {
+    let mut combos = Vec::new();
+    for params in cartesian(axes) {
+        let config = base.with_overrides(&params).map_err(|e| match e {
+            // Name the sweep file too: the key is the sweep's, the base only its target.
+            ConfigError::Value { key, message, .. } => err(&format!("grid.\"{key}\""), message),
+            other => other,
+        })?;
+        combos.push(Combo::new(params, config)?);
+    }
+    Ok(combos)
+}
+
+/// Different values can still build one configuration (an inline table that spells out a
+/// default another leaves out): two labels of one run, refused alike.
+fn all_distinct(combos: &[Combo], err: &KeyError) -> Result<(), ConfigError> {
+    let mut seen: std::collections::HashMap<String, usize> = Default::default();
+    for (i, combo) in combos.iter().enumerate() {
+        // A fingerprint per combination, not its text: a million combinations' texts
+        // would hold gigabytes. A fingerprint match is confirmed on the texts.
+        let identity = config_identity(&combo.config);
+        match seen.entry(fingerprint(&identity)) {
+            std::collections::hash_map::Entry::Vacant(v) => {
+                v.insert(i);
+            }
+            std::collections::hash_map::Entry::Occupied(o) => {
+                let other = &combos[*o.get()];
+                if config_identity(&other.config) == identity {
+                    return Err(err(
+                        "grid",
+                        format!(
+                            "the combinations {} and {} give the same configuration; each must differ",
+                            combo_text(&other.params),
+                            combo_text(&combo.params)
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Every job of `combos` × `seeds`, in order: combinations, then seeds.
 fn job_list<'a>(
     combos: impl Iterator<Item = &'a [(String, toml::Value)]>,
     seeds: &[u64],
-) -> Vec<Job> {
+) -> Vec<SweepJob> {
     let mut jobs = Vec::new();
     for (c, params) in combos.enumerate() {
         for &seed in seeds {
@@ -330,7 +365,7 @@ fn job_list<'a>(
                 .map(|(k, v)| format!("{k}={}", value_text(v)))
                 .collect();
             key.push(format!("seed={seed}"));
-            jobs.push(Job {
+            jobs.push(SweepJob {
                 index: jobs.len(),
                 combo: c,
                 seed,
@@ -442,7 +477,7 @@ pub enum JobParams {
 /// line of a results file must be one of.
 #[derive(Debug, Clone)]
 pub struct JobList {
-    pub jobs: Vec<Job>,
+    pub jobs: Vec<SweepJob>,
     /// Per combination (a job's `combo`).
     pub params: Vec<JobParams>,
     by_key: std::collections::HashMap<String, usize>,
@@ -515,7 +550,7 @@ impl JobList {
     }
 
     /// The job of a results line's key.
-    pub fn find(&self, key: &str) -> Option<&Job> {
+    pub fn find(&self, key: &str) -> Option<&SweepJob> {
         self.by_key.get(key).map(|&i| &self.jobs[i])
     }
 }
@@ -541,145 +576,5 @@ fn cartesian(axes: &[(String, Vec<toml::Value>)]) -> Vec<Vec<(String, toml::Valu
             })
             .collect();
     }
-    out
-}
-
-/// One combination's results over its seeds.
-#[derive(Debug, Clone)]
-pub struct ComboResult {
-    /// The combination's parameters (as written in the lines).
-    pub params: serde_json::Map<String, serde_json::Value>,
-    pub runs: usize,
-    pub mean: f64,
-    pub std: f64,
-    pub mean_simulations: f64,
-    pub mean_map_rmse: Option<f64>,
-    /// (seed, accumulated reward), for paired comparisons.
-    pub rewards: Vec<(u64, f64)>,
-}
-
-/// Results per combination of a sweep's lines, best mean reward first.
-pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
-    let mut groups: Vec<(
-        serde_json::Map<String, serde_json::Value>,
-        Vec<&EpisodeLine>,
-    )> = Vec::new();
-    for e in episodes {
-        let p = e.params.clone().unwrap_or_default();
-        match groups.iter_mut().find(|(k, _)| *k == p) {
-            Some((_, v)) => v.push(e),
-            None => groups.push((p, vec![e])),
-        }
-    }
-    let mut out: Vec<ComboResult> = groups
-        .into_iter()
-        .map(|(params, v)| {
-            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
-            let maps: Vec<f64> = v.iter().filter_map(|e| e.map_rmse).collect();
-            ComboResult {
-                params,
-                runs: v.len(),
-                mean,
-                std,
-                mean_simulations: v.iter().map(|e| e.total_simulations as f64).sum::<f64>()
-                    / v.len() as f64,
-                mean_map_rmse: (!maps.is_empty())
-                    .then(|| maps.iter().sum::<f64>() / maps.len() as f64),
-                rewards: v.iter().map(|e| (e.seed, e.accumulated_reward)).collect(),
-            }
-        })
-        .collect();
-    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
-    out
-}
-
-/// A JSON parameter value as a table cell.
-fn json_text(v: &serde_json::Value) -> String {
-    match v {
-        serde_json::Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
-}
-
-/// A markdown table of the `top` best combinations, each with its paired difference to
-/// the best over their common seeds.
-pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
-    let ranked = rank_combos(episodes);
-    let keys: Vec<String> = ranked
-        .first()
-        .map(|c| c.params.keys().cloned().collect())
-        .unwrap_or_default();
-    let mut s = String::from("| rank |");
-    for k in &keys {
-        s.push_str(&format!(" `{k}` |"));
-    }
-    s.push_str(" accumulated reward (mean ± std) | Δ to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean simulations |\n|---|");
-    s.push_str(&"---|".repeat(keys.len() + 5));
-    s.push('\n');
-    let best = ranked.first();
-    for (i, c) in ranked.iter().enumerate().take(top) {
-        s.push_str(&format!("| {} |", i + 1));
-        for k in &keys {
-            s.push_str(&format!(
-                " {} |",
-                c.params.get(k).map_or("".into(), json_text)
-            ));
-        }
-        let delta = match best {
-            Some(b) if i > 0 => {
-                let pairs: Vec<(f64, f64)> = c
-                    .rewards
-                    .iter()
-                    .filter_map(|&(seed, r)| {
-                        b.rewards.iter().find(|x| x.0 == seed).map(|x| (r, x.1))
-                    })
-                    .collect();
-                crate::results::PairedDiff::of(&pairs).map_or("—".into(), |p| p.display())
-            }
-            _ => "(best)".into(),
-        };
-        s.push_str(&format!(
-            " {:.3} ± {:.3} | {delta} | {} | {} | {:.0} |\n",
-            c.mean,
-            c.std,
-            c.mean_map_rmse.map_or("—".into(), |m| format!("{m:.4}")),
-            c.runs,
-            c.mean_simulations
-        ));
-    }
-    s
-}
-
-/// Mean ± std over every line of each value of `key` (marginal over the other keys), in
-/// the order the values first appear; numeric values only (others are skipped).
-pub fn marginal(
-    episodes: &[EpisodeLine],
-    key: &str,
-    metric: fn(&EpisodeLine) -> Option<f64>,
-) -> Vec<(f64, f64, f64)> {
-    let mut groups: Vec<(f64, Vec<f64>)> = Vec::new();
-    for e in episodes {
-        let Some(x) = e
-            .params
-            .as_ref()
-            .and_then(|p| p.get(key))
-            .and_then(|v| v.as_f64())
-        else {
-            continue;
-        };
-        let Some(y) = metric(e) else { continue };
-        match groups.iter_mut().find(|(k, _)| *k == x) {
-            Some((_, v)) => v.push(y),
-            None => groups.push((x, vec![y])),
-        }
-    }
-    let mut out: Vec<(f64, f64, f64)> = groups
-        .into_iter()
-        .map(|(x, v)| {
-            let (m, s) = crate::results::mean_std(v.iter().copied());
-            (x, m, s)
-        })
-        .collect();
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
 }

@@ -1,0 +1,306 @@
+//! From a parsed config to what runs: a field's data read through [`crate::env::loaders`]
+//! (with the one [`LoadOptions`] type) and its ground truth built, the domain values the
+//! sections stand for, and [`Config::build`]'s [`Scenario`].
+
+use std::path::Path;
+use std::sync::Arc;
+
+use super::file::{relative, value_error};
+use super::LoadedField;
+use super::{AllocationConfig, Config, ConfigError, EnvironmentConfig, InterpolationKind};
+use crate::env::dynamic::DynamicFunction;
+use crate::env::field::{FieldError, GridSize, Interpolation, StaticField};
+use crate::env::loaders::{
+    load_frames_as, load_samples_with, resolve_format, DataFormat, FileFormat, LoadError,
+    LoadOptions, RasterOptions,
+};
+use crate::env::Environment;
+use crate::gp::Hyperparams;
+use crate::planner::allocation::RolloutAllocation;
+use crate::planner::commit::PlanCommitment;
+use crate::planner::SearchSettings;
+use crate::rollout::RewardSpec;
+use crate::scenario::Scenario;
+
+impl Config {
+    /// Loads a field environment's data (relative to the config file's directory).
+    pub(super) fn load_field(&mut self, path: &Path) -> Result<(), ConfigError> {
+        let EnvironmentConfig::Field {
+            data,
+            format,
+            time_step,
+            ..
+        } = &self.environment
+        else {
+            return Ok(());
+        };
+        let (format, time_step) = (*format, *time_step);
+        let file = relative(path, data);
+        let opts = load_options(&self.environment, path)?;
+        let name = file
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("field")
+            .to_string();
+        let (field, used) = match time_step {
+            Some(ts) => time_varying_field(&self.environment, &file, &name, ts, &opts, path)?,
+            None => self.static_field(&file, &name, &opts, path)?,
+        };
+        if format == DataFormat::Auto {
+            self.detected_format = Some((file, used));
+        }
+        self.field = Some(LoadedField(Arc::new(field)));
+        Ok(())
+    }
+
+    /// A static field: the file's samples, the ground truth interpolated on the grid.
+    fn static_field(
+        &self,
+        file: &Path,
+        name: &str,
+        opts: &LoadOptions,
+        path: &Path,
+    ) -> Result<(StaticField, FileFormat), ConfigError> {
+        let EnvironmentConfig::Field {
+            cell_size,
+            interpolation,
+            k,
+            format,
+            frame_interval,
+            cells,
+            start,
+            ..
+        } = &self.environment
+        else {
+            unreachable!("only a field's data is loaded")
+        };
+        let err = value_error(path);
+        if frame_interval.is_some() {
+            return Err(err(
+                "environment.frame_interval",
+                "only with time_step (a time-varying field)".into(),
+            ));
+        }
+        let (samples, used) = load_samples_with(file, *format, opts)
+            .map_err(|e| err("environment.data", e.to_string()))?;
+        let how = match interpolation {
+            InterpolationKind::Knn => Interpolation::Knn { k: *k },
+            InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
+        };
+        let field = StaticField::with_truth_limit(
+            name,
+            &samples,
+            match cells {
+                Some(c) => GridSize::Counts(*c),
+                None => GridSize::CellSize(*cell_size),
+            },
+            *start,
+            how,
+            self.limits.truth_cost(),
+        )
+        .map_err(|e| match e {
+            FieldError::Limit(l) => err(&l.key, l.message),
+            e => err("environment", e.to_string()),
+        })?;
+        Ok((field, used))
+    }
+
+    /// The GP hyperparameters.
+    pub fn hyperparams(&self) -> Hyperparams {
+        self.gp.hyperparams()
+    }
+
+    /// The reward function.
+    pub fn reward_spec(&self) -> RewardSpec {
+        RewardSpec {
+            kind: self.reward.kind,
+            c: self.reward.c,
+        }
+    }
+
+    /// The tree-search settings.
+    pub fn search_settings(&self) -> SearchSettings {
+        self.planner.search_settings()
+    }
+
+    /// The plan-commitment policy.
+    pub fn plan_commitment(&self) -> PlanCommitment {
+        self.planner.commitment
+    }
+
+    /// The rollout allocation.
+    pub fn rollout_allocation(&self) -> RolloutAllocation {
+        match self.episode.allocation {
+            AllocationConfig::Fixed {} => RolloutAllocation::Fixed,
+            AllocationConfig::Beta { alpha, beta, mode } => {
+                RolloutAllocation::Beta { alpha, beta, mode }
+            }
+            ref a @ AllocationConfig::Adaptive { .. } => {
+                RolloutAllocation::Adaptive(super::adaptive::resolve(a).expect("validated"))
+            }
+        }
+    }
+
+    /// The environment the config names; `None` for a field whose data is not loaded (a
+    /// config assembled by hand rather than parsed).
+    pub fn environment(&self) -> Option<Arc<dyn Environment>> {
+        match (&self.environment, &self.field) {
+            (EnvironmentConfig::Dynamic {}, _) => Some(Arc::new(DynamicFunction::new())),
+            (EnvironmentConfig::Field { .. }, Some(f)) => Some(f.0.clone()),
+            (EnvironmentConfig::Field { .. }, None) => None,
+        }
+    }
+
+    /// The scenario this config describes. A `kind = "field"` environment must have its
+    /// data loaded (as [`Config::from_toml`] does); a config assembled by hand without it
+    /// is an error naming the key, never a panic.
+    pub fn build(&self) -> Result<Scenario, ConfigError> {
+        let env = self.environment().ok_or_else(|| ConfigError::Value {
+            path: self
+                .source
+                .clone()
+                .unwrap_or_else(|| "<config>".into()),
+            key: "environment.data".into(),
+            message: "the field's data is not loaded (build the config with Config::from_toml or Config::from_path)".into(),
+        })?;
+        Ok(Scenario {
+            env,
+            hyperparams: self.hyperparams(),
+            reward: self.reward_spec(),
+            planner: self.planner.kind,
+            settings: self.search_settings(),
+            allocation: self.rollout_allocation(),
+            commitment: self.plan_commitment(),
+            steps: self.episode.steps,
+            total_simulations: self.episode.total_simulations,
+            seed: self.seed,
+            backend: self.backend,
+            gpu_precision: self.gpu_precision,
+            config_toml: self.to_toml().into(),
+        })
+    }
+}
+
+/// The reading options a field's keys give, checked: an error names the key the value
+/// came from (the raster cell defaults to `cell_size`).
+fn load_options(env: &EnvironmentConfig, path: &Path) -> Result<LoadOptions, ConfigError> {
+    let EnvironmentConfig::Field {
+        cell_size,
+        columns,
+        nodata,
+        npz_array,
+        time_step,
+        frame_interval,
+        variable,
+        mission_steps,
+        raster_cell_size,
+        ..
+    } = env
+    else {
+        unreachable!("only a field's data is loaded")
+    };
+    let opts = LoadOptions {
+        columns: columns.clone(),
+        mission_steps: *mission_steps,
+        raster: RasterOptions {
+            cell: raster_cell_size.unwrap_or(*cell_size),
+            nodata: *nodata,
+            npz_array: npz_array.clone(),
+        },
+        variable: variable.clone(),
+        // Without time_step the key is refused with its own message (static_field).
+        frame_interval: time_step.and(*frame_interval),
+    };
+    opts.validate().map_err(|l| {
+        let key = match l.key.as_str() {
+            "raster_cell_size" if raster_cell_size.is_none() => "cell_size",
+            k => k,
+        };
+        value_error(path)(&format!("environment.{key}"), l.message)
+    })?;
+    Ok(opts)
+}
+
+/// A time-varying field: the file's frames, `time_step` apart per robot step.
+fn time_varying_field(
+    env: &EnvironmentConfig,
+    file: &Path,
+    name: &str,
+    time_step: f64,
+    opts: &LoadOptions,
+    path: &Path,
+) -> Result<(StaticField, FileFormat), ConfigError> {
+    let EnvironmentConfig::Field {
+        format,
+        frame_interval,
+        cells,
+        start,
+        ..
+    } = env
+    else {
+        unreachable!("only a field's data is loaded")
+    };
+    let err = value_error(path);
+    if cells.is_some() {
+        return Err(err(
+            "environment.cells",
+            "a time-varying field's grid is its data's cells".into(),
+        ));
+    }
+    let data_err = |e: LoadError| err("environment.data", e.to_string());
+    let used = resolve_format(file, *format).map_err(data_err)?;
+    if cfg!(feature = "netcdf") && used == FileFormat::Netcdf && frame_interval.is_some() {
+        return Err(err(
+            "environment.frame_interval",
+            "a NetCDF file's time coordinate gives the frame interval".into(),
+        ));
+    }
+    let frames = load_frames_as(file, used, opts).map_err(data_err)?;
+    let field = StaticField::time_varying(name, &frames, time_step, *start)
+        .map_err(|e| err("environment.time_step", e.to_string()))?;
+    Ok((field, used))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"
+[environment]
+kind = "dynamic"
+[gp]
+mean = 0.0
+outputscale = 1.0
+lengthscale = 2.0
+noise = 0.01
+[episode]
+steps = 7
+total_simulations = 60
+"#;
+
+    #[test]
+    fn build_resolves_the_config() {
+        let cfg = Config::from_toml(SMALL, "small.toml".as_ref()).unwrap();
+        let s = cfg.build().unwrap();
+        assert_eq!(s.env.name(), "dynamic");
+        assert_eq!((s.steps, s.total_simulations), (7, 60));
+        assert_eq!(s.hyperparams.lengthscales, [2.0; 3]);
+        // The defaults gamma 0.8, threshold 0.005: 0.8^23 = 0.0059 >= 0.005 > 0.8^24 =
+        // 0.0047, so 24 rewarded steps.
+        assert_eq!(s.settings.horizon, 24);
+        assert!(s.config_toml.contains("total_simulations = 60"));
+    }
+
+    #[test]
+    fn a_field_without_its_data_is_an_error_not_a_panic() {
+        let mut cfg = Config::from_toml(SMALL, "small.toml".as_ref()).unwrap();
+        cfg.environment = toml::from_str(
+            r#"kind = "field"
+data = "nowhere.csv"
+cell_size = 1.0"#,
+        )
+        .unwrap();
+        let e = cfg.build().unwrap_err().to_string();
+        assert!(e.contains("environment.data"), "{e}");
+    }
+}

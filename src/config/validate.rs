@@ -1,0 +1,99 @@
+//! A parsed config's checks, in the order a file's errors are reported: each section's
+//! own (its type's `validate`, or a function here for the small ones), then the checks
+//! that span sections — the episode against the environment (the dynamic function's time
+//! slices) and against the `[limits]` (its budget).
+
+use std::path::Path;
+
+use super::file::{limit_error, value_error};
+use super::{AllocationConfig, Config, ConfigError, EnvironmentConfig, EpisodeConfig};
+use crate::env::dynamic::DynamicFunction;
+use crate::env::Environment;
+use crate::limits::{LimitError, LimitsConfig};
+
+impl Config {
+    /// Every value checked; the first bad one is an error naming `path` and its key.
+    pub(super) fn validate(&self, path: &Path) -> Result<(), ConfigError> {
+        let keyed = limit_error(path);
+        self.gp.validate().map_err(&keyed)?;
+        reward_c(self.reward.c).map_err(&keyed)?;
+        self.planner.validate().map_err(&keyed)?;
+        allocation(&self.episode.allocation, path)?;
+        steps(&self.episode, &self.environment).map_err(&keyed)?;
+        budget(&self.episode, &self.limits).map_err(keyed)
+    }
+}
+
+/// `reward.c`, the exploration weight: finite and ≥ 0.
+fn reward_c(c: f64) -> Result<(), LimitError> {
+    if !(c.is_finite() && c >= 0.0) {
+        return Err(LimitError::new(
+            "reward.c",
+            format!("must be finite and >= 0, got {c}"),
+        ));
+    }
+    Ok(())
+}
+
+/// `episode.allocation`: a beta curve's shapes where its CDF is accurate, an adaptive
+/// allocation's keys ([`super::adaptive::validate`]).
+fn allocation(a: &AllocationConfig, path: &Path) -> Result<(), ConfigError> {
+    match *a {
+        AllocationConfig::Beta { alpha, beta, .. } => {
+            for (key, v) in [
+                ("episode.allocation.alpha", alpha),
+                ("episode.allocation.beta", beta),
+            ] {
+                crate::limits::beta_shape(key, v).map_err(limit_error(path))?;
+            }
+            Ok(())
+        }
+        AllocationConfig::Adaptive { .. } => super::adaptive::validate(a, &value_error(path)),
+        AllocationConfig::Fixed {} => Ok(()),
+    }
+}
+
+/// `episode.steps`: at least one action, and for the dynamic function no more steps than
+/// its time slices (every action advances its time axis by one slice, so a budget past
+/// its last slice would sample the last slice over and over).
+fn steps(e: &EpisodeConfig, env: &EnvironmentConfig) -> Result<(), LimitError> {
+    if e.steps < 2 {
+        return Err(LimitError::new(
+            "episode.steps",
+            format!(
+                "must be >= 2 (one action needs two samples), got {}",
+                e.steps
+            ),
+        ));
+    }
+    if matches!(env, EnvironmentConfig::Dynamic {}) {
+        let slices = DynamicFunction::new().grid().dims[2];
+        if e.steps > slices {
+            return Err(LimitError::new(
+                "episode.steps",
+                format!(
+                    "must be <= {slices} for the dynamic function (its time slices), got {}",
+                    e.steps
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The raised `[limits]` themselves, the episode's budget within them, and a simulation
+/// for every planning call.
+fn budget(e: &EpisodeConfig, limits: &LimitsConfig) -> Result<(), LimitError> {
+    limits.validate()?;
+    crate::limits::episode_budget(e.steps, e.total_simulations, limits.episode_budget())?;
+    if e.total_simulations < e.steps {
+        return Err(LimitError::new(
+            "episode.total_simulations",
+            format!(
+                "must be at least episode.steps ({}) so every planning call gets a simulation, got {}",
+                e.steps, e.total_simulations
+            ),
+        ));
+    }
+    Ok(())
+}
