@@ -34,38 +34,33 @@ fn print_gp(header: &str, r: &FitResult, per_dimension: bool) {
 }
 
 fn fit_data(data: &Path, args: &FitArgs) -> Result<()> {
-    let raster_cell_size = args.raster_cell_size;
-    if !(raster_cell_size.is_finite() && raster_cell_size > 0.0) {
-        bail!("--raster-cell-size must be finite and > 0, got {raster_cell_size}");
-    }
     let columns = gpomcp::env::loaders::CsvColumns {
         value: args.value_column.clone(),
         ..Default::default()
     };
+    // Flag parsing: two numbers in order. Their meaning is the loaders' to check.
     let steps = match args.mission_steps.as_deref() {
         None => None,
         Some([a, b]) if a <= b => Some([*a, *b]),
         Some(v) => bail!("--mission-steps: expected A,B with A <= B, got {v:?}"),
     };
-    if let Some(v) = args.nodata.filter(|v| !v.is_finite()) {
-        bail!("--nodata must be finite (NaN is always no data), got {v}");
-    }
-    let load = gpomcp::config::LoadOptions {
+    let load = gpomcp::env::loaders::LoadOptions {
         columns,
         mission_steps: steps,
         raster: gpomcp::env::loaders::RasterOptions {
-            cell: raster_cell_size,
+            cell: args.raster_cell_size,
             nodata: args.nodata,
             npz_array: args.npz_array.clone(),
         },
         variable: args.variable.clone(),
+        frame_interval: args.frame_interval,
     };
-    let frame_interval = args.frame_interval;
-    if let Some(dt) = frame_interval.filter(|dt| !(dt.is_finite() && *dt > 0.0)) {
-        bail!("--frame-interval must be finite and > 0, got {dt}");
+    // The loaders' one check of these options (the config's too), keys spelled as flags.
+    if let Err(e) = load.validate() {
+        bail!("--{} {}", e.key.replace('_', "-"), e.message);
     }
     let format = args.format;
-    let (s, detected) = gpomcp::config::load_fit_samples(data, format, &load, frame_interval)?;
+    let (s, detected) = gpomcp::env::loaders::load_fit_samples(data, format, &load)?;
     if format == DataFormat::Auto {
         eprintln!("{}: detected format {detected}", data.display());
     }

@@ -10,6 +10,7 @@ pub mod outcome;
 pub mod outdir;
 pub mod plot;
 pub mod png;
+pub mod ranking;
 pub mod results;
 pub mod results_file;
 pub mod run;
