@@ -25,5 +25,6 @@ mod raster;
 mod reliability;
 mod serve;
 mod simd;
+mod sizes;
 mod structure;
 mod time_field;
