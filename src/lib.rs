@@ -36,7 +36,6 @@ pub mod limits;
 pub mod live;
 pub mod metrics;
 pub mod planner;
-pub mod results;
 pub mod rollout;
 pub mod runner;
 pub mod scenario;

@@ -111,7 +111,7 @@ fn fit_oracle(env: &str, points: usize, per_dimension: bool, max_points: usize) 
 }
 
 pub fn synth_lake(out: &Path, seed: u64, variant: u32) -> Result<()> {
-    gpomcp::results::write_atomic(
+    gpomcp::episode_files::write_atomic(
         out,
         gpomcp::env::synth::survey_log(variant, seed).as_bytes(),
     )?;

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
+use gpomcp::episode_files::write_atomic;
 use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
 use gpomcp::experiment::run::run_sweep;
-use gpomcp::results::write_atomic;
 use gpomcp::runner::{Execution, Overrides};
 
 use super::args::SweepArgs;
@@ -83,7 +83,7 @@ pub fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
         .collect();
     // Before the lock, which creates the directory and its lock file: an output that is
     // an input is refused with nothing written.
-    gpomcp::experiment::results::check_out_not_input(&files, &out.join("results.jsonl"))?;
+    gpomcp::experiment::merge::check_out_not_input(&files, &out.join("results.jsonl"))?;
     let _lock = gpomcp::experiment::outdir::lock(out)?;
     let merged = gpomcp::experiment::merge::merge(&files, &out.join("results.jsonl"), partial)?;
     for note in &merged.notes {

@@ -32,7 +32,7 @@ pub fn comparisons(outcomes: &[ConfigOutcome]) -> String {
     s
 }
 
-fn paired_rollouts(o: &ConfigOutcome, r: &ConfigOutcome) -> Option<crate::results::PairedDiff> {
+fn paired_rollouts(o: &ConfigOutcome, r: &ConfigOutcome) -> Option<crate::stats::PairedDiff> {
     let pairs: Vec<(f64, f64)> = o
         .summaries
         .iter()
@@ -43,7 +43,7 @@ fn paired_rollouts(o: &ConfigOutcome, r: &ConfigOutcome) -> Option<crate::result
                 .map(|x| (s.total_simulations as f64, x.total_simulations as f64))
         })
         .collect();
-    crate::results::PairedDiff::of(&pairs)
+    crate::stats::PairedDiff::of(&pairs)
 }
 
 /// One column of a steps.csv as numbers (empty cells as 0).

@@ -4,8 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
+use super::jsonl::EpisodeLine;
 use super::plot::PlotError;
-use super::results::{load, EpisodeLine, ResultsError};
+use super::results_file::{load, ResultsError};
 use super::seeds::seed_dir;
 use crate::config::{Config, ConfigError};
 

@@ -11,7 +11,6 @@ pub mod outdir;
 pub mod plot;
 pub mod png;
 pub mod ranking;
-pub mod results;
 pub mod results_file;
 pub mod run;
 pub mod seeds;

@@ -4,8 +4,9 @@
 
 use crate::config::ConfigError;
 use crate::episode::EpisodeSummary;
-use crate::results::{Aggregate, PairedDiff, WriteError};
+use crate::episode_files::WriteError;
 use crate::runner::RunnerError;
+use crate::stats::{Aggregate, PairedDiff};
 
 /// Errors of a suite.
 #[derive(Debug, thiserror::Error)]

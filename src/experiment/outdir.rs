@@ -123,7 +123,7 @@ fn is_run_output(name: &str) -> bool {
         || is_temp_name(name)
 }
 
-/// Whether `name` is one of [`crate::results::write_atomic`]'s temporary files.
+/// Whether `name` is one of [`crate::episode_files::write_atomic`]'s temporary files.
 pub fn is_temp_name(name: &str) -> bool {
     name.ends_with(".tmp") && name.contains(".gpomcp-")
 }

@@ -260,7 +260,7 @@ pub fn band(
         let colour = Palette99::pick(k).to_rgba();
         let steps = seeds.iter().map(Vec::len).min().unwrap_or(0);
         let stats: Vec<(f64, f64)> = (0..steps)
-            .map(|i| crate::results::mean_std(seeds.iter().map(move |s| s[i])))
+            .map(|i| crate::stats::mean_std(seeds.iter().map(move |s| s[i])))
             .collect();
         let upper: Vec<(f64, f64)> = stats
             .iter()

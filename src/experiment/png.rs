@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use resvg::{tiny_skia, usvg};
 
-use crate::results::{write_atomic, WriteError};
+use crate::episode_files::{write_atomic, WriteError};
 
 /// The shipped font: plotters writes `font-family="sans-serif"`, which resolves to it.
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");

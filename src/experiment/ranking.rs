@@ -30,7 +30,7 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
         .into_iter()
         .map(|((alpha, beta), v)| {
             let n = v.len() as f64;
-            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
+            let (mean, std) = crate::stats::mean_std(v.iter().map(|e| e.accumulated_reward));
             CurveResult {
                 alpha,
                 beta,
@@ -104,7 +104,7 @@ pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
     let mut out: Vec<ComboResult> = groups
         .into_iter()
         .map(|(params, v)| {
-            let (mean, std) = crate::results::mean_std(v.iter().map(|e| e.accumulated_reward));
+            let (mean, std) = crate::stats::mean_std(v.iter().map(|e| e.accumulated_reward));
             let maps: Vec<f64> = v.iter().filter_map(|e| e.map_rmse).collect();
             ComboResult {
                 params,
@@ -164,7 +164,7 @@ pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
                         b.rewards.iter().find(|x| x.0 == seed).map(|x| (r, x.1))
                     })
                     .collect();
-                crate::results::PairedDiff::of(&pairs).map_or("—".into(), |p| p.display())
+                crate::stats::PairedDiff::of(&pairs).map_or("—".into(), |p| p.display())
             }
             _ => "(best)".into(),
         };
@@ -206,7 +206,7 @@ pub fn marginal(
     let mut out: Vec<(f64, f64, f64)> = groups
         .into_iter()
         .map(|(x, v)| {
-            let (m, s) = crate::results::mean_std(v.iter().copied());
+            let (m, s) = crate::stats::mean_std(v.iter().copied());
             (x, m, s)
         })
         .collect();

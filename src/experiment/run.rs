@@ -5,7 +5,8 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use super::grid::{GridSearch, Shard};
-use super::results::{EpisodeLine, ResultsError, ResultsWriter};
+use super::jsonl::EpisodeLine;
+use super::results_file::{ResultsError, ResultsWriter};
 use super::sweep::{Sweep, SweepJob};
 use crate::config::ConfigError;
 use crate::runner::{Execution, Runner, RunnerError};
@@ -67,7 +68,7 @@ pub fn run_sweep(
     // The finished jobs first (read only), so the backend is sized for what is left and
     // the file's backend can be checked against the one this run uses.
     let finished: std::collections::HashSet<String> = if resume && path.exists() {
-        super::results::load(&path)?
+        super::results_file::load(&path)?
             .episodes
             .into_iter()
             .map(|e| e.key)

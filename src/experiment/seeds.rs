@@ -14,10 +14,11 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use crate::episode::{EpisodeResult, EpisodeSummary, StepRecord};
-use crate::results::{write_atomic, write_episode, Aggregate, WriteError};
+use crate::episode_files::{write_atomic, write_episode, WriteError};
 use crate::rollout::BackendKind;
 use crate::runner::{run_episodes, Execution, Job, RunnerError};
 use crate::scenario::Scenario;
+use crate::stats::Aggregate;
 
 /// What comes before a seed in the name of its directory.
 const SEED_DIR_PREFIX: &str = "seed-";

@@ -8,8 +8,8 @@ pub use super::outcome::{ConfigOutcome, SuiteError};
 use super::outdir::Existing;
 use super::seeds::{run_seeds, Layout, SeedsError};
 use crate::config::Config;
+use crate::episode_files::write_atomic;
 use crate::planner::baselines::PlannerKind;
-use crate::results::write_atomic;
 use crate::runner::Execution;
 
 /// The paper's comparison suites (`gpomcp experiment SUITE`).

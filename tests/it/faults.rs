@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use gpomcp::experiment::results;
+use gpomcp::experiment::results_file;
 
 fn gpomcp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gpomcp"))
@@ -39,7 +39,7 @@ fn grid_search(grid: &Path, out: &Path, extra: &[&str]) -> std::process::Output 
 
 /// Episodes by key, without wall time.
 fn numbers(path: &Path) -> Vec<(String, u64, u64)> {
-    let mut v: Vec<_> = results::load(path)
+    let mut v: Vec<_> = results_file::load(path)
         .unwrap()
         .episodes
         .into_iter()
@@ -51,7 +51,7 @@ fn numbers(path: &Path) -> Vec<(String, u64, u64)> {
 
 /// Every line of the file is complete and parses; no temporary file is left.
 fn check_clean(dir: &Path) -> usize {
-    let loaded = results::load(&dir.join("results.jsonl")).unwrap();
+    let loaded = results_file::load(&dir.join("results.jsonl")).unwrap();
     assert!(!loaded.truncated_tail, "a torn last line");
     assert_eq!(loaded.damaged_line, None, "a torn interior line");
     for e in std::fs::read_dir(dir).unwrap() {

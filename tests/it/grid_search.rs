@@ -5,7 +5,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use gpomcp::experiment::grid::{GridSearch, Shard};
-use gpomcp::experiment::results::{load, EpisodeLine};
+use gpomcp::experiment::jsonl::EpisodeLine;
+use gpomcp::experiment::results_file::load;
 
 fn gpomcp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gpomcp"))

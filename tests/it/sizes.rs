@@ -43,7 +43,10 @@ fn blank_literals(text: &str) -> Vec<u8> {
     while i < b.len() {
         let rest = &b[i..];
         if rest.starts_with(b"//") {
-            let end = rest.iter().position(|&c| c == b'\n').map_or(b.len(), |n| i + n);
+            let end = rest
+                .iter()
+                .position(|&c| c == b'\n')
+                .map_or(b.len(), |n| i + n);
             blank(&mut out, i, end);
             i = end;
         } else if rest.starts_with(b"/*") {
@@ -67,7 +70,11 @@ fn blank_literals(text: &str) -> Vec<u8> {
             i = j;
         } else if let Some(hashes) = raw_string_start(rest) {
             // r"…", r#"…"#, br#"…"#: ends at a quote followed by as many hashes.
-            let open = rest.iter().position(|&c| c == b'"').expect("a raw string opens") + 1;
+            let open = rest
+                .iter()
+                .position(|&c| c == b'"')
+                .expect("a raw string opens")
+                + 1;
             let close: Vec<u8> = std::iter::once(b'"')
                 .chain(std::iter::repeat_n(b'#', hashes))
                 .collect();
@@ -109,7 +116,9 @@ fn blank_literals(text: &str) -> Vec<u8> {
 
 /// `Some(number of #)` where a raw (byte) string literal starts here.
 fn raw_string_start(rest: &[u8]) -> Option<usize> {
-    let r = rest.strip_prefix(b"br").or_else(|| rest.strip_prefix(b"r"))?;
+    let r = rest
+        .strip_prefix(b"br")
+        .or_else(|| rest.strip_prefix(b"r"))?;
     let hashes = r.iter().take_while(|&&c| c == b'#').count();
     (r.get(hashes) == Some(&b'"')).then_some(hashes)
 }
@@ -200,7 +209,11 @@ fn files_stay_within_their_size() {
             over.push(format!("{rel_s}: {n} lines (limit {limit})"));
         }
     }
-    assert!(over.is_empty(), "files over their size:\n{}", over.join("\n"));
+    assert!(
+        over.is_empty(),
+        "files over their size:\n{}",
+        over.join("\n")
+    );
 }
 
 #[test]

@@ -7,7 +7,8 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use gpomcp::config::{Config, ConfigError};
-use gpomcp::experiment::results::{EpisodeLine, Header, ResultsWriter};
+use gpomcp::experiment::jsonl::{EpisodeLine, Header};
+use gpomcp::experiment::results_file::ResultsWriter;
 use gpomcp::limits::{self, MAX_BETA_SHAPE, MAX_CURVE_STEPS, MIN_BETA_SHAPE};
 use gpomcp::planner::allocation::{checked_schedule, AllocationMode};
 

@@ -85,12 +85,12 @@ fn atomic_writes_refuse_fifos_and_links_to_devices() {
     );
     // The library's writer refuses the same, naming the path (every results file goes
     // through it).
-    let e = gpomcp::results::write_atomic(&fifo, b"{}").unwrap_err();
+    let e = gpomcp::episode_files::write_atomic(&fifo, b"{}").unwrap_err();
     assert_eq!(e.path, fifo);
     assert!(e.to_string().contains("FIFO"), "{e}");
     let sub = dir.path().join("sub");
     std::fs::create_dir(&sub).unwrap();
-    let e = gpomcp::results::write_atomic(&sub, b"{}").unwrap_err();
+    let e = gpomcp::episode_files::write_atomic(&sub, b"{}").unwrap_err();
     assert!(e.to_string().contains("a directory"), "{e}");
 }
 

@@ -5,8 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use gpomcp::config::{Config, ConfigError};
+use gpomcp::experiment::jsonl::{EpisodeLine, Header};
+use gpomcp::experiment::merge;
 use gpomcp::experiment::outdir::{self, Existing, OutDirError};
-use gpomcp::experiment::results::{self, EpisodeLine, Header, ResultsError, ResultsWriter};
+use gpomcp::experiment::results_file::{self, ResultsError, ResultsWriter};
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     let p = dir.join(name);
@@ -375,13 +377,13 @@ fn a_torn_interior_line_is_repaired_on_resume() {
     let glued = format!("{torn}{}", rows[3]);
     rows.splice(2..4, [glued]);
     std::fs::write(&path, rows.join("\n") + "\n").unwrap();
-    let loaded = results::load(&path).unwrap();
+    let loaded = results_file::load(&path).unwrap();
     assert_eq!(loaded.damaged_line, Some(3));
     // seed=2's complete line, glued after the torn one, is kept; seed=1 is dropped.
     let keys: Vec<&str> = loaded.episodes.iter().map(|e| e.key.as_str()).collect();
     assert_eq!(keys, ["seed=0", "seed=2"]);
     // merge refuses a damaged file; resume repairs it and the lost episode can be re-run.
-    let e = results::merge(
+    let e = merge::merge(
         std::slice::from_ref(&path),
         &dir.path().join("m.jsonl"),
         true,
@@ -393,7 +395,7 @@ fn a_torn_interior_line_is_repaired_on_resume() {
     w.append(&lines[1]).unwrap();
     w.append(&lines[3]).unwrap();
     drop(w);
-    let loaded = results::load(&path).unwrap();
+    let loaded = results_file::load(&path).unwrap();
     assert_eq!(loaded.damaged_line, None);
     assert_eq!(loaded.episodes.len(), 4);
     // Two damaged lines are more than a torn write: refused.
@@ -403,7 +405,7 @@ fn a_torn_interior_line_is_repaired_on_resume() {
     rows[3].truncate(10);
     std::fs::write(&path, rows.join("\n") + "\n").unwrap();
     assert!(matches!(
-        results::load(&path),
+        results_file::load(&path),
         Err(ResultsError::Corrupt { line: 4, .. })
     ));
 }
@@ -439,7 +441,7 @@ fn resume_and_merge_refuse_another_backend() {
         .unwrap();
     assert!(matches!(e, ResultsError::BackendMismatch { .. }), "{e}");
     assert!(e.to_string().contains("cpu (f64)"), "{e}");
-    let e = results::merge(&[cpu.clone(), gpu], &dir.path().join("m.jsonl"), false).unwrap_err();
+    let e = merge::merge(&[cpu.clone(), gpu], &dir.path().join("m.jsonl"), false).unwrap_err();
     assert!(matches!(e, ResultsError::BackendMismatch { .. }), "{e}");
 }
 
@@ -461,12 +463,12 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
         &[k(1), k(5)],
     );
     let out = dir.path().join("m.jsonl");
-    let e = results::merge(std::slice::from_ref(&s0), &out, false).unwrap_err();
+    let e = merge::merge(std::slice::from_ref(&s0), &out, false).unwrap_err();
     assert!(
         e.to_string().contains("4 of 8 jobs present, 4 missing"),
         "{e}"
     );
-    let e = results::merge(&[s0.clone(), s1.clone()], &out, false).unwrap_err();
+    let e = merge::merge(&[s0.clone(), s1.clone()], &out, false).unwrap_err();
     let msg = e.to_string();
     assert!(
         msg.contains("6 of 8") && msg.contains("job indices 3, 7"),
@@ -474,9 +476,9 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
     );
     assert!(!out.exists());
     // --partial merges them and says so in the header.
-    let merged = results::merge(&[s0.clone(), s1.clone()], &out, true).unwrap();
+    let merged = merge::merge(&[s0.clone(), s1.clone()], &out, true).unwrap();
     assert_eq!(merged.episodes.len(), 6);
-    assert_eq!(results::load(&out).unwrap().header.shard, "partial");
+    assert_eq!(results_file::load(&out).unwrap().header.shard, "partial");
     // The library returns the note the CLI prints (it prints nothing itself).
     assert_eq!(merged.notes.len(), 1, "{:?}", merged.notes);
     assert!(
@@ -492,7 +494,7 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
         &header("h", "1/2", Some("cpu"), Some(8)),
         &[k(1), k(3)],
     );
-    let msg = results::merge(&[s0.clone(), s2.clone()], &out, false)
+    let msg = merge::merge(&[s0.clone(), s2.clone()], &out, false)
         .unwrap_err()
         .to_string();
     assert!(
@@ -505,9 +507,9 @@ fn merge_reports_missing_jobs_and_refuses_an_incomplete_union() {
         &header("h", "1/2", Some("cpu"), Some(8)),
         &[k(1), k(3), k(5), k(7)],
     );
-    let merged = results::merge(&[s0, dir.path().join("s3.jsonl")], &out, false).unwrap();
+    let merged = merge::merge(&[s0, dir.path().join("s3.jsonl")], &out, false).unwrap();
     assert_eq!(merged.episodes.len(), 8);
-    assert_eq!(results::load(&out).unwrap().header.shard, "merged");
+    assert_eq!(results_file::load(&out).unwrap().header.shard, "merged");
     assert!(merged.notes.is_empty(), "{:?}", merged.notes);
 }
 
@@ -619,7 +621,9 @@ fn a_second_writer_of_a_directory_is_refused_naming_the_holder() {
     )
     .unwrap();
     assert_eq!(done.ran, 1);
-    let h = results::load(&out.join("results.jsonl")).unwrap().header;
+    let h = results_file::load(&out.join("results.jsonl"))
+        .unwrap()
+        .header;
     assert_eq!(
         (h.backend.as_deref(), h.precision.as_deref(), h.jobs),
         (Some("cpu"), Some("f64"), Some(1))
@@ -657,7 +661,7 @@ fn run_out_into_earlier_results_needs_resume_or_force() {
     )
     .unwrap();
     let r = gpomcp::runner::run_episode(&cfg.build().unwrap(), 1).unwrap();
-    gpomcp::results::write_episode(&out.join("seed-1"), &r).unwrap();
+    gpomcp::episode_files::write_episode(&out.join("seed-1"), &r).unwrap();
     let toml = cfg.to_toml();
     match outdir::prepare_run(&out, Existing::Refuse, &toml, &[0, 1], true) {
         Err(OutDirError::NotEmpty { found, .. }) => assert_eq!(found, "seed-1"),
@@ -690,7 +694,7 @@ fn atomic_writes_leave_no_temporary_file_behind() {
     let target = dir.path().join("summary.json");
     std::fs::create_dir(&target).unwrap();
     write(&target, "x", b"x");
-    assert!(gpomcp::results::write_atomic(&target, b"{}").is_err());
+    assert!(gpomcp::episode_files::write_atomic(&target, b"{}").is_err());
     let names: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -698,7 +702,7 @@ fn atomic_writes_leave_no_temporary_file_behind() {
     assert_eq!(names, ["summary.json"]);
     // A good write leaves only its file.
     let ok = dir.path().join("a.json");
-    gpomcp::results::write_atomic(&ok, b"{}").unwrap();
+    gpomcp::episode_files::write_atomic(&ok, b"{}").unwrap();
     assert_eq!(std::fs::read(&ok).unwrap(), b"{}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
 }

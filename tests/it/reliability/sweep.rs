@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 
 use gpomcp::config::{overlapping_keys, ConfigError};
 use gpomcp::experiment::grid::{GridSearch, Shard};
-use gpomcp::experiment::results::{self, ResultsError};
+use gpomcp::experiment::merge;
+use gpomcp::experiment::results_file::{self, ResultsError};
 use gpomcp::experiment::run::run_sweep;
 use gpomcp::experiment::sweep::Sweep;
 
@@ -203,7 +204,7 @@ fn lines_of_another_search_are_refused_by_merge_and_resume() {
     let out = dir.path().join("m.jsonl");
     // The two shards merge, complete.
     assert_eq!(
-        results::merge(&[s0.clone(), s1.clone()], &out, false)
+        merge::merge(&[s0.clone(), s1.clone()], &out, false)
             .unwrap()
             .episodes
             .len(),
@@ -243,7 +244,7 @@ fn lines_of_another_search_are_refused_by_merge_and_resume() {
         edit_line(&s1, 2, edit);
         let before = std::fs::read(&s1).unwrap();
         let _ = std::fs::remove_file(&out);
-        let e = results::merge(&[s0.clone(), s1.clone()], &out, true).unwrap_err();
+        let e = merge::merge(&[s0.clone(), s1.clone()], &out, true).unwrap_err();
         assert!(matches!(e, ResultsError::ForeignRow { line: 2, .. }), "{e}");
         let msg = e.to_string();
         assert!(
@@ -290,7 +291,7 @@ fn lines_of_another_search_are_refused_by_merge_and_resume() {
             .replace("alpha = [1.0, 2.0]", "alpha = [1.0, 2.0, 99.0]");
         v["config"] = c.into();
     });
-    let e = results::merge(std::slice::from_ref(&s1), &out, true).unwrap_err();
+    let e = merge::merge(std::slice::from_ref(&s1), &out, true).unwrap_err();
     assert!(
         matches!(e, ResultsError::Corrupt { line: 1, .. }) && e.to_string().contains("config_hash"),
         "{e}"
@@ -319,7 +320,7 @@ fn a_sweeps_lines_are_checked_against_its_parameters() {
     );
     // Line 3 is job 1 ("reward.c" = 3, an integer as written): another value is foreign.
     edit_line(&path, 3, |v| v["params"]["reward.c"] = 99.0.into());
-    let e = results::merge(
+    let e = merge::merge(
         std::slice::from_ref(&path),
         &dir.path().join("m.jsonl"),
         true,
@@ -352,7 +353,7 @@ fn a_sweeps_lines_are_checked_against_its_parameters() {
             .ran,
         0
     );
-    let merged = results::merge(
+    let merged = merge::merge(
         &[d.join("results.jsonl")],
         &dir.path().join("t.jsonl"),
         false,
@@ -409,7 +410,7 @@ fn merge_refuses_an_output_that_is_one_of_its_inputs() {
     // In the library too, also through a hard link; another output merges.
     let hard = dir.path().join("hard.jsonl");
     std::fs::hard_link(&s0, &hard).unwrap();
-    let e = results::merge(&[s0.clone(), s1.clone()], &hard, false).unwrap_err();
+    let e = merge::merge(&[s0.clone(), s1.clone()], &hard, false).unwrap_err();
     assert!(matches!(e, ResultsError::OutIsInput { .. }), "{e}");
     assert_eq!(std::fs::read(&s0).unwrap(), before);
     let m = dir.path().join("merged");
@@ -426,7 +427,7 @@ fn merge_refuses_an_output_that_is_one_of_its_inputs() {
         String::from_utf8_lossy(&run.stderr)
     );
     assert_eq!(
-        results::load(&m.join("results.jsonl"))
+        results_file::load(&m.join("results.jsonl"))
             .unwrap()
             .episodes
             .len(),
