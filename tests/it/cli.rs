@@ -95,6 +95,62 @@ fn run_writes_results_and_is_repeatable() {
 }
 
 #[test]
+fn the_run_line_says_what_summary_json_says() {
+    // K = 2 rollouts per leaf, so simulations (tree descents) and leaf rollouts differ and
+    // a line that printed one for the other would fail.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = short_config(dir.path(), "");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "exploration = \"observed\"",
+        "exploration = \"observed\"\nrollouts_per_leaf = 2",
+    );
+    std::fs::write(&cfg, text).unwrap();
+    let out = dir.path().join("o");
+    let run = gpomcp()
+        .args(["run", "--config", cfg.to_str().unwrap(), "--seeds", "0..2"])
+        .args([
+            "--threads",
+            "2",
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr),
+    );
+    // The backend line names what each episode ran on, as summary.json does, and the
+    // pool separately.
+    assert!(
+        stderr.contains("backend: cpu, one thread per episode; at most 2 at a time on 2 thread(s); 2 episode(s)"),
+        "{stderr}"
+    );
+    for seed in 0..2 {
+        let s = summary_without_wall(&out.join(format!("seed-{seed}/summary.json")));
+        assert_eq!(s["backend"], "cpu (1 thread)");
+        assert_eq!(
+            s["leaf_rollouts"].as_u64().unwrap(),
+            2 * s["total_simulations"].as_u64().unwrap()
+        );
+        let line = stdout
+            .lines()
+            .find(|l| l.starts_with(&format!("seed {seed:>3}:")))
+            .unwrap_or_else(|| panic!("no line for seed {seed}: {stdout}"));
+        let expect = format!(
+            "seed {seed:>3}: accumulated reward {:.4}, {} steps, {} simulations, ",
+            s["accumulated_reward"].as_f64().unwrap(),
+            s["steps"],
+            s["total_simulations"]
+        );
+        assert!(line.starts_with(&expect), "{line:?} vs {expect:?}");
+    }
+}
+
+#[test]
 fn seeds_range_writes_one_summary_per_seed_and_an_aggregate() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = short_config(dir.path(), "");
@@ -308,7 +364,19 @@ fn experiment_suite_writes_a_table_per_config() {
     }
     // --png: each figure's PNG beside it, rendered in-process at the SVG's own size (its
     // width and height attributes), not blank.
-    let listed = run_ok(&["plot", out.to_str().unwrap(), "--png"]);
+    // With an empty PATH no external converter (rsvg-convert, ImageMagick) can run.
+    let empty = tempfile::tempdir().unwrap();
+    let plotted = gpomcp()
+        .args(["plot", out.to_str().unwrap(), "--png"])
+        .env("PATH", empty.path())
+        .output()
+        .unwrap();
+    assert!(
+        plotted.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plotted.stderr)
+    );
+    let listed = String::from_utf8_lossy(&plotted.stdout).into_owned();
     for f in ["reward", "rollouts", "trajectories"] {
         let png = out.join(format!("{f}.png"));
         assert!(listed.contains(&png.display().to_string()), "{listed}");
