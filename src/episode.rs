@@ -448,7 +448,7 @@ impl Episode {
 
     /// Runs one whole planning call from the current cell (alone on `backend`, as a batch
     /// of one) and returns its committed actions without executing them: the live-use
-    /// hook ([`crate::online`]), where the samples come from outside. `None` once the
+    /// hook ([`crate::live::planner`]), where the samples come from outside. `None` once the
     /// budget is spent.
     pub fn plan_call(
         &mut self,

@@ -123,8 +123,8 @@ pub fn serve(config: Option<PathBuf>, seed: Option<u64>) -> Result<()> {
         Some(p) => load_config(p)?,
         None => default_config()?,
     };
-    let mut planner = gpomcp::online::Planner::new(&cfg, seed.unwrap_or(cfg.seed))?;
+    let mut planner = gpomcp::live::planner::Planner::new(&cfg, seed.unwrap_or(cfg.seed))?;
     let stdin = std::io::stdin();
-    gpomcp::serve::serve(&mut planner, stdin.lock(), std::io::stdout().lock())
+    gpomcp::live::serve::serve(&mut planner, stdin.lock(), std::io::stdout().lock())
         .context("serve: stdin/stdout")
 }

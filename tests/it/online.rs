@@ -6,7 +6,7 @@ use std::path::Path;
 
 use gpomcp::config::Config;
 use gpomcp::episode::StepRecord;
-use gpomcp::online::{OnlineError, Planner};
+use gpomcp::live::planner::{OnlineError, Planner};
 
 fn config(planner: &str, steps: u32, total: u32) -> Config {
     let text = format!(

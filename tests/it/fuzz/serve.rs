@@ -11,8 +11,8 @@ use std::path::Path;
 
 use gpomcp::config::Config;
 use gpomcp::episode::StepRecord;
-use gpomcp::online::Planner;
-use gpomcp::serve::handle;
+use gpomcp::live::planner::Planner;
+use gpomcp::live::serve::handle;
 use proptest::prelude::*;
 use serde_json::{json, Value};
 

@@ -8,8 +8,8 @@ use std::process::{Command, Stdio};
 
 use gpomcp::config::Config;
 use gpomcp::limits::{MAX_OBSERVED_VALUE, MAX_SERVE_REQUEST_BYTES};
-use gpomcp::online::{OnlineError, Planner};
-use gpomcp::serve;
+use gpomcp::live::planner::{OnlineError, Planner};
+use gpomcp::live::serve;
 use serde_json::{json, Value};
 
 /// The dynamic function (a 50 × 50 × 200 grid over [0, 29.4]² × [0, 29.85]) with a
