@@ -39,7 +39,7 @@ pub enum Command {
     /// baselines (random walk, greedy and lawnmower beside the baseline and combined method),
     /// adaptive (adaptive rollout allocation beside fixed, beta curves and the combined method).
     Experiment(ExperimentArgs),
-    /// Merge the results of grid-search shards (directories or results.jsonl files).
+    /// Merge the results of grid-search or sweep shards (directories or results.jsonl files).
     Merge {
         /// Output directory for the merged results.jsonl and top.md.
         #[arg(long)]
@@ -52,8 +52,8 @@ pub enum Command {
     /// Print the per-step rollout allocation of a beta curve (and draw it), to see a
     /// curve before spending a grid search on it.
     Curves(CurvesArgs),
-    /// Draw the figures of a grid-search or experiment output directory (SVG; --png also
-    /// converts them with rsvg-convert).
+    /// Draw the figures of a grid-search, sweep or experiment output directory (SVG; --png
+    /// also renders each as PNG in-process, with the shipped font).
     Plot {
         dir: PathBuf,
         #[arg(long)]
@@ -62,7 +62,7 @@ pub enum Command {
     /// Measure rollout throughput (simulated steps per second) per backend, batch size and
     /// n, and the wall time of one lockstep wave; prints a markdown table.
     Bench(BenchArgs),
-    /// List the Vulkan adapters wgpu sees, whether each has f64 shaders, and which one
+    /// List the GPU adapters wgpu sees (Vulkan, Metal, DX12), whether each has f64 shaders, and which one
     /// `--backend gpu` uses.
     Adapters,
     /// Plan live over JSON lines on stdin/stdout (one request per line: observe, plan,
@@ -108,12 +108,12 @@ pub struct RunArgs {
     /// Output directory (default: runs/<config name>-<unix time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Threads of the CPU backend, which runs the seeds' simulations in parallel
+    /// CPU threads: seeds run as independent one-thread episodes, this many at a time
     /// (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Rollout backend (overrides the config's `backend`): auto = a hardware GPU when
-    /// there is one, else the CPU.
+    /// Rollout backend (overrides the config's `backend`): auto = a hardware GPU where
+    /// the cost model says it is faster for the job, else the CPU.
     #[arg(long, value_enum)]
     pub backend: Option<BackendArg>,
     /// GPU arithmetic (overrides the config's `gpu_precision`): auto = f64 where the
@@ -174,7 +174,7 @@ pub struct CurvesArgs {
     pub steps: u32,
     #[arg(long, default_value_t = 30000)]
     pub total: u32,
-    /// Actions K (the floor is K + 2 per call).
+    /// Actions A (the floor is A + 2 simulations per call).
     #[arg(long, default_value_t = 5)]
     pub actions: usize,
     /// Also draw the per-step and cumulative allocation to this SVG file.

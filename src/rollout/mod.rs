@@ -199,7 +199,7 @@ pub fn walk_cells(grid: &Grid, request: &SimRequest, out: &mut Vec<CellId>) {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BackendKind {
-    /// A hardware GPU when there is one, else the CPU.
+    /// A hardware GPU where the cost model says it is faster for the job, else the CPU.
     #[default]
     Auto,
     /// The f64 CPU backend.

@@ -27,7 +27,7 @@ pub enum PrecisionChoice {
 /// Errors of creating the GPU backend.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
-    #[error("no {wanted}GPU adapter found (tried wgpu's Vulkan backend; adapters seen: {seen}); install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter")]
+    #[error("no {wanted}GPU adapter found (tried wgpu's Vulkan, Metal and DX12 backends; adapters seen: {seen}); install a Vulkan driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter")]
     NoAdapter { wanted: &'static str, seen: String },
     #[error("cannot open a device on adapter {adapter}: {message}")]
     Device { adapter: String, message: String },
@@ -67,7 +67,7 @@ pub(super) struct Device {
     pub probe: wgpu::ComputePipeline,
 }
 
-/// The adapters wgpu's Vulkan backend sees, as "name (type)" for messages.
+/// The adapters wgpu sees on [`BACKENDS`], as "name (type)" for messages.
 fn describe(adapters: &[wgpu::Adapter]) -> String {
     if adapters.is_empty() {
         return "none".to_string();
