@@ -59,6 +59,7 @@ fn one_call(env: &DynamicFunction, be: &mut CpuBackend, b: BeliefId, root: u32) 
         recommend: Recommend::Mean,
         rollouts_per_leaf: 1,
         simulations_per_wave: 1,
+        time_budget_ms: None,
     };
     be.begin_call(b, root, 24);
     let mut s = Search::new(

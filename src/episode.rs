@@ -69,6 +69,10 @@ pub struct EpisodeSummary {
     pub map_mae: Option<f64>,
     pub wall_seconds: f64,
     pub backend: String,
+    /// `planner.time_budget_ms` where one was set: the calls stopped at a deadline, so
+    /// this result depends on the machine that ran it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_budget_ms: Option<f64>,
     /// The full configuration, as TOML.
     pub config: String,
 }
@@ -288,6 +292,16 @@ impl Episode {
                         return false;
                     }
                 }
+                if let Some(ms) = self.settings.time_budget_ms {
+                    // The deadline cuts a call short, never below the allocation's floor
+                    // (A + 2, or the whole allocation where that is smaller).
+                    let floor = search.budget().min(self.grid.num_actions() as u32 + 2);
+                    if search.simulations() >= floor
+                        && call.started.elapsed().as_secs_f64() * 1e3 >= ms
+                    {
+                        return false;
+                    }
+                }
                 search.next_wave(&self.grid, out) > 0
             }
             Planning::Greedy(greedy) => match greedy.next_request() {
@@ -454,6 +468,28 @@ impl Episode {
         &mut self,
         backend: &mut dyn RolloutBackend,
     ) -> Result<Option<CallPlan>, EpisodeError> {
+        self.plan_call_within(backend, None)
+    }
+
+    /// [`Self::plan_call`] with this call's deadline in milliseconds (`None`: the
+    /// configured `planner.time_budget_ms`, if any), for a live caller that knows how much
+    /// time its control loop has left.
+    pub fn plan_call_within(
+        &mut self,
+        backend: &mut dyn RolloutBackend,
+        time_budget_ms: Option<f64>,
+    ) -> Result<Option<CallPlan>, EpisodeError> {
+        let configured = self.settings.time_budget_ms;
+        self.settings.time_budget_ms = time_budget_ms.or(configured);
+        let plan = self.run_live_call(backend);
+        self.settings.time_budget_ms = configured;
+        plan
+    }
+
+    fn run_live_call(
+        &mut self,
+        backend: &mut dyn RolloutBackend,
+    ) -> Result<Option<CallPlan>, EpisodeError> {
         if self.budget <= 1 {
             return Ok(None);
         }
@@ -580,6 +616,7 @@ impl Episode {
             map_mae: map.map(|m| m.mae),
             wall_seconds,
             backend: backend.label(),
+            time_budget_ms: self.settings.time_budget_ms,
             config: self.scenario.config_toml.to_string(),
         };
         EpisodeResult {

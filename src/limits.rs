@@ -243,6 +243,23 @@ pub const MAX_OBSERVED_VALUE: f64 = 1e100;
 /// answered with an error and skipped without being held in memory.
 pub const MAX_SERVE_REQUEST_BYTES: usize = 1 << 20;
 
+/// Longest planning deadline (`planner.time_budget_ms`, serve's `plan.time_budget_ms`), in
+/// milliseconds: an hour. A robot's control period is milliseconds to seconds; a longer
+/// "deadline" is a typo (seconds given as milliseconds times 1000, say).
+pub const MAX_TIME_BUDGET_MS: f64 = 3_600_000.0;
+
+/// A planning deadline in milliseconds: finite, > 0 and at most [`MAX_TIME_BUDGET_MS`].
+pub fn time_budget_ms(key: &str, ms: f64) -> Result<f64, LimitError> {
+    if ms.is_finite() && ms > 0.0 && ms <= MAX_TIME_BUDGET_MS {
+        Ok(ms)
+    } else {
+        Err(LimitError::new(
+            key,
+            format!("must be a number of milliseconds in (0, {MAX_TIME_BUDGET_MS}], got {ms}"),
+        ))
+    }
+}
+
 /// Bytes of a `.npy` header (format 2 and 3 declare its length in 32 bits, up to 4 GiB).
 /// NumPy writes a few hundred bytes and itself refuses to read more than 10,000 by
 /// default; 1 MiB leaves room for any real header and bounds what a hostile one costs.

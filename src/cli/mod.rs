@@ -35,6 +35,7 @@ pub fn default_config() -> Result<Config> {
 pub fn load_config(path: &Path) -> Result<Config> {
     let cfg = Config::from_path(path)?;
     print::say_detected(&cfg);
+    print::say_deadline(&cfg);
     Ok(cfg)
 }
 

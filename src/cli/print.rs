@@ -29,6 +29,16 @@ pub fn say_detected(cfg: &Config) {
     }
 }
 
+/// A config with a planning deadline gives results that depend on the machine's speed:
+/// said once, when it is loaded.
+pub fn say_deadline(cfg: &Config) {
+    if let Some(ms) = cfg.planner.time_budget_ms {
+        eprintln!(
+            "planner.time_budget_ms = {ms}: each planning call stops at its deadline, so results depend on this machine's speed and are not bit-reproducible"
+        );
+    }
+}
+
 /// The error and its causes on one line, leaving out a cause whose text the line already
 /// holds: many errors spell their source in their own message (thiserror's `{source}`,
 /// `{0}` of a `#[from]`), and printing the chain as well said everything twice.

@@ -54,6 +54,12 @@ pub struct PlannerConfig {
     /// paper's sequential search).
     #[serde(skip_serializing_if = "is_one")]
     pub simulations_per_wave: u32,
+    /// A planning call's deadline in milliseconds: the search stops at the first wave
+    /// boundary past it, after at least the allocation's floor (A + 2) and never beyond
+    /// the allocation. `None` (the default): calls run their whole allocation, and results
+    /// do not depend on the machine.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_budget_ms: Option<f64>,
 }
 
 fn is_one(v: &u32) -> bool {
@@ -73,6 +79,7 @@ impl Default for PlannerConfig {
             commitment: PlanCommitment::default(),
             rollouts_per_leaf: 1,
             simulations_per_wave: 1,
+            time_budget_ms: None,
         }
     }
 }
@@ -126,6 +133,9 @@ impl PlannerConfig {
                 format!("must be a number >= 0 or \"observed\", got {got}"),
             ));
         }
+        if let Some(ms) = self.time_budget_ms {
+            crate::limits::time_budget_ms("planner.time_budget_ms", ms)?;
+        }
         self.root_algorithm
             .validate("planner.root_algorithm")
             .and_then(|()| self.commitment.validate("planner.commitment"))
@@ -146,6 +156,7 @@ impl PlannerConfig {
             recommend: self.recommend,
             rollouts_per_leaf: self.rollouts_per_leaf,
             simulations_per_wave: self.simulations_per_wave,
+            time_budget_ms: self.time_budget_ms,
         }
     }
 }

@@ -79,6 +79,9 @@ pub enum OnlineError {
     Gp(#[from] GpError),
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    /// A request's argument out of its range (a deadline), named by its key.
+    #[error(transparent)]
+    Limit(#[from] crate::limits::LimitError),
 }
 
 /// The planner's answer: the action to take now and where it leads.
@@ -250,6 +253,17 @@ impl Planner {
     /// The action to take now: the next action of a committed plan, or a new planning
     /// call from the last sample's cell.
     pub fn plan(&mut self) -> Result<Plan, OnlineError> {
+        self.plan_within(None)
+    }
+
+    /// [`Self::plan`], a new planning call stopping at `time_budget_ms` milliseconds
+    /// (between waves, after at least the allocation's floor, never beyond the allocation;
+    /// `None`: `planner.time_budget_ms`, if set). A plan still being executed is handed
+    /// out without a call, whatever the deadline.
+    pub fn plan_within(&mut self, time_budget_ms: Option<f64>) -> Result<Plan, OnlineError> {
+        if let Some(ms) = time_budget_ms {
+            crate::limits::time_budget_ms("time_budget_ms", ms)?;
+        }
         let Some(ep) = self.episode.as_mut() else {
             return Err(OnlineError::NoObservation);
         };
@@ -261,7 +275,7 @@ impl Planner {
             .as_ref()
             .is_some_and(|c| c.next < c.plan.actions.len());
         if !pending {
-            match ep.plan_call(self.backend.as_mut())? {
+            match ep.plan_call_within(self.backend.as_mut(), time_budget_ms)? {
                 Some(plan) => {
                     // Checked before the plan is kept: a plan with an overflowed statistic
                     // is never handed out (and the next `plan` searches again).

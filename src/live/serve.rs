@@ -37,7 +37,7 @@ use crate::limits::MAX_SERVE_REQUEST_BYTES;
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 enum Request {
     Observe(ObserveRequest),
-    Plan(Empty),
+    Plan(PlanRequest),
     Belief(BeliefRequest),
     Info(Empty),
     Reset(ResetRequest),
@@ -46,6 +46,14 @@ enum Request {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Empty {}
+
+/// `{"plan": {}}`, or `{"plan": {"time_budget_ms": 80}}` for a call with a deadline.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanRequest {
+    #[serde(default)]
+    time_budget_ms: Option<f64>,
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -132,7 +140,7 @@ fn answer(planner: &mut Planner, line: &str) -> Result<Value, String> {
     let err = |e: OnlineError| e.to_string();
     match req {
         Request::Observe(o) => observe(planner, o),
-        Request::Plan(Empty {}) => plan(planner),
+        Request::Plan(p) => plan(planner, p.time_budget_ms),
         Request::Belief(b) => {
             let (mean, std) = planner.belief(&b.positions).map_err(err)?;
             Ok(json!({ "belief": { "mean": mean, "std": std } }))
@@ -161,8 +169,10 @@ fn observe(planner: &mut Planner, o: ObserveRequest) -> Result<Value, String> {
 }
 
 /// `plan`: the plan, its commitment tests written as [`test_value`]s.
-fn plan(planner: &mut Planner) -> Result<Value, String> {
-    let plan = planner.plan().map_err(|e| e.to_string())?;
+fn plan(planner: &mut Planner, time_budget_ms: Option<f64>) -> Result<Value, String> {
+    let plan = planner
+        .plan_within(time_budget_ms)
+        .map_err(|e| e.to_string())?;
     let tests: Vec<Value> = plan.commit_tests.iter().map(|&t| test_value(t)).collect();
     let mut v = json!(plan);
     v["commit_tests"] = json!(tests);

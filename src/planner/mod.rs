@@ -139,6 +139,9 @@ pub struct SearchSettings {
     /// W: tree simulations handed out per wave before their backups, with a virtual loss
     /// ([`uct::ucb1_select_virtual`]; 1 = sequential POMCP, the paper).
     pub simulations_per_wave: u32,
+    /// A planning call's deadline in milliseconds, checked between waves by the episode
+    /// (`None`: the whole allocation, machine-independent).
+    pub time_budget_ms: Option<f64>,
 }
 
 /// The horizon implied by a discount: the smallest depth d with γ^d < threshold, i.e. the
@@ -229,6 +232,11 @@ impl Search {
     /// Simulations backed up so far.
     pub fn simulations(&self) -> u32 {
         self.done
+    }
+
+    /// The call's simulation budget (its allocation).
+    pub fn budget(&self) -> u32 {
+        self.budget
     }
 
     /// The episode's return range after this search (to hand to the next one).

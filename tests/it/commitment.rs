@@ -49,6 +49,7 @@ fn root_algorithms_spend_exactly_the_budget_on_root_arms() {
                 recommend,
                 rollouts_per_leaf: 1,
                 simulations_per_wave: 1,
+                time_budget_ms: None,
             };
             let mut s = Search::new(
                 &grid,

@@ -85,6 +85,7 @@ fn tree_bookkeeping_is_consistent() {
         recommend: Recommend::Mean,
         rollouts_per_leaf: 1,
         simulations_per_wave: 1,
+        time_budget_ms: None,
     };
     for (budget, max_depth) in [(150u32, 199u32), (37, 5)] {
         be.seen.clear();

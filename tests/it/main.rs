@@ -9,6 +9,7 @@ mod adaptive;
 mod baselines;
 mod cli;
 mod commitment;
+mod deadline;
 mod env_planner;
 mod faults;
 mod field;
