@@ -90,6 +90,11 @@ def test_run_takes_a_path_toml_text_or_a_dict(short_config):
         "episode": {"steps": 30, "total_simulations": 1500},
     }
     by_dict = gpomcp.run(as_dict, seeds=[0, 1], backend="cpu")
+    # NumPy scalars are their values; NaN reaches the engine's check of its key.
+    numpy_dict = {**as_dict, "seed": np.int64(3), "episode": {"steps": np.int32(30), "total_simulations": 1500}}
+    assert gpomcp.run(numpy_dict, seeds=[0], backend="cpu")[0]["accumulated_reward"] == by_dict[0]["accumulated_reward"]
+    with pytest.raises(ValueError, match=r"key `gp.noise`"):
+        gpomcp.run({**as_dict, "gp": {**as_dict["gp"], "noise": float("nan")}}, seeds=[0], backend="cpu")
     for a, b, c in zip(by_path, by_text, by_dict):
         assert a["accumulated_reward"] == b["accumulated_reward"] == c["accumulated_reward"]
         assert a["total_simulations"] == b["total_simulations"] == c["total_simulations"]
@@ -205,7 +210,8 @@ def test_bad_input_raises_value_error_with_the_engines_message(short_config, tmp
         gpomcp.Planner(SHORT.replace("[planner]", "[planner]\ngamma = 1.5"))
     with pytest.raises(ValueError, match="cannot read config file"):
         gpomcp.run(tmp_path / "missing.toml")
-    with pytest.raises(ValueError, match="backend"):
+    # backend= is parsed as the config's `backend` key: the argument and its values named.
+    with pytest.raises(ValueError, match=r"backend: unknown variant `tpu`, expected one of `auto`, `cpu`, `gpu`"):
         gpomcp.run(short_config, seeds=[0], backend="tpu")
     p = gpomcp.Planner(short_config)
     with pytest.raises(ValueError, match="no observation yet"):
@@ -222,7 +228,8 @@ def test_bad_input_raises_value_error_with_the_engines_message(short_config, tmp
         gpomcp.Field.from_array(np.array([[1.0, np.inf], [2.0, 3.0]]), 1.0)
     with pytest.raises(ValueError, match="needs gp="):
         gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp")
-    with pytest.raises(ValueError, match="hyperparameter `lengthscale`"):
+    # gp= is checked as a config's [gp] table is: the key named as in a config file.
+    with pytest.raises(ValueError, match=r"gp\.lengthscale: must be finite and > 0, got -1"):
         gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp",
                                 gp={"mean": 0, "outputscale": 1, "lengthscale": -1, "noise": 0.1})
     with pytest.raises(ValueError, match="at least 2 samples"):
@@ -333,12 +340,62 @@ def test_a_configs_backend_key_is_honoured_unless_backend_is_passed(tmp_path):
     assert line["seed"] == 0
 
 
-def test_threads_are_bounded_as_on_the_command_line():
+def test_threads_are_bounded_as_on_the_command_line(tmp_path):
     # --threads is bounded (limits::MAX_THREADS = 1024); the binding used to skip the check.
+    (tmp_path / "tiny.toml").write_text(TINY)
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text('base = "tiny.toml"\nseeds = [0]\n[grid]\n"reward.c" = [1.0]\n')
     for call in (
         lambda: gpomcp.run(TINY, seeds=[0], backend="cpu", threads=100_000),
+        lambda: gpomcp.sweep(sweep_file, tmp_path / "out", backend="cpu", threads=100_000),
     ):
         with pytest.raises(ValueError, match="threads"):
             call()
     [s] = gpomcp.run(TINY, seeds=[0], backend="cpu", threads=1024)
     assert s["backend"].startswith("cpu"), s["backend"]
+
+
+def test_field_arguments_are_parsed_and_checked_by_the_engine():
+    gp = {"mean": 0.0, "outputscale": 1.0, "lengthscale": 2.0, "noise": 0.1}
+    # An unknown [gp] key is named, with the keys a [gp] table takes.
+    with pytest.raises(ValueError, match=r"gp: unknown field `lengthscal`, expected one of `mean`, `outputscale`, `lengthscale`, `lengthscales`, `noise`"):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp",
+                                gp={**{k: v for k, v in gp.items() if k != "lengthscale"}, "lengthscal": 2.0})
+    with pytest.raises(ValueError, match=r"gp: missing field `noise`"):
+        gpomcp.Field.from_samples(np.eye(3)[:, :2], [1.0, 2.0, 3.0], interpolation="gp",
+                                  gp={k: v for k, v in gp.items() if k != "noise"})
+    with pytest.raises(ValueError, match=r"gp\.lengthscale: give either `lengthscale` or `lengthscales`, not both"):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp", gp={**gp, "lengthscales": [1.0, 2.0, 3.0]})
+    # NumPy scalars and arrays are their values, as fit() returns them or arrays hold them.
+    f = gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp",
+                                gp={"mean": np.float32(0), "outputscale": np.float64(1), "noise": 0.1,
+                                    "lengthscales": np.array([2.0, 2.0, 2.0])})
+    g = gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp", gp=gp)
+    assert np.array_equal(f.values(), g.values())
+    with pytest.raises(ValueError, match=r"key `gp.noise`: a NoneType has no TOML value"):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp", gp={**gp, "noise": None})
+    # interpolation= is parsed as the config's `interpolation` key.
+    with pytest.raises(ValueError, match=r"interpolation: unknown variant `cubic`, expected `knn` or `gp`"):
+        gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="cubic")
+    # The array's cells are the loaders' raster cells: the loaders' checks, named `values`,
+    # and the raster cell spacing checked as `raster_cell_size` is (here `cell_size`).
+    with pytest.raises(ValueError, match=r"cell_size: must be finite and > 0, got 0"):
+        gpomcp.Field.from_array(np.eye(3), 0.0)
+    with pytest.raises(ValueError, match=r"values: row 1, column 2: inf is not finite"):
+        gpomcp.Field.from_array(np.array([[1.0, np.inf], [2.0, 3.0]]), 1.0)
+    with pytest.raises(ValueError, match=r"values: layer 2, row 1, column 1: -inf is not finite"):
+        gpomcp.Field.from_array(np.array([[[1.0]], [[-np.inf]]]), 1.0)
+    with pytest.raises(ValueError, match=r"values: need at least 2 cells with data \(NaN is no data\), found 1 of 4"):
+        gpomcp.Field.from_array(np.array([[1.0, np.nan], [np.nan, np.nan]]), 1.0)
+    with pytest.raises(ValueError, match=r"values: the cells with data are all at one point"):
+        # 1e20 + 1e-10 is 1e20: two cells, one position.
+        gpomcp.Field.from_array(np.array([[1.0, 2.0]]), 1e-10, origin=[1e20, 0.0])
+    with pytest.raises(ValueError, match=r"beyond"):
+        gpomcp.Field.from_array(np.array([[1.0, 1e300], [2.0, 3.0]]), 1.0)
+    # A depth profile (one x-y cell) is a 3-D field.
+    p = gpomcp.Field.from_array(np.array([[[1.0]], [[2.0]]]), 1.0, k=1)
+    assert p.dims == [1, 1, 2]
+    # A Fortran-ordered array reads as its logical order.
+    v = np.asfortranarray(np.arange(12.0).reshape(3, 4))
+    assert np.array_equal(gpomcp.Field.from_array(v, 1.0, k=1).values(), v)
+

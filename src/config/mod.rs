@@ -172,6 +172,38 @@ pub enum EnvironmentConfig {
     },
 }
 
+impl EnvironmentConfig {
+    /// The keys of a field whose samples come from no file (the Python binding's arrays):
+    /// `data` names them, the grid and interpolation keys are as given and every other key
+    /// is at the default a config file leaving it out gets (what summaries record).
+    pub fn in_memory_field(
+        data: PathBuf,
+        cell_size: f64,
+        interpolation: InterpolationKind,
+        k: usize,
+        cells: Option<[u32; 3]>,
+        start: Option<[u32; 3]>,
+    ) -> Self {
+        Self::Field {
+            data,
+            cell_size,
+            interpolation,
+            k,
+            columns: CsvColumns::default(),
+            format: DataFormat::default(),
+            nodata: None,
+            npz_array: None,
+            time_step: None,
+            frame_interval: None,
+            variable: None,
+            mission_steps: None,
+            raster_cell_size: None,
+            cells,
+            start,
+        }
+    }
+}
+
 /// `interpolation = "knn" | "gp"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
@@ -339,6 +371,24 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An in-memory field's keys are those of a file that gives only them.
+    #[test]
+    fn an_in_memory_field_has_the_defaults_of_a_file() {
+        let made = EnvironmentConfig::in_memory_field(
+            "<array>".into(),
+            1.5,
+            InterpolationKind::Gp,
+            4,
+            Some([3, 4, 1]),
+            Some([1, 2, 0]),
+        );
+        let read: EnvironmentConfig = toml::from_str(
+            "kind = \"field\"\ndata = \"<array>\"\ncell_size = 1.5\ninterpolation = \"gp\"\nk = 4\ncells = [3, 4, 1]\nstart = [1, 2, 0]\n",
+        )
+        .unwrap();
+        assert_eq!(made, read);
+    }
 
     /// A key beside a parameterless tag is an unknown key, not silently dropped.
     #[test]

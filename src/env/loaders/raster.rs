@@ -41,24 +41,63 @@ pub struct Raster {
 /// A raster's cells as samples at their [`Georef`] positions. NaN cells and cells equal
 /// to `nodata` are "no data": they are left out, so the ground truth there is
 /// interpolated from the cells that have data. Needs at least two cells with data.
-fn raster_to_samples(path: &Path, r: &Raster, nodata: Option<f64>) -> Result<Samples, LoadError> {
+pub fn raster_to_samples(
+    path: &Path,
+    r: &Raster,
+    nodata: Option<f64>,
+) -> Result<Samples, LoadError> {
+    cells_to_samples(path, std::slice::from_ref(r), None, nodata)
+}
+
+/// Rasters stacked as the layers of a 3-D grid, layer `l` at depth `z0 + l·dz` (the
+/// Python binding's 3-D arrays): their cells as 3-D samples, with the checks and the
+/// no-data rule of [`raster_to_samples`] over the whole stack.
+pub fn raster_stack_to_samples(
+    path: &Path,
+    layers: &[Raster],
+    z0: f64,
+    dz: f64,
+    nodata: Option<f64>,
+) -> Result<Samples, LoadError> {
+    cells_to_samples(path, layers, Some((z0, dz)), nodata)
+}
+
+/// The cells of `layers` as samples: at depth 0 in a 2-D field (`depth` = `None`, one
+/// layer), else layer `l` at depth `z0 + l·dz` of `depth` = (z0, dz).
+fn cells_to_samples(
+    path: &Path,
+    layers: &[Raster],
+    depth: Option<(f64, f64)>,
+    nodata: Option<f64>,
+) -> Result<Samples, LoadError> {
     let mut points = Vec::new();
     let mut vals = Vec::new();
-    for i in 0..r.rows {
-        for j in 0..r.cols {
-            let v = r.values[i * r.cols + j];
-            if v.is_nan() || Some(v) == nodata {
-                continue;
+    for (l, r) in layers.iter().enumerate() {
+        let z = depth.map_or(0.0, |(z0, dz)| z0 + l as f64 * dz);
+        for i in 0..r.rows {
+            for j in 0..r.cols {
+                let v = r.values[i * r.cols + j];
+                if v.is_nan() || Some(v) == nodata {
+                    continue;
+                }
+                if !v.is_finite() {
+                    let layer = match depth {
+                        Some(_) => format!("layer {}, ", l + 1),
+                        None => String::new(),
+                    };
+                    return Err(LoadError::Data {
+                        path: path.to_path_buf(),
+                        message: format!(
+                            "{layer}row {}, column {}: {v} is not finite",
+                            i + 1,
+                            j + 1
+                        ),
+                    });
+                }
+                let g = &r.georef;
+                points.push([g.x0 + j as f64 * g.dx, g.y0 + i as f64 * g.dy, z]);
+                vals.push(v);
             }
-            if !v.is_finite() {
-                return Err(LoadError::Data {
-                    path: path.to_path_buf(),
-                    message: format!("row {}, column {}: {v} is not finite", i + 1, j + 1),
-                });
-            }
-            let g = &r.georef;
-            points.push([g.x0 + j as f64 * g.dx, g.y0 + i as f64 * g.dy, 0.0]);
-            vals.push(v);
         }
     }
     if vals.len() < 2 {
@@ -68,18 +107,19 @@ fn raster_to_samples(path: &Path, r: &Raster, nodata: Option<f64>) -> Result<Sam
                 "need at least 2 cells with data (NaN{} is no data), found {} of {}",
                 nodata.map_or(String::new(), |v| format!(" and {v}")),
                 vals.len(),
-                r.rows * r.cols
+                layers.iter().map(|r| r.rows * r.cols).sum::<usize>()
             ),
         });
     }
     let s = Samples {
         points,
         values: vals,
-        three_d: false,
+        three_d: depth.is_some(),
     };
     finite_extent(path, &s)?;
     let (lo, hi) = s.bounds();
-    if (0..2).all(|d| hi[d] == lo[d]) {
+    // A 2-D raster's depths are all 0, so this is its x-y check.
+    if (0..3).all(|d| hi[d] == lo[d]) {
         return Err(LoadError::Data {
             path: path.to_path_buf(),
             message: "the cells with data are all at one point".into(),
@@ -347,4 +387,53 @@ fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadErro
 pub fn load_npy(path: &Path, cell: f64) -> Result<Samples, LoadError> {
     let r = array_raster(path, npy::read_npy(path)?, cell)?;
     raster_to_samples(path, &r, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn raster(values: &[f64], x0: f64) -> Raster {
+        Raster {
+            rows: 1,
+            cols: values.len(),
+            values: values.to_vec(),
+            georef: Georef {
+                x0,
+                y0: 0.0,
+                dx: 2.0,
+                dy: 2.0,
+            },
+            nodata: None,
+        }
+    }
+
+    #[test]
+    fn a_stack_of_rasters_is_one_raster_per_depth() {
+        let p = Path::new("values");
+        let layers = [raster(&[1.0, f64::NAN], 10.0), raster(&[3.0, 4.0], 10.0)];
+        let s = raster_stack_to_samples(p, &layers, 5.0, 2.0, None).unwrap();
+        assert!(s.three_d);
+        assert_eq!(s.values, [1.0, 3.0, 4.0]);
+        assert_eq!(
+            s.points,
+            [[10.0, 0.0, 5.0], [10.0, 0.0, 7.0], [12.0, 0.0, 7.0]]
+        );
+        // One layer of two is the 2-D raster, at depth 0.
+        let flat = raster_to_samples(p, &layers[1], None).unwrap();
+        assert!(!flat.three_d);
+        assert_eq!(flat.points, [[10.0, 0.0, 0.0], [12.0, 0.0, 0.0]]);
+        // Errors say the layer in a stack, not in a raster.
+        let bad = [raster(&[1.0, 2.0], 0.0), raster(&[f64::INFINITY, 2.0], 0.0)];
+        let e = raster_stack_to_samples(p, &bad, 0.0, 1.0, None).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "values: layer 2, row 1, column 1: inf is not finite"
+        );
+        let e = raster_to_samples(p, &bad[1], None).unwrap_err();
+        assert_eq!(e.to_string(), "values: row 1, column 1: inf is not finite");
+        // A depth profile has extent: two cells at one x-y point, at two depths.
+        let one = [raster(&[1.0], 0.0), raster(&[2.0], 0.0)];
+        assert!(raster_stack_to_samples(p, &one, 0.0, 1.0, None).is_ok());
+    }
 }
