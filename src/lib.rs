@@ -41,8 +41,3 @@ pub mod runner;
 pub mod scenario;
 pub mod simd;
 pub mod stats;
-
-// The paths of the live planner and its JSON-lines server before they moved into `live/`
-// (the binary, the Python binding and the tests name them).
-pub use live::planner as online;
-pub use live::serve;

@@ -230,7 +230,7 @@ pub fn truth_cost(cells: u64, samples: u64, gp: bool, limit: f64) -> Result<f64,
     Ok(cost)
 }
 
-/// Largest magnitude of a value observed live (`serve`, `online::Planner`) and of a value
+/// Largest magnitude of a value observed live (`serve`, `live::planner::Planner`) and of a value
 /// in a field's data file (so a field `run` takes can be replayed live). The belief's
 /// mean is a weighted sum of the samples (weights at most 10^4 √n, the noise being at
 /// least 10^-8 × outputscale) and the planner squares returns in its commitment tests:

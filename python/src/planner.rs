@@ -16,14 +16,17 @@ type MeanStd<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 /// A live planner: `plan()` → where to go, `observe(position, value)` → what was measured.
 #[pyclass(module = "gpomcp._gpomcp", frozen)]
 pub struct Planner {
-    inner: Mutex<gpomcp::online::Planner>,
+    inner: Mutex<gpomcp::live::planner::Planner>,
 }
 
 impl Planner {
     fn with<T>(
         &self,
         py: Python<'_>,
-        f: impl FnOnce(&mut gpomcp::online::Planner) -> Result<T, gpomcp::online::OnlineError> + Send,
+        f: impl FnOnce(
+                &mut gpomcp::live::planner::Planner,
+            ) -> Result<T, gpomcp::live::planner::OnlineError>
+            + Send,
     ) -> PyResult<T>
     where
         T: Send,
@@ -51,7 +54,7 @@ impl Planner {
     ) -> PyResult<Self> {
         let cfg = with_field(load_config(py, config)?, field.as_deref());
         let seed = seed.unwrap_or(cfg.seed);
-        let p = gpomcp::online::Planner::new(&cfg, seed).map_err(value_error)?;
+        let p = gpomcp::live::planner::Planner::new(&cfg, seed).map_err(value_error)?;
         Ok(Self {
             inner: Mutex::new(p),
         })
@@ -59,8 +62,11 @@ impl Planner {
 
     /// The action to take now (a dict: action, offset, cell, position, committed_steps,
     /// replanned, planning_call, simulations, planning_seconds, root, commit_tests, step).
-    fn plan(&self, py: Python<'_>) -> PyResult<PyObject> {
-        let plan = self.with(py, |p| p.plan())?;
+    /// `time_budget_ms`: a new planning call's deadline (the engine checks it; `None`: the
+    /// config's `planner.time_budget_ms`, if any).
+    #[pyo3(signature = (time_budget_ms=None))]
+    fn plan(&self, py: Python<'_>, time_budget_ms: Option<f64>) -> PyResult<PyObject> {
+        let plan = self.with(py, |p| p.plan_within(time_budget_ms))?;
         to_py(py, &plan)
     }
 

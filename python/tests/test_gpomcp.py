@@ -399,3 +399,17 @@ def test_field_arguments_are_parsed_and_checked_by_the_engine():
     v = np.asfortranarray(np.arange(12.0).reshape(3, 4))
     assert np.array_equal(gpomcp.Field.from_array(v, 1.0, k=1).values(), v)
 
+
+
+def test_plan_within_a_deadline():
+    # 10^6 simulations per call and a one-microsecond deadline: the call stops at the
+    # allocation's floor, A + 2 = 7 simulations; a bad deadline is the engine's error,
+    # naming the argument, and leaves the planner as it was.
+    p = gpomcp.Planner(SHORT.replace("total_simulations = 1500", "total_simulations = 30000000"))
+    start = p.start_position
+    p.observe(list(start), 0.01)
+    with pytest.raises(ValueError, match=r"time_budget_ms: must be a number of milliseconds"):
+        p.plan(time_budget_ms=-1.0)
+    plan = p.plan(time_budget_ms=0.001)
+    assert plan["planning_call"] == 0
+    assert plan["simulations"] == 7
