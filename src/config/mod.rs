@@ -92,6 +92,10 @@ pub struct Config {
     /// prints `FILE: detected format F`).
     #[serde(skip)]
     pub detected_format: Option<(PathBuf, crate::env::loaders::FileFormat)>,
+    /// Whether the field's `interpolation` was left to the data's format and resolved when
+    /// it was loaded (not a key): a sweep that changes the data resolves it again.
+    #[serde(skip)]
+    pub interpolation_from_format: bool,
 }
 
 /// Which environment to sample.
@@ -117,7 +121,10 @@ pub enum EnvironmentConfig {
         #[serde(default = "default_cell_size")]
         cell_size: f64,
         /// Ground truth between samples: "knn" (mean of the k nearest, the published
-        /// code) or "gp" (posterior mean with this config's `[gp]`, the paper).
+        /// code), "gp" (posterior mean with this config's `[gp]`, the paper) or, for a
+        /// raster, "raster" (its own values, bilinear between its cells). Left out (or
+        /// "auto"): "raster" for a raster format, "knn" for scattered samples; a loaded
+        /// config holds (and writes) the kind it resolved to.
         #[serde(default)]
         interpolation: InterpolationKind,
         #[serde(default = "default_k")]
@@ -172,13 +179,18 @@ pub enum EnvironmentConfig {
     },
 }
 
-/// `interpolation = "knn" | "gp"`.
+/// `interpolation = "auto" | "knn" | "gp" | "raster"`.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum InterpolationKind {
+    /// The data format's default: `Raster` for a raster, `Knn` for scattered samples
+    /// (resolved when the data is loaded).
     #[default]
+    Auto,
     Knn,
     Gp,
+    /// A raster's own values: exact on its cells, bilinear between them.
+    Raster,
 }
 
 fn default_cell_size() -> f64 {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use super::file::value_error;
-use super::{Config, ConfigError};
+use super::{Config, ConfigError, EnvironmentConfig, InterpolationKind};
 
 impl Config {
     /// This config with dotted keys replaced ("reward.c" = 3.0, a sweep's parameters),
@@ -61,9 +61,20 @@ impl Config {
                 || k == "limits"
                 || k.starts_with("limits.")
         }) {
+            // An interpolation the file left to the format is resolved again for the new
+            // data (a sweep over files of two formats), unless a key names it.
+            let named = overrides
+                .iter()
+                .any(|(k, _)| k == "environment" || k == "environment.interpolation");
+            if let (EnvironmentConfig::Field { interpolation, .. }, true, false) =
+                (&mut cfg.environment, self.interpolation_from_format, named)
+            {
+                *interpolation = InterpolationKind::Auto;
+            }
             cfg.load_field(&path)?;
         } else {
             cfg.field = self.field.clone();
+            cfg.interpolation_from_format = self.interpolation_from_format;
         }
         super::adaptive::check_budget(&cfg, &path)?;
         Ok(cfg)

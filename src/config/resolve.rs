@@ -11,8 +11,8 @@ use super::{AllocationConfig, Config, ConfigError, EnvironmentConfig, Interpolat
 use crate::env::dynamic::DynamicFunction;
 use crate::env::field::{FieldError, GridSize, Interpolation, StaticField};
 use crate::env::loaders::{
-    load_frames_as, load_samples_with, resolve_format, DataFormat, FileFormat, LoadError,
-    LoadOptions, RasterOptions,
+    load_frames_as, load_gridded_as, load_samples_as, resolve_format, DataFormat, FileFormat,
+    LoadError, LoadOptions, RasterOptions,
 };
 use crate::env::Environment;
 use crate::gp::Hyperparams;
@@ -42,25 +42,33 @@ impl Config {
             .and_then(|s| s.to_str())
             .unwrap_or("field")
             .to_string();
-        let (field, used) = match time_step {
+        let (field, used, kind) = match time_step {
             Some(ts) => time_varying_field(&self.environment, &file, &name, ts, &opts, path)?,
             None => self.static_field(&file, &name, &opts, path)?,
         };
         if format == DataFormat::Auto {
             self.detected_format = Some((file, used));
         }
+        // The written config says the kind resolved, so that the same file read again (a
+        // resumed run, a summary's config) cannot mean another ground truth.
+        if let EnvironmentConfig::Field { interpolation, .. } = &mut self.environment {
+            self.interpolation_from_format = *interpolation == InterpolationKind::Auto;
+            *interpolation = kind;
+        }
         self.field = Some(LoadedField(Arc::new(field)));
         Ok(())
     }
 
-    /// A static field: the file's samples, the ground truth interpolated on the grid.
+    /// A static field: the file's samples (or a raster's cells), the ground truth
+    /// interpolated on the grid as `interpolation` says or, left out, as the format's
+    /// default ([`interpolation_for`]); returns the field, the format and the kind used.
     fn static_field(
         &self,
         file: &Path,
         name: &str,
         opts: &LoadOptions,
         path: &Path,
-    ) -> Result<(StaticField, FileFormat), ConfigError> {
+    ) -> Result<(StaticField, FileFormat, InterpolationKind), ConfigError> {
         let EnvironmentConfig::Field {
             cell_size,
             interpolation,
@@ -81,28 +89,34 @@ impl Config {
                 "only with time_step (a time-varying field)".into(),
             ));
         }
-        let (samples, used) = load_samples_with(file, *format, opts)
-            .map_err(|e| err("environment.data", e.to_string()))?;
-        let how = match interpolation {
-            InterpolationKind::Knn => Interpolation::Knn { k: *k },
-            InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
+        let data_err = |e: LoadError| err("environment.data", e.to_string());
+        let used = resolve_format(file, *format).map_err(data_err)?;
+        let kind = interpolation_for(*interpolation, used)
+            .map_err(|m| err("environment.interpolation", m))?;
+        let size = match cells {
+            Some(c) => GridSize::Counts(*c),
+            None => GridSize::CellSize(*cell_size),
         };
-        let field = StaticField::with_truth_limit(
-            name,
-            &samples,
-            match cells {
-                Some(c) => GridSize::Counts(*c),
-                None => GridSize::CellSize(*cell_size),
-            },
-            *start,
-            how,
-            self.limits.truth_cost(),
-        )
+        let limit = self.limits.truth_cost();
+        let field = match kind {
+            InterpolationKind::Raster => {
+                let data = load_gridded_as(file, used, opts).map_err(data_err)?;
+                StaticField::from_gridded(name, &data, size, *start, limit)
+            }
+            _ => {
+                let samples = load_samples_as(file, used, opts).map_err(data_err)?;
+                let how = match kind {
+                    InterpolationKind::Gp => Interpolation::Gp(self.hyperparams()),
+                    _ => Interpolation::Knn { k: *k },
+                };
+                StaticField::with_truth_limit(name, &samples, size, *start, how, limit)
+            }
+        }
         .map_err(|e| match e {
             FieldError::Limit(l) => err(&l.key, l.message),
             e => err("environment", e.to_string()),
         })?;
-        Ok((field, used))
+        Ok((field, used, kind))
     }
 
     /// The GP hyperparameters.
@@ -221,7 +235,28 @@ fn load_options(env: &EnvironmentConfig, path: &Path) -> Result<LoadOptions, Con
     Ok(opts)
 }
 
-/// A time-varying field: the file's frames, `time_step` apart per robot step.
+/// The interpolation of a static field of format `used`: the one named, or for `Auto`
+/// the format's default ("raster" for a raster, "knn" for scattered samples). "raster" of
+/// scattered samples is an error (the message, for `environment.interpolation`).
+fn interpolation_for(
+    named: InterpolationKind,
+    used: FileFormat,
+) -> Result<InterpolationKind, String> {
+    Ok(match named {
+        InterpolationKind::Auto if used.is_raster() => InterpolationKind::Raster,
+        InterpolationKind::Auto => InterpolationKind::Knn,
+        InterpolationKind::Raster if !used.is_raster() => {
+            return Err(format!(
+                "\"raster\" needs a raster (raster_csv, npy, npz, geotiff, asc, netcdf); this file is {used} (scattered samples): use \"knn\" or \"gp\""
+            ))
+        }
+        other => other,
+    })
+}
+
+/// A time-varying field: the file's frames, `time_step` apart per robot step. Its ground
+/// truth is always the frames' own cells, linear in time: `interpolation` must be
+/// "raster" or left out.
 fn time_varying_field(
     env: &EnvironmentConfig,
     file: &Path,
@@ -229,9 +264,10 @@ fn time_varying_field(
     time_step: f64,
     opts: &LoadOptions,
     path: &Path,
-) -> Result<(StaticField, FileFormat), ConfigError> {
+) -> Result<(StaticField, FileFormat, InterpolationKind), ConfigError> {
     let EnvironmentConfig::Field {
         format,
+        interpolation,
         frame_interval,
         cells,
         start,
@@ -241,6 +277,15 @@ fn time_varying_field(
         unreachable!("only a field's data is loaded")
     };
     let err = value_error(path);
+    if !matches!(
+        interpolation,
+        InterpolationKind::Auto | InterpolationKind::Raster
+    ) {
+        return Err(err(
+            "environment.interpolation",
+            "a time-varying field's ground truth is its frames' cells, linear in time: \"raster\" (the default)".into(),
+        ));
+    }
     if cells.is_some() {
         return Err(err(
             "environment.cells",
@@ -258,7 +303,7 @@ fn time_varying_field(
     let frames = load_frames_as(file, used, opts).map_err(data_err)?;
     let field = StaticField::time_varying(name, &frames, time_step, *start)
         .map_err(|e| err("environment.time_step", e.to_string()))?;
-    Ok((field, used))
+    Ok((field, used, InterpolationKind::Raster))
 }
 
 #[cfg(test)]

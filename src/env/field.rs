@@ -1,15 +1,16 @@
-//! Static fields from survey data: a grid over the samples' bounding box, 2-D (x, y; 5
-//! actions) or 3-D (x, y, depth; 7 actions), with ground truth between the samples from
-//! the mean of the k nearest samples (the published code, k = 10) or a GP's posterior
-//! mean (the paper).
+//! Static fields from survey data: a grid over the data's bounding box, 2-D (x, y; 5
+//! actions) or 3-D (x, y, depth; 7 actions), with ground truth between scattered samples
+//! from the mean of the k nearest samples (the published code, k = 10) or a GP's posterior
+//! mean (the paper), and for a raster its own values ([`StaticField::from_gridded`]:
+//! exact on the raster's cells, bilinear between them).
 //!
 //! Cells are `cell_size` apart (3 m, as in the paper) from the bounding box's minimum
 //! corner, or a given number per axis spanning the box; the robot starts at the centre of
 //! the x-y extent at the shallowest depth (z index 0) unless a start cell is given. Every cell of the box is reachable; the ground truth of a cell far from
 //! any sample is what the interpolation gives there (kNN: its nearest samples' mean; GP:
-//! a value falling back to the prior mean).
+//! a value falling back to the prior mean; raster: its nearest data's).
 
-use super::loaders::Samples;
+use super::loaders::{Gridded, Samples};
 use super::{CellId, Environment, Grid};
 use crate::gp::{Gp, GpError, Hyperparams};
 
@@ -50,6 +51,8 @@ pub enum FieldError {
     TooLarge(u64),
     #[error("time_step must be finite, > 0 and at most the frames' time span, got {0}")]
     TimeStep(f64),
+    #[error("the raster has no cell with data")]
+    NoData,
     #[error("GP ground truth: {0}")]
     Gp(#[from] GpError),
     #[error(transparent)]
@@ -95,56 +98,8 @@ impl StaticField {
         max_truth_cost: f64,
     ) -> Result<Self, FieldError> {
         let (lo, hi) = samples.bounds();
-        let axes = if samples.three_d { 3 } else { 2 };
-        let mut dims = [1u32; 3];
-        let mut step = [1.0f64; 3];
-        match size {
-            GridSize::CellSize(cell) => {
-                if !(cell.is_finite() && cell > 0.0) {
-                    return Err(FieldError::CellSize(cell));
-                }
-                for d in 0..axes {
-                    // In f64 and checked: a tiny cell or a far sample must not wrap.
-                    dims[d] =
-                        crate::limits::cells_along("environment.cell_size", hi[d] - lo[d], cell)?;
-                    step[d] = cell;
-                }
-            }
-            GridSize::Counts(counts) => {
-                for d in 0..axes {
-                    let extent = hi[d] - lo[d];
-                    // An axis with extent needs two cells to span it; one without, one.
-                    if counts[d] == 0 || (extent > 0.0 && counts[d] < 2) {
-                        return Err(FieldError::Counts(counts));
-                    }
-                    dims[d] = counts[d];
-                    step[d] = if counts[d] > 1 {
-                        extent / (counts[d] - 1) as f64
-                    } else {
-                        1.0
-                    };
-                }
-            }
-        }
-        let cells: u64 = dims.iter().map(|&d| d as u64).product();
-        if cells > 1 << 24 {
-            return Err(FieldError::TooLarge(cells));
-        }
-        let mut actions = vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]];
-        if samples.three_d {
-            actions.extend([[0, 0, 1], [0, 0, -1]]);
-        }
-        let grid = Grid {
-            dims,
-            origin: [lo[0], lo[1], if samples.three_d { lo[2] } else { 0.0 }],
-            step,
-            actions,
-        };
-        let start = match start {
-            None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),
-            Some(c) if (0..3).all(|d| c[d] < dims[d]) => grid.cell(c),
-            Some(c) => return Err(FieldError::Start { start: c, dims }),
-        };
+        let (grid, start) = layout(lo, hi, samples.three_d, size, start, false)?;
+        let cells = grid.num_cells() as u64;
         // Cells are independent, so the ground truth is computed in parallel: each cell's
         // value is the same arithmetic as one after another (bit for bit), only sooner.
         use rayon::prelude::*;
@@ -236,6 +191,246 @@ impl StaticField {
             truth,
         })
     }
+}
+
+/// The grid over the bounding box `lo`..`hi` of a field's data (2-D or, `three_d`, with
+/// depth) and its start cell: [`StaticField::new`]'s layout, shared by every interpolation.
+/// With `snap` (a raster's cells), an extent a rounding short of a whole number of cells
+/// (within [`COINCIDENCE`] of a cell) still gets its last cell: 0.3 + 4 × 0.1 − 0.3 is
+/// 3.9999999999999996 cells of 0.1, and the raster's last column must not be dropped.
+fn layout(
+    lo: [f64; 3],
+    hi: [f64; 3],
+    three_d: bool,
+    size: GridSize,
+    start: Option<[u32; 3]>,
+    snap: bool,
+) -> Result<(Grid, CellId), FieldError> {
+    let axes = if three_d { 3 } else { 2 };
+    let mut dims = [1u32; 3];
+    let mut step = [1.0f64; 3];
+    match size {
+        GridSize::CellSize(cell) => {
+            if !(cell.is_finite() && cell > 0.0) {
+                return Err(FieldError::CellSize(cell));
+            }
+            for d in 0..axes {
+                // In f64 and checked: a tiny cell or a far sample must not wrap.
+                let extent = match snap {
+                    true => hi[d] - lo[d] + cell * COINCIDENCE,
+                    false => hi[d] - lo[d],
+                };
+                dims[d] = crate::limits::cells_along("environment.cell_size", extent, cell)?;
+                step[d] = cell;
+            }
+        }
+        GridSize::Counts(counts) => {
+            for d in 0..axes {
+                let extent = hi[d] - lo[d];
+                // An axis with extent needs two cells to span it; one without, one.
+                if counts[d] == 0 || (extent > 0.0 && counts[d] < 2) {
+                    return Err(FieldError::Counts(counts));
+                }
+                dims[d] = counts[d];
+                step[d] = if counts[d] > 1 {
+                    extent / (counts[d] - 1) as f64
+                } else {
+                    1.0
+                };
+            }
+        }
+    }
+    let cells: u64 = dims.iter().map(|&d| d as u64).product();
+    if cells > 1 << 24 {
+        return Err(FieldError::TooLarge(cells));
+    }
+    let mut actions = vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]];
+    if three_d {
+        actions.extend([[0, 0, 1], [0, 0, -1]]);
+    }
+    let grid = Grid {
+        dims,
+        origin: [lo[0], lo[1], if three_d { lo[2] } else { 0.0 }],
+        step,
+        actions,
+    };
+    let start = match start {
+        None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),
+        Some(c) if (0..3).all(|d| c[d] < dims[d]) => grid.cell(c),
+        Some(c) => return Err(FieldError::Start { start: c, dims }),
+    };
+    Ok((grid, start))
+}
+
+/// A planning cell whose centre is within this fraction of the spacing of the raster cells
+/// around it, on every axis, coincides with a raster cell and takes its value exactly.
+pub const COINCIDENCE: f64 = 1e-6;
+
+/// When a no-data cell is filled, the data cells within this relative distance of the
+/// nearest one are tied with it (the four neighbours of a cell in a 0.1 m raster are not
+/// all exactly 0.1 m away in floating point).
+const TIE: f64 = 1e-9;
+
+impl StaticField {
+    /// A field whose ground truth is a raster's own values (`interpolation = "raster"`):
+    /// the grid is laid out as [`StaticField::new`] lays it over the cells with data. A
+    /// planning cell that coincides with a raster cell (its centre within [`COINCIDENCE`]
+    /// of the raster spacing on every axis) takes that cell's value bit for bit; one
+    /// between raster cells, the bilinear interpolation of the four around it (trilinear
+    /// with depth: eight). A no-data cell is first given the mean of the data cells
+    /// nearest to it (Euclidean, in the data's units; ties averaged), then interpolated
+    /// like any other. Refused when that filling's cost (no-data cells × data cells)
+    /// exceeds `max_truth_cost`.
+    pub fn from_gridded(
+        name: &str,
+        data: &Gridded,
+        size: GridSize,
+        start: Option<[u32; 3]>,
+        max_truth_cost: f64,
+    ) -> Result<Self, FieldError> {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for c in (0..data.values.len()).filter(|&c| !data.values[c].is_nan()) {
+            let p = data.point(c);
+            for d in 0..3 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        if lo[0] > hi[0] {
+            return Err(FieldError::NoData);
+        }
+        let (grid, start) = layout(lo, hi, data.three_d, size, start, true)?;
+        let filled = fill_no_data(data, max_truth_cost)?;
+        // A cell's bracket on one axis depends on its index on that axis only. The
+        // positions are `Grid::point`'s arithmetic, so the same bits.
+        let brackets: [Vec<Bracket>; 3] = std::array::from_fn(|d| {
+            (0..grid.dims[d])
+                .map(|i| bracket(&data.axes[d], grid.origin[d] + grid.step[d] * i as f64))
+                .collect()
+        });
+        let [nx, ny, _] = data.dims();
+        let truth = (0..grid.num_cells() as u32)
+            .map(|c| {
+                let [ix, iy, iz] = grid.coords(c).map(|i| i as usize);
+                lerp(brackets[2][iz], |k| {
+                    lerp(brackets[1][iy], |i| {
+                        lerp(brackets[0][ix], |j| filled[(k * ny + i) * nx + j])
+                    })
+                })
+            })
+            .collect();
+        Ok(Self {
+            name: name.to_string(),
+            grid,
+            start,
+            truth,
+        })
+    }
+}
+
+/// Where a position falls along one raster axis: between cells `lo` and `hi` at weight
+/// `w` from `lo`, or on one cell (`lo == hi`).
+#[derive(Debug, Clone, Copy)]
+struct Bracket {
+    lo: usize,
+    hi: usize,
+    w: f64,
+}
+
+/// The [`Bracket`] of position `p` on the strictly increasing cell centres `c`: the two
+/// cells around it (the end cells for a position past either end), or the one it
+/// coincides with (within [`COINCIDENCE`] of the spacing).
+fn bracket(c: &[f64], p: f64) -> Bracket {
+    let n = c.len();
+    if n == 1 {
+        return Bracket {
+            lo: 0,
+            hi: 0,
+            w: 0.0,
+        };
+    }
+    let a = c.partition_point(|&x| x <= p).clamp(1, n - 1) - 1;
+    let w = ((p - c[a]) / (c[a + 1] - c[a])).clamp(0.0, 1.0);
+    if w <= COINCIDENCE {
+        Bracket {
+            lo: a,
+            hi: a,
+            w: 0.0,
+        }
+    } else if w >= 1.0 - COINCIDENCE {
+        Bracket {
+            lo: a + 1,
+            hi: a + 1,
+            w: 0.0,
+        }
+    } else {
+        Bracket {
+            lo: a,
+            hi: a + 1,
+            w,
+        }
+    }
+}
+
+/// Linear interpolation of `f` over a [`Bracket`]: `f(lo)` itself on a coinciding cell
+/// (no arithmetic, so the raster's bits, −0.0 included), else (1 − w)·f(lo) + w·f(hi).
+fn lerp(b: Bracket, f: impl Fn(usize) -> f64) -> f64 {
+    if b.lo == b.hi {
+        f(b.lo)
+    } else {
+        (1.0 - b.w) * f(b.lo) + b.w * f(b.hi)
+    }
+}
+
+/// `data`'s values with every no-data (NaN) cell given the mean of the data cells nearest
+/// to it (Euclidean distance between cell centres; every cell within [`TIE`] of the
+/// nearest distance averaged, in storage order). Its cost, no-data cells × data cells, is
+/// checked against `max_truth_cost` first.
+fn fill_no_data(data: &Gridded, max_truth_cost: f64) -> Result<Vec<f64>, FieldError> {
+    let holes: Vec<usize> = (0..data.values.len())
+        .filter(|&c| data.values[c].is_nan())
+        .collect();
+    if holes.is_empty() {
+        return Ok(data.values.clone());
+    }
+    let known: Vec<([f64; 3], f64)> = (0..data.values.len())
+        .filter(|&c| !data.values[c].is_nan())
+        .map(|c| (data.point(c), data.values[c]))
+        .collect();
+    let cost = holes.len() as f64 * known.len() as f64;
+    if cost > max_truth_cost {
+        return Err(FieldError::Limit(crate::limits::LimitError::new(
+            "environment",
+            format!(
+                "filling the raster's no-data cells costs no-data cells × data cells = {} × {} = {cost:.3e}, over the limit of {max_truth_cost:.3e}; crop or downsample the raster, or set limits.max_truth_cost to raise it",
+                holes.len(),
+                known.len()
+            ),
+        )));
+    }
+    use rayon::prelude::*;
+    let fills: Vec<f64> = holes
+        .par_iter()
+        .map(|&c| {
+            let p = data.point(c);
+            let d2 = |q: &[f64; 3]| (0..3).map(|i| (q[i] - p[i]).powi(2)).sum::<f64>();
+            let nearest = known
+                .iter()
+                .map(|(q, _)| d2(q))
+                .fold(f64::INFINITY, f64::min);
+            let (sum, n) = known
+                .iter()
+                .filter(|(q, _)| d2(q) <= nearest * (1.0 + TIE))
+                .fold((0.0, 0usize), |(s, n), (_, v)| (s + v, n + 1));
+            sum / n as f64
+        })
+        .collect();
+    let mut out = data.values.clone();
+    for (&c, v) in holes.iter().zip(fills) {
+        out[c] = v;
+    }
+    Ok(out)
 }
 
 /// Cells whose posterior means [`gp_means`] computes together.

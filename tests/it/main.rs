@@ -22,6 +22,7 @@ mod lockstep;
 mod netcdf;
 mod online;
 mod raster;
+mod raster_truth;
 mod reliability;
 mod serve;
 mod simd;

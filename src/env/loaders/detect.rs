@@ -18,6 +18,14 @@ pub enum FileFormat {
     Netcdf,
 }
 
+impl FileFormat {
+    /// Whether the format is a grid of cells (every format but scattered samples and
+    /// EcoMapper logs): its default interpolation is "raster".
+    pub fn is_raster(self) -> bool {
+        !matches!(self, Self::Csv | Self::Ecomapper)
+    }
+}
+
 impl std::fmt::Display for FileFormat {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         // The names of the config's `format` key.

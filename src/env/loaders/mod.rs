@@ -2,7 +2,8 @@
 //! column where there is one); nothing is silently skipped or defaulted.
 //!
 //! This file holds what every format shares (the samples, the error, the checks that make
-//! samples a field); [`survey`] reads header-row logs, [`raster`] grids and frames, and
+//! samples a field); [`survey`] reads header-row logs, [`raster`] grids and frames,
+//! [`gridded`] holds a raster's cells as raster interpolation reads them, and
 //! [`options`] picks the loader for a file from a format and the options a config, the
 //! CLI's `fit` and Python give alike.
 
@@ -11,6 +12,7 @@ use std::path::{Path, PathBuf};
 pub mod asc;
 pub mod detect;
 pub mod geotiff;
+pub mod gridded;
 #[cfg(feature = "netcdf")]
 pub mod netcdf;
 pub mod npy;
@@ -19,12 +21,14 @@ pub mod raster;
 pub mod survey;
 
 pub use detect::{detect_format, FileFormat};
+pub use gridded::Gridded;
 pub use options::{
-    load_fit_samples, load_frames_as, load_samples_as, load_samples_with, resolve_format,
-    DataFormat, LoadOptions,
+    load_fit_samples, load_frames_as, load_gridded_as, load_samples_as, load_samples_with,
+    resolve_format, DataFormat, LoadOptions,
 };
 pub use raster::{
-    load_frames, load_npy, load_raster, load_raster_csv, Frames, Georef, Raster, RasterOptions,
+    load_frames, load_npy, load_raster, load_raster_csv, load_raster_gridded, Frames, Georef,
+    Raster, RasterOptions,
 };
 pub use survey::{
     load_ecomapper, load_scattered_csv, to_utm, utm_zone, CsvColumns, ECOMAPPER_COLUMNS,

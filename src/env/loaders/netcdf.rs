@@ -13,7 +13,7 @@
 
 use std::path::Path;
 
-use super::{Frames, LoadError, Samples};
+use super::{Frames, Gridded, LoadError, Samples};
 
 /// A variable read with its coordinates.
 struct NcVar {
@@ -93,8 +93,10 @@ fn decode(name: &str, var: &netcdf::Variable<'_>, raw: Vec<f64>) -> Result<Vec<f
             if missing {
                 f64::NAN
             } else {
-                // Packed data: stored × scale_factor + add_offset (either may be absent).
-                x * scale.unwrap_or(1.0) + offset.unwrap_or(0.0)
+                // Packed data: stored × scale_factor + add_offset (either may be absent:
+                // then no arithmetic, so a stored −0.0 stays −0.0, the raster's own bits).
+                let x = scale.map_or(x, |s| x * s);
+                offset.map_or(x, |o| x + o)
             }
         })
         .collect())
@@ -242,7 +244,39 @@ pub fn load_netcdf(
     variable: Option<&str>,
     nodata: Option<f64>,
 ) -> Result<Samples, LoadError> {
+    samples_of(path, &read(path, variable)?, nodata)
+}
+
+/// A (y, x) or (z, y, x) variable as its grid of cells at its coordinates, for
+/// `interpolation = "raster"`: the checks of [`load_netcdf`], no data kept as NaN; the
+/// coordinates must be strictly monotonic (either way; they need not be evenly spaced).
+pub fn load_netcdf_gridded(
+    path: &Path,
+    variable: Option<&str>,
+    nodata: Option<f64>,
+) -> Result<Gridded, LoadError> {
     let v = read(path, variable)?;
+    samples_of(path, &v, nodata)?;
+    let three_d = v.dims.len() == 3;
+    let mut coords = v.coords.into_iter().rev();
+    let axes = [
+        coords.next().expect("x"),
+        coords.next().expect("y"),
+        coords.next().unwrap_or_else(|| vec![0.0]),
+    ];
+    let values = v
+        .values
+        .into_iter()
+        .map(|x| if Some(x) == nodata { f64::NAN } else { x })
+        .collect();
+    Gridded::new(axes, values, three_d).map_err(|message| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// The samples of a variable read by [`read`] (see [`load_netcdf`]).
+fn samples_of(path: &Path, v: &NcVar, nodata: Option<f64>) -> Result<Samples, LoadError> {
     if v.time_axis {
         return Err(LoadError::Data {
             path: path.to_path_buf(),

@@ -8,8 +8,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::{
-    detect_format, load_ecomapper, load_frames, load_raster, load_scattered_csv, CsvColumns,
-    FileFormat, Frames, LoadError, RasterOptions, Samples,
+    detect_format, load_ecomapper, load_frames, load_raster, load_raster_gridded,
+    load_scattered_csv, CsvColumns, FileFormat, Frames, Gridded, LoadError, RasterOptions, Samples,
 };
 use crate::limits::LimitError;
 
@@ -170,17 +170,44 @@ pub fn load_samples_as(
             super::netcdf::load_netcdf(file, opts.variable.as_deref(), opts.raster.nodata)?
         }
         #[cfg(not(feature = "netcdf"))]
-        F::Netcdf => {
-            return Err(LoadError::Data {
-                path: file.to_path_buf(),
-                message: "a NetCDF/HDF5 file: this gpomcp was built without the `netcdf` \
-                          feature (cargo build --features netcdf, with libnetcdf-dev)"
-                    .into(),
-            })
-        }
+        F::Netcdf => return Err(no_netcdf(file)),
         raster => load_raster(file, raster, &opts.raster)?,
     };
     Ok(s)
+}
+
+/// The refusal of a NetCDF file by a build without the `netcdf` feature.
+#[cfg(not(feature = "netcdf"))]
+fn no_netcdf(file: &Path) -> LoadError {
+    LoadError::Data {
+        path: file.to_path_buf(),
+        message: "a NetCDF/HDF5 file: this gpomcp was built without the `netcdf` \
+                  feature (cargo build --features netcdf, with libnetcdf-dev)"
+            .into(),
+    }
+}
+
+/// The grid of cells of a raster file in format `f` (one of the raster formats, see
+/// [`FileFormat::is_raster`]), for raster interpolation; scattered samples are an error.
+pub fn load_gridded_as(
+    file: &Path,
+    f: FileFormat,
+    opts: &LoadOptions,
+) -> Result<Gridded, LoadError> {
+    use FileFormat as F;
+    match f {
+        F::Csv | F::Ecomapper => Err(LoadError::Data {
+            path: file.to_path_buf(),
+            message: format!("{f} holds scattered samples, not a raster"),
+        }),
+        #[cfg(feature = "netcdf")]
+        F::Netcdf => {
+            super::netcdf::load_netcdf_gridded(file, opts.variable.as_deref(), opts.raster.nodata)
+        }
+        #[cfg(not(feature = "netcdf"))]
+        F::Netcdf => Err(no_netcdf(file)),
+        raster => load_raster_gridded(file, raster, &opts.raster),
+    }
 }
 
 /// The frames of a time-varying file in format `f`: a NetCDF variable's (times from its

@@ -1,10 +1,11 @@
 //! Rasters: a grid of cells read from a CSV matrix, `.npy`/`.npz`, GeoTIFF or ESRI ASCII
-//! grid, as samples at their cells' positions (no-data cells left out), and stacks of
-//! frames (time-varying fields).
+//! grid, as samples at their cells' positions (no-data cells left out) or as the grid
+//! itself ([`Gridded`], for raster interpolation), and stacks of frames (time-varying
+//! fields).
 
 use std::path::Path;
 
-use super::{asc, finite_extent, geotiff, npy, FileFormat, LoadError, Samples};
+use super::{asc, finite_extent, geotiff, npy, FileFormat, Gridded, LoadError, Samples};
 
 /// Where a raster's cells are: cell (row i, column j) is at (x0 + j·dx, y0 + i·dy).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -255,7 +256,30 @@ pub fn load_raster(
     format: FileFormat,
     opts: &RasterOptions,
 ) -> Result<Samples, LoadError> {
-    let raster = match format {
+    let raster = read_raster(path, format, opts)?;
+    raster_to_samples(path, &raster, opts.nodata.or(raster.nodata))
+}
+
+/// Loads a raster of format `format` as its grid of cells, for `interpolation = "raster"`:
+/// the same file checks as [`load_raster`] (at least two cells with data, finite values),
+/// the no-data cells kept as NaN.
+pub fn load_raster_gridded(
+    path: &Path,
+    format: FileFormat,
+    opts: &RasterOptions,
+) -> Result<Gridded, LoadError> {
+    let raster = read_raster(path, format, opts)?;
+    let nodata = opts.nodata.or(raster.nodata);
+    raster_to_samples(path, &raster, nodata)?;
+    Gridded::from_raster(&raster, nodata).map_err(|message| LoadError::Data {
+        path: path.to_path_buf(),
+        message,
+    })
+}
+
+/// The raster of a file in one of the raster formats, as read.
+fn read_raster(path: &Path, format: FileFormat, opts: &RasterOptions) -> Result<Raster, LoadError> {
+    Ok(match format {
         FileFormat::RasterCsv => {
             let s = load_raster_csv_raw(path)?;
             Raster {
@@ -280,8 +304,7 @@ pub fn load_raster(
                 message: format!("{other} is not a raster format"),
             })
         }
-    };
-    raster_to_samples(path, &raster, opts.nodata.or(raster.nodata))
+    })
 }
 
 /// Loads a raster from a CSV matrix (rows = y, columns = x, no header; `nan` marks no
