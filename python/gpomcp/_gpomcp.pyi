@@ -35,7 +35,7 @@ class Field:
         values: npt.ArrayLike,
         cell_size: float,
         origin: Sequence[float] | None = None,
-        interpolation: str = "knn",
+        interpolation: str = "auto",
         k: int = 10,
         gp: Mapping[str, Any] | None = None,
         grid_cell_size: float | None = None,

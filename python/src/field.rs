@@ -39,19 +39,22 @@ fn gp_table(gp: &Bound<'_, PyDict>) -> PyResult<gpomcp::gp::Hyperparams> {
 /// How the ground truth is interpolated: `interpolation=` with `k=` or `gp=`. A config
 /// always has its `[gp]` table; here `gp=` is optional, so which arguments go together
 /// is the binding's to say.
+/// `None` for `"raster"` (and `"auto"`, which for an array means the raster's own
+/// values and for samples means kNN: the caller resolves it as a config's data file is).
 fn interpolation_of(
     interpolation: &str,
     k: usize,
     gp: Option<&Bound<'_, PyDict>>,
-) -> PyResult<(InterpolationKind, Interpolation)> {
+) -> PyResult<(InterpolationKind, Option<Interpolation>)> {
     let kind: InterpolationKind = parse_arg("interpolation", interpolation)?;
     let how = match (kind, gp) {
-        (InterpolationKind::Knn, None) => Interpolation::Knn { k },
-        (InterpolationKind::Gp, Some(g)) => Interpolation::Gp(gp_table(g)?),
-        (InterpolationKind::Knn, Some(_)) => {
-            return Err(value_error(
-                "gp: only used with interpolation=\"gp\" (knn takes k)",
-            ))
+        (InterpolationKind::Knn, None) => Some(Interpolation::Knn { k }),
+        (InterpolationKind::Gp, Some(g)) => Some(Interpolation::Gp(gp_table(g)?)),
+        (InterpolationKind::Raster | InterpolationKind::Auto, None) => None,
+        (InterpolationKind::Knn | InterpolationKind::Raster | InterpolationKind::Auto, Some(_)) => {
+            return Err(value_error(format!(
+                "gp: only used with interpolation=\"gp\" ({interpolation} takes no gp=)"
+            )))
         }
         (InterpolationKind::Gp, None) => {
             return Err(value_error(
@@ -75,11 +78,33 @@ fn build_field(
     k: usize,
     gp: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<Field> {
-    let (kind, how) = interpolation_of(interpolation, k, gp)?;
+    let (kind, how) = match interpolation_of(interpolation, k, gp)? {
+        (kind, Some(how)) => (kind, how),
+        // Scattered samples have no raster to read: "auto" means kNN, as for a CSV file.
+        (InterpolationKind::Auto, None) => (InterpolationKind::Knn, Interpolation::Knn { k }),
+        (_, None) => {
+            return Err(value_error(
+                "interpolation \"raster\" reads a grid of values (Field.from_array); samples take \"knn\" or \"gp\"",
+            ))
+        }
+    };
     let size = cells.map_or(GridSize::CellSize(cell_size), GridSize::Counts);
     let field = py
         .allow_threads(|| StaticField::new(name, &samples, size, start, how))
         .map_err(value_error)?;
+    field_of(name, field, cell_size, kind, k, cells, start)
+}
+
+/// The Python object of a built field, with what a config would say about it.
+fn field_of(
+    name: &str,
+    field: StaticField,
+    cell_size: f64,
+    kind: InterpolationKind,
+    k: usize,
+    cells: Option<[u32; 3]>,
+    start: Option<[u32; 3]>,
+) -> PyResult<Field> {
     Ok(Field {
         inner: Arc::new(field),
         config: EnvironmentConfig::in_memory_field(
@@ -166,12 +191,35 @@ fn array_samples(
     .map_err(value_error)
 }
 
+/// The array as the raster interpolation reads it: cell (iz, iy, ix) at `origin + (ix,
+/// iy, iz) · cell_size`, values in the array's (z, y, x) order, NaN = no data. Called after
+/// [`array_samples`] has checked the array and its origin.
+fn array_grid(
+    values: &PyArrayLikeDyn<'_, f64, AllowTypeChange>,
+    cell_size: f64,
+    origin: Option<Vec<f64>>,
+) -> PyResult<gpomcp::env::loaders::gridded::Gridded> {
+    let a = values.as_array();
+    let shape = a.shape().to_vec();
+    let o = origin.unwrap_or_else(|| vec![0.0; shape.len()]);
+    let axis =
+        |d: usize, n: usize| -> Vec<f64> { (0..n).map(|i| o[d] + i as f64 * cell_size).collect() };
+    let (axes, three_d) = match shape[..] {
+        [rows, cols] => ([axis(0, cols), axis(1, rows), vec![0.0]], false),
+        [layers, rows, cols] => ([axis(0, cols), axis(1, rows), axis(2, layers)], true),
+        _ => unreachable!("array_samples refused other shapes"),
+    };
+    gpomcp::env::loaders::gridded::Gridded::new(axes, a.iter().copied().collect(), three_d)
+        .map_err(|e| value_error(format!("values: {e}")))
+}
+
 #[pymethods]
 impl Field {
     /// A field from a 2-D array `values[iy, ix]` or a 3-D array `values[iz, iy, ix]` with
-    /// `cell_size` between array cells (NaN = no data), as the `.npy` loader reads a file.
+    /// `cell_size` between array cells (NaN = no data), as the `.npy` loader reads a file,
+    /// and interpolated as a raster file is by default (`"auto"` = `"raster"`).
     #[staticmethod]
-    #[pyo3(signature = (values, cell_size, origin=None, interpolation="knn", k=10, gp=None, grid_cell_size=None, cells=None, start=None))]
+    #[pyo3(signature = (values, cell_size, origin=None, interpolation="auto", k=10, gp=None, grid_cell_size=None, cells=None, start=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_array(
         py: Python<'_>,
@@ -185,7 +233,23 @@ impl Field {
         cells: Option<[u32; 3]>,
         start: Option<[u32; 3]>,
     ) -> PyResult<Self> {
-        let samples = array_samples(&values, cell_size, origin)?;
+        // The loaders' checks of the array (finite, within range, two data cells, extent),
+        // whichever interpolation reads it.
+        let samples = array_samples(&values, cell_size, origin.clone())?;
+        let (_, how) = interpolation_of(interpolation, k, gp)?;
+        if how.is_none() {
+            // "raster" (or "auto", an array being a raster): exact on the array's cells,
+            // bilinear between them, as a raster file's field.
+            let grid = array_grid(&values, cell_size, origin)?;
+            let spacing = grid_cell_size.unwrap_or(cell_size);
+            let size = cells.map_or(GridSize::CellSize(spacing), GridSize::Counts);
+            let limit = gpomcp::limits::LimitsConfig::default().truth_cost();
+            let field = py
+                .allow_threads(|| StaticField::from_gridded("array", &grid, size, start, limit))
+                .map_err(value_error)?;
+            let kind = InterpolationKind::Raster;
+            return field_of("array", field, spacing, kind, k, cells, start);
+        }
         build_field(
             py,
             "array",

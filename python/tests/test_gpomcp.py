@@ -375,7 +375,7 @@ def test_field_arguments_are_parsed_and_checked_by_the_engine():
     with pytest.raises(ValueError, match=r"key `gp.noise`: a NoneType has no TOML value"):
         gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="gp", gp={**gp, "noise": None})
     # interpolation= is parsed as the config's `interpolation` key.
-    with pytest.raises(ValueError, match=r"interpolation: unknown variant `cubic`, expected `knn` or `gp`"):
+    with pytest.raises(ValueError, match=r"interpolation: unknown variant `cubic`, expected one of `auto`, `knn`, `gp`, `raster`"):
         gpomcp.Field.from_array(np.eye(3), 1.0, interpolation="cubic")
     # The array's cells are the loaders' raster cells: the loaders' checks, named `values`,
     # and the raster cell spacing checked as `raster_cell_size` is (here `cell_size`).
@@ -413,3 +413,22 @@ def test_plan_within_a_deadline():
     plan = p.plan(time_budget_ms=0.001)
     assert plan["planning_call"] == 0
     assert plan["simulations"] == 7
+
+
+def test_an_array_field_with_raster_interpolation_is_the_array():
+    # interpolation="raster": a cell on the array's own grid takes its value bit for bit,
+    # a cell halfway between two array cells (grid_cell_size = half the spacing) their
+    # mean — the raster files' rule (README, "Field data").
+    values = np.arange(20, dtype=float).reshape(4, 5) * 0.37 + 1.0
+    f = gpomcp.Field.from_array(values, 2.0, interpolation="raster")
+    p = gpomcp.Planner(SHORT, field=f)
+    for iy in range(4):
+        for ix in range(5):
+            assert p.truth([2.0 * ix, 2.0 * iy, 0.0]) == values[iy, ix]
+    fine = gpomcp.Field.from_array(values, 2.0, interpolation="raster", grid_cell_size=1.0)
+    q = gpomcp.Planner(SHORT, field=fine)
+    assert q.truth([1.0, 0.0, 0.0]) == pytest.approx((values[0, 0] + values[0, 1]) / 2, rel=1e-15)
+    assert q.truth([1.0, 1.0, 0.0]) == pytest.approx(values[:2, :2].mean(), rel=1e-15)
+    with pytest.raises(ValueError, match="samples take"):
+        gpomcp.Field.from_samples(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([1.0, 2.0]),
+                                  interpolation="raster")
