@@ -279,25 +279,9 @@ impl Field {
         cells: Option<[u32; 3]>,
         start: Option<[u32; 3]>,
     ) -> PyResult<Self> {
-        let samples = samples_of(&x, &y)?;
-        // The loaders check a file's samples in `loaders::checked` (private to them, and
-        // over x-y only, where these checks span all three axes), so the binding keeps its
-        // own until the loaders offer that check.
-        if let Some(i) = (0..samples.len()).find(|&i| {
-            samples.points[i].iter().any(|v| !v.is_finite()) || !samples.values[i].is_finite()
-        }) {
-            return Err(value_error(format!("sample {i} is not finite")));
-        }
-        if samples.len() < 2 {
-            return Err(value_error(format!(
-                "need at least 2 samples, got {}",
-                samples.len()
-            )));
-        }
-        let (lo, hi) = samples.bounds();
-        if (0..3).all(|d| hi[d] == lo[d]) {
-            return Err(value_error("the samples are all at one point"));
-        }
+        // The loaders' checks of a file's samples (count, finite, range, extent).
+        let samples = gpomcp::env::loaders::check_in_memory(Path::new("samples"), samples_of(&x, &y)?)
+            .map_err(value_error)?;
         build_field(
             py,
             "samples",

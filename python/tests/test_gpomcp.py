@@ -432,3 +432,11 @@ def test_an_array_field_with_raster_interpolation_is_the_array():
     with pytest.raises(ValueError, match="samples take"):
         gpomcp.Field.from_samples(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([1.0, 2.0]),
                                   interpolation="raster")
+    # Samples are checked by the loaders, as a file's are; a depth profile (one x-y point,
+    # several depths) has an extent and is a field.
+    with pytest.raises(ValueError, match=r"samples: need at least 2 samples, found 1"):
+        gpomcp.Field.from_samples(np.array([[0.0, 0.0]]), np.array([1.0]))
+    with pytest.raises(ValueError, match=r"samples: sample 2: y coordinate inf is not finite"):
+        gpomcp.Field.from_samples(np.array([[0.0, 0.0], [1.0, np.inf]]), np.array([1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"samples: all samples are at one point"):
+        gpomcp.Field.from_samples(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([1.0, 2.0]))

@@ -120,6 +120,28 @@ fn checked(path: &Path, s: Samples, context: &str) -> Result<Samples, LoadError>
     Ok(s)
 }
 
+/// Samples handed over in memory (the Python binding's arrays, `name` labelling them in
+/// errors), checked as a file's samples are — at least 2, finite and within range — with
+/// their extent over all three axes, since such samples may be a depth profile at one x-y
+/// point.
+pub fn check_in_memory(name: &Path, s: Samples) -> Result<Samples, LoadError> {
+    if s.len() < 2 {
+        return Err(LoadError::Data {
+            path: name.to_path_buf(),
+            message: format!("need at least 2 samples, found {}", s.len()),
+        });
+    }
+    finite_extent(name, &s)?;
+    let (lo, hi) = s.bounds();
+    if (0..3).all(|d| hi[d] == lo[d]) {
+        return Err(LoadError::Data {
+            path: name.to_path_buf(),
+            message: "all samples are at one point: the field has no extent".into(),
+        });
+    }
+    Ok(s)
+}
+
 /// Every value within ±[`crate::limits::MAX_OBSERVED_VALUE`] (so a field `run` takes can
 /// be replayed live through `serve`), every coordinate finite and every axis's extent
 /// (max − min) a finite number of metres.
