@@ -280,8 +280,9 @@ impl Field {
         start: Option<[u32; 3]>,
     ) -> PyResult<Self> {
         // The loaders' checks of a file's samples (count, finite, range, extent).
-        let samples = gpomcp::env::loaders::check_in_memory(Path::new("samples"), samples_of(&x, &y)?)
-            .map_err(value_error)?;
+        let samples =
+            gpomcp::env::loaders::check_in_memory(Path::new("samples"), samples_of(&x, &y)?)
+                .map_err(value_error)?;
         build_field(
             py,
             "samples",
