@@ -15,6 +15,8 @@ fn field(x: f64, y: f64, t: f64) -> f64 {
 /// (time, y, x) = (4, 6, 5): x = 100 + 10 j, y = 50 + 10 i, t = 3 h steps; a 2-D
 /// `depth` variable with a fill value at (1, 2).
 fn write(path: &std::path::Path) {
+    // libnetcdf is not thread-safe: one caller at a time, the loader included.
+    let _nc = gpomcp::env::loaders::netcdf::lock();
     let mut f = netcdf::create(path).unwrap();
     f.add_dimension("time", 4).unwrap();
     f.add_dimension("y", 6).unwrap();
@@ -123,6 +125,8 @@ fn netcdf_packed_values_are_unpacked_and_masked_as_cf_says() {
     stored[10] = -32000; // one of missing_value's
     stored[11] = -5000; // below valid_min
     {
+        // libnetcdf is not thread-safe: one caller at a time, the loader included.
+        let _nc = gpomcp::env::loaders::netcdf::lock();
         let mut f = netcdf::create(&p).unwrap();
         f.add_dimension("y", ny).unwrap();
         f.add_dimension("x", nx).unwrap();
@@ -193,22 +197,30 @@ fn netcdf_packed_values_are_unpacked_and_masked_as_cf_says() {
 
 /// A (time, y, x) variable with `times` on its time coordinate (x = 10 j, y = 10 i).
 fn write_frames(path: &std::path::Path, times: &[f64]) {
+    write_frames_on(path, times, &[0.0, 10.0, 20.0, 30.0], &[0.0, 10.0, 20.0]);
+}
+
+/// The same field on coordinates `xs`, `ys` in the file's order (each value is the field
+/// at its own coordinates, so a file written north-first holds the same field).
+fn write_frames_on(path: &std::path::Path, times: &[f64], xs: &[f64], ys: &[f64]) {
+    // libnetcdf is not thread-safe: one caller at a time, the loader included.
+    let _nc = gpomcp::env::loaders::netcdf::lock();
     let mut f = netcdf::create(path).unwrap();
     f.add_dimension("time", times.len()).unwrap();
-    f.add_dimension("y", 3).unwrap();
-    f.add_dimension("x", 4).unwrap();
+    f.add_dimension("y", ys.len()).unwrap();
+    f.add_dimension("x", xs.len()).unwrap();
     let mut v = f.add_variable::<f64>("x", &["x"]).unwrap();
-    v.put_values(&[0.0, 10.0, 20.0, 30.0], ..).unwrap();
+    v.put_values(xs, ..).unwrap();
     let mut v = f.add_variable::<f64>("y", &["y"]).unwrap();
-    v.put_values(&[0.0, 10.0, 20.0], ..).unwrap();
+    v.put_values(ys, ..).unwrap();
     let mut v = f.add_variable::<f64>("time", &["time"]).unwrap();
     v.put_attribute("units", "days since 2026-06-01").unwrap();
     v.put_values(times, ..).unwrap();
     let mut chl = Vec::new();
     for &t in times {
-        for i in 0..3 {
-            for j in 0..4 {
-                chl.push(field(10.0 * j as f64, 10.0 * i as f64, t));
+        for &y in ys {
+            for &x in xs {
+                chl.push(field(x, y, t));
             }
         }
     }
@@ -271,6 +283,41 @@ fn netcdf_frames_with_uneven_times_interpolate_between_their_own_times() {
     }
 }
 
+/// A north-first file (y decreasing, as GDAL writes latitude), and one with x decreasing
+/// too, load as the same frames as the south-first file, bit for bit; coordinates that
+/// are not monotonic and evenly spaced are still refused, naming the file.
+#[test]
+fn netcdf_frames_with_decreasing_coordinates_are_flipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let (xs, ys) = ([0.0, 10.0, 20.0, 30.0], [0.0, 10.0, 20.0]);
+    let rev = |v: &[f64]| v.iter().rev().copied().collect::<Vec<f64>>();
+    let days = [0.0, 1.0];
+    let p = dir.path().join("south.nc");
+    write_frames_on(&p, &days, &xs, &ys);
+    let south = load_netcdf_frames(&p, Some("chl")).unwrap();
+    for (name, x, y) in [
+        ("north.nc", xs.to_vec(), rev(&ys)),
+        ("both.nc", rev(&xs), rev(&ys)),
+    ] {
+        let p = dir.path().join(name);
+        write_frames_on(&p, &days, &x, &y);
+        let f = load_netcdf_frames(&p, Some("chl")).unwrap();
+        assert_eq!(
+            (f.nt, f.ny, f.nx, f.cell),
+            (south.nt, south.ny, south.nx, south.cell)
+        );
+        let bits = |d: &[f64]| d.iter().map(|v| v.to_bits()).collect::<Vec<u64>>();
+        assert_eq!(bits(&f.data), bits(&south.data), "{name}");
+    }
+    let p = dir.path().join("zigzag.nc");
+    write_frames_on(&p, &days, &xs, &[20.0, 0.0, 10.0]);
+    let e = load_netcdf_frames(&p, Some("chl")).unwrap_err().to_string();
+    assert!(
+        e.contains("zigzag.nc") && e.contains("evenly spaced"),
+        "{e}"
+    );
+}
+
 #[test]
 fn a_variable_past_the_cell_limit_is_refused_before_it_is_read() {
     // 4096 × 8192 = 2^25 values (twice the field's cell limit, 2^24) declared and never
@@ -279,6 +326,8 @@ fn a_variable_past_the_cell_limit_is_refused_before_it_is_read() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("huge.nc");
     {
+        // libnetcdf is not thread-safe: one caller at a time, the loader included.
+        let _nc = gpomcp::env::loaders::netcdf::lock();
         let mut f = netcdf::create(&p).unwrap();
         f.add_dimension("y", 4096).unwrap();
         f.add_dimension("x", 8192).unwrap();

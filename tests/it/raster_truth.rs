@@ -183,6 +183,8 @@ fn cases(dir: &Path) -> Vec<Case> {
     #[cfg(feature = "netcdf")]
     {
         // NetCDF: x = 10 + 2 j increasing, y = 50 − 2 i decreasing, a fill value.
+        // libnetcdf is not thread-safe: one caller at a time, the loader included.
+        let _nc = gpomcp::env::loaders::netcdf::lock();
         let mut f = netcdf::create(dir.join("r.nc")).unwrap();
         f.add_dimension("y", 4).unwrap();
         f.add_dimension("x", 5).unwrap();

@@ -109,11 +109,24 @@ fn attr_str(a: Option<netcdf::Attribute<'_>>) -> Option<String> {
     }
 }
 
+/// One caller of libnetcdf at a time in this process: HDF5, under NetCDF-4, is built
+/// without thread safety on common distributions (Debian's among them), and two threads
+/// opening files at once — a sweep loading its combinations in parallel, or tests — can
+/// fail with "HDF error". Whoever else in the process calls libnetcdf (a test writing a
+/// file) takes the same lock.
+pub fn lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A panic while holding it leaves libnetcdf as usable as before: take it anyway.
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
     let bad = |message: String| LoadError::Data {
         path: path.to_path_buf(),
         message,
     };
+    let _one_at_a_time = lock();
     let file = netcdf::open(path).map_err(|e| bad(format!("not a readable NetCDF file: {e}")))?;
     let dim_names: Vec<String> = file.dimensions().map(|d| d.name()).collect();
     let data_vars: Vec<String> = file
@@ -208,6 +221,21 @@ fn spacing(path: &Path, what: &str, c: &[f64]) -> Result<f64, LoadError> {
         });
     }
     Ok(d)
+}
+
+/// The spacing of evenly spaced coordinates that increase or decrease (north-first
+/// latitude, as GDAL and most gridded products write it), and whether they decrease.
+fn spacing_either_way(path: &Path, what: &str, c: &[f64]) -> Result<(f64, bool), LoadError> {
+    if c.len() > 1 && c[1] < c[0] {
+        let reversed: Vec<f64> = c.iter().rev().copied().collect();
+        return spacing(path, what, &reversed)
+            .map(|d| (d, true))
+            .map_err(|_| LoadError::Data {
+                path: path.to_path_buf(),
+                message: format!("coordinate {what:?} must be monotonic and evenly spaced"),
+            });
+    }
+    spacing(path, what, c).map(|d| (d, false))
 }
 
 /// The frames' times from a time coordinate `c` (named `what`): its spacing when evenly
@@ -348,8 +376,8 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
         )));
     }
     let (interval, times) = frame_times(path, &v.dims[0], &v.coords[0])?;
-    let dy = spacing(path, &v.dims[1], &v.coords[1])?;
-    let dx = spacing(path, &v.dims[2], &v.coords[2])?;
+    let (dy, flip_y) = spacing_either_way(path, &v.dims[1], &v.coords[1])?;
+    let (dx, flip_x) = spacing_either_way(path, &v.dims[2], &v.coords[2])?;
     if ((dx - dy) / dx).abs() > 1e-9 {
         return Err(bad(format!(
             "x and y spacings differ ({dx} vs {dy}): time-varying fields need square cells"
@@ -361,11 +389,27 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
              not finite): time-varying fields need data in every cell"
         )));
     }
+    // The engine's frames run south to north and west to east: a decreasing axis is read
+    // backwards, so a frame's row i is still the i-th smallest y.
+    let data = if flip_x || flip_y {
+        let at = |n: usize, i: usize, flip: bool| if flip { n - 1 - i } else { i };
+        let mut out = Vec::with_capacity(v.values.len());
+        for t in 0..nt {
+            for i in 0..ny {
+                for j in 0..nx {
+                    out.push(v.values[(t * ny + at(ny, i, flip_y)) * nx + at(nx, j, flip_x)]);
+                }
+            }
+        }
+        out
+    } else {
+        v.values
+    };
     Ok(Frames {
         nt,
         ny,
         nx,
-        data: v.values,
+        data,
         cell: dx,
         interval,
         times,
