@@ -380,6 +380,16 @@ impl Config {
     }
 }
 
+/// The smallest valid config the sections' unit tests start from (the dynamic function, a
+/// unit GP).
+#[cfg(test)]
+pub(crate) const TEST_BASE: &str = "[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n";
+
+#[cfg(test)]
+pub(crate) fn test_base() -> Config {
+    Config::from_toml(TEST_BASE, "base.toml".as_ref()).expect("TEST_BASE is a valid config")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -143,11 +143,7 @@ mod tests {
     use crate::planner::baselines::PlannerKind;
 
     fn base() -> Config {
-        Config::from_toml(
-            "[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n",
-            "base.toml".as_ref(),
-        )
-        .unwrap()
+        crate::config::test_base()
     }
 
     #[test]

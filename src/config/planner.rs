@@ -168,11 +168,7 @@ mod tests {
     use crate::planner::{Recommend, RootAlgorithm};
 
     fn base() -> Config {
-        Config::from_toml(
-            "[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n",
-            "base.toml".as_ref(),
-        )
-        .unwrap()
+        crate::config::test_base()
     }
 
     /// The planner's strategy tables parse straight into the planner's own types, and a
@@ -181,7 +177,7 @@ mod tests {
     fn planner_tables_parse_into_domain_types_and_bad_values_name_their_key() {
         let with = |planner: &str| {
             Config::from_toml(
-                &format!("[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 2.0\nnoise = 0.1\n[planner]\n{planner}\n"),
+                &format!("{}[planner]\n{planner}\n", crate::config::TEST_BASE),
                 "p.toml".as_ref(),
             )
         };
