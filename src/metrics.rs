@@ -147,6 +147,7 @@ mod tests {
                 origin: [-1.0, 0.5, 2.0],
                 step: [0.8, 1.1, 0.6],
                 actions: vec![[0, 0, 0]],
+                blocked: None,
             },
         };
         let hyp = Hyperparams {

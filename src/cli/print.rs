@@ -39,6 +39,13 @@ pub fn say_deadline(cfg: &Config) {
     }
 }
 
+/// What a config's obstacles leave of the workspace: said once, when it is loaded.
+pub fn say_obstacles(cfg: &Config) {
+    if let Some(o) = &cfg.obstacles {
+        eprintln!("obstacles: {}", o.reach);
+    }
+}
+
 /// The error and its causes on one line, leaving out a cause whose text the line already
 /// holds: many errors spell their source in their own message (thiserror's `{source}`,
 /// `{0}` of a `#[from]`), and printing the chain as well said everything twice.

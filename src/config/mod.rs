@@ -24,6 +24,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::field::StaticField;
 use crate::env::loaders::CsvColumns;
+use crate::env::obstacles::sources::{BlockedSide, NoData};
+use crate::env::obstacles::{CellMask, Reach};
 use crate::env::Environment;
 use crate::planner::allocation::AllocationMode;
 use crate::rollout::RewardKind;
@@ -96,6 +98,10 @@ pub struct Config {
     /// it was loaded (not a key): a sweep that changes the data resolves it again.
     #[serde(skip)]
     pub interpolation_from_format: bool,
+    /// The blocked cells the environment's obstacles give (not a key): from
+    /// `obstacles` or a raster's `no_data = "obstacle"`, with what they leave reachable.
+    #[serde(skip)]
+    pub obstacles: Option<LoadedObstacles>,
 }
 
 /// Which environment to sample.
@@ -105,10 +111,18 @@ pub struct Config {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentConfig {
-    /// The paper's dynamic function (eq. 2). (Empty structs rather than unit variants
-    /// here and below, so that a key beside the tag is an error: serde ignores the rest of
-    /// an internally tagged unit variant's table even with deny_unknown_fields.)
-    Dynamic {},
+    /// The paper's dynamic function (eq. 2). (A struct variant rather than a unit one, so
+    /// that a key beside the tag is an error: serde ignores the rest of an internally
+    /// tagged unit variant's table even with deny_unknown_fields.)
+    Dynamic {
+        /// Cells the robot may not enter: a mask raster or GeoJSON polygons, relative to
+        /// the config file ([`crate::env::obstacles`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        obstacles: Option<PathBuf>,
+        /// GeoJSON obstacles: which side of the polygons is blocked (default "outside").
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        blocked: Option<BlockedSide>,
+    },
     /// A static field from scattered survey samples (CSV), see [`crate::env::field`].
     // The keys are the file's, flat under `[environment]`; those about reading the file
     // become a [`LoadOptions`] when it is loaded (`resolve.rs`). They cannot be that type
@@ -176,6 +190,17 @@ pub enum EnvironmentConfig {
             deserialize_with = "crate::limits::exact_array"
         )]
         start: Option<[u32; 3]>,
+        /// Cells the robot may not enter: a mask raster or GeoJSON polygons, relative to
+        /// the config file ([`crate::env::obstacles`]).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        obstacles: Option<PathBuf>,
+        /// GeoJSON obstacles: which side of the polygons is blocked (default "outside").
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        blocked: Option<BlockedSide>,
+        /// Rasters: "interpolate" (the default) fills no-data cells from the nearest data;
+        /// "obstacle" blocks them (land around a lake).
+        #[serde(default, skip_serializing_if = "is_default_no_data")]
+        no_data: NoData,
     },
 }
 
@@ -207,8 +232,25 @@ impl EnvironmentConfig {
             raster_cell_size: None,
             cells,
             start,
+            obstacles: None,
+            blocked: None,
+            no_data: NoData::default(),
         }
     }
+
+    /// The obstacles file and the side of its polygons that is blocked, if any.
+    pub fn obstacles(&self) -> Option<(&Path, Option<BlockedSide>)> {
+        match self {
+            Self::Dynamic { obstacles, blocked }
+            | Self::Field {
+                obstacles, blocked, ..
+            } => obstacles.as_deref().map(|o| (o, *blocked)),
+        }
+    }
+}
+
+fn is_default_no_data(n: &NoData) -> bool {
+    *n == NoData::default()
 }
 
 /// `interpolation = "auto" | "knn" | "gp" | "raster"`.
@@ -245,6 +287,19 @@ impl std::fmt::Debug for LoadedField {
 impl PartialEq for LoadedField {
     fn eq(&self, other: &Self) -> bool {
         Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+/// A config's blocked cells, loaded once (a sweep shares them like the field).
+#[derive(Clone, Debug)]
+pub struct LoadedObstacles {
+    pub mask: Arc<CellMask>,
+    pub reach: Reach,
+}
+
+impl PartialEq for LoadedObstacles {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.mask, &other.mask)
     }
 }
 

@@ -74,6 +74,7 @@ impl Config {
             cfg.load_field(&path)?;
         } else {
             cfg.field = self.field.clone();
+            cfg.obstacles = self.obstacles.clone();
             cfg.interpolation_from_format = self.interpolation_from_format;
         }
         super::adaptive::check_budget(&cfg, &path)?;

@@ -6,14 +6,16 @@ use std::path::Path;
 use std::sync::Arc;
 
 use super::file::{relative, value_error};
-use super::LoadedField;
 use super::{AllocationConfig, Config, ConfigError, EnvironmentConfig, InterpolationKind};
+use super::{LoadedField, LoadedObstacles};
 use crate::env::dynamic::DynamicFunction;
 use crate::env::field::{FieldError, GridSize, Interpolation, StaticField};
 use crate::env::loaders::{
     load_frames_as, load_gridded_as, load_samples_as, resolve_format, DataFormat, FileFormat,
     LoadError, LoadOptions, RasterOptions,
 };
+use crate::env::obstacles::sources::{self as obstacle_sources, NoData};
+use crate::env::obstacles::{CellMask, Obstructed};
 use crate::env::Environment;
 use crate::gp::Hyperparams;
 use crate::planner::allocation::RolloutAllocation;
@@ -23,8 +25,16 @@ use crate::rollout::RewardSpec;
 use crate::scenario::Scenario;
 
 impl Config {
-    /// Loads a field environment's data (relative to the config file's directory).
+    /// Loads a field environment's data and the environment's obstacles (relative to the
+    /// config file's directory).
     pub(super) fn load_field(&mut self, path: &Path) -> Result<(), ConfigError> {
+        let no_data = self.load_field_data(path)?;
+        self.load_obstacles(path, no_data)
+    }
+
+    /// Loads a field environment's data; returns the raster's no-data cells as a mask
+    /// when `no_data = "obstacle"`.
+    fn load_field_data(&mut self, path: &Path) -> Result<Option<CellMask>, ConfigError> {
         let EnvironmentConfig::Field {
             data,
             format,
@@ -32,7 +42,7 @@ impl Config {
             ..
         } = &self.environment
         else {
-            return Ok(());
+            return Ok(None);
         };
         let (format, time_step) = (*format, *time_step);
         let file = relative(path, data);
@@ -42,7 +52,7 @@ impl Config {
             .and_then(|s| s.to_str())
             .unwrap_or("field")
             .to_string();
-        let (field, used, kind) = match time_step {
+        let (field, used, kind, no_data) = match time_step {
             Some(ts) => time_varying_field(&self.environment, &file, &name, ts, &opts, path)?,
             None => self.static_field(&file, &name, &opts, path)?,
         };
@@ -56,6 +66,84 @@ impl Config {
             *interpolation = kind;
         }
         self.field = Some(LoadedField(Arc::new(field)));
+        Ok(no_data)
+    }
+
+    /// Loads the obstacles file (if any), joins it with the raster's no-data `mask`, and
+    /// checks that the start is free and not enclosed.
+    fn load_obstacles(&mut self, path: &Path, mask: Option<CellMask>) -> Result<(), ConfigError> {
+        let err = value_error(path);
+        let file = self
+            .environment
+            .obstacles()
+            .map(|(o, side)| (relative(path, o), side));
+        let side_given = matches!(
+            &self.environment,
+            EnvironmentConfig::Dynamic {
+                blocked: Some(_),
+                ..
+            } | EnvironmentConfig::Field {
+                blocked: Some(_),
+                ..
+            }
+        );
+        if side_given && file.is_none() {
+            return Err(err(
+                "environment.blocked",
+                "applies to GeoJSON `obstacles` only, and none are given".into(),
+            ));
+        }
+        let base = match self.base_environment() {
+            Some(env) if file.is_some() || mask.is_some() => env,
+            _ => {
+                self.obstacles = None;
+                return Ok(());
+            }
+        };
+        let grid = base.grid();
+        let mut mask = mask;
+        if let Some((file, side)) = file {
+            let opts = match &self.environment {
+                EnvironmentConfig::Field { .. } => load_options(&self.environment, path)?,
+                // A bare array's cells are the dynamic function's cells apart.
+                EnvironmentConfig::Dynamic { .. } => LoadOptions {
+                    raster: RasterOptions {
+                        cell: grid.step[0],
+                        ..RasterOptions::default()
+                    },
+                    ..LoadOptions::default()
+                },
+            };
+            let key = "environment.obstacles";
+            let geojson = obstacle_sources::is_geojson(&file)
+                .map_err(|m| err(key, format!("{}: {m}", file.display())))?;
+            if side.is_some() && !geojson {
+                return Err(err(
+                    "environment.blocked",
+                    format!(
+                        "applies to GeoJSON polygons; {} is a mask raster (non-zero = blocked)",
+                        file.display()
+                    ),
+                ));
+            }
+            let m = obstacle_sources::load(&file, grid, side.unwrap_or_default(), &opts)
+                .map_err(|m| err(key, format!("{}: {m}", file.display())))?;
+            mask = Some(match mask {
+                None => m,
+                Some(nd) => CellMask::from_fn(m.cells(), |c| m.contains(c) || nd.contains(c)),
+            });
+        }
+        let mask = Arc::new(mask.expect("a file or a no-data mask"));
+        let mut g = grid.clone();
+        g.blocked = Some(mask.clone());
+        let reach = crate::env::obstacles::reach(&g, base.start()).map_err(|e| {
+            let key = match self.environment.obstacles() {
+                Some(_) => "environment.obstacles",
+                None => "environment.no_data",
+            };
+            err(key, e.to_string())
+        })?;
+        self.obstacles = Some(LoadedObstacles { mask, reach });
         Ok(())
     }
 
@@ -68,7 +156,7 @@ impl Config {
         name: &str,
         opts: &LoadOptions,
         path: &Path,
-    ) -> Result<(StaticField, FileFormat, InterpolationKind), ConfigError> {
+    ) -> Result<(StaticField, FileFormat, InterpolationKind, Option<CellMask>), ConfigError> {
         let EnvironmentConfig::Field {
             cell_size,
             interpolation,
@@ -77,6 +165,7 @@ impl Config {
             frame_interval,
             cells,
             start,
+            no_data,
             ..
         } = &self.environment
         else {
@@ -97,11 +186,20 @@ impl Config {
             Some(c) => GridSize::Counts(*c),
             None => GridSize::CellSize(*cell_size),
         };
+        if *no_data == NoData::Obstacle && !used.is_raster() {
+            return Err(err(
+                "environment.no_data",
+                format!("\"obstacle\" needs a raster (its no-data cells); {} is {used} (scattered samples)", file.display()),
+            ));
+        }
         let limit = self.limits.truth_cost();
+        let mut gridded = None;
         let field = match kind {
             InterpolationKind::Raster => {
                 let data = load_gridded_as(file, used, opts).map_err(data_err)?;
-                StaticField::from_gridded(name, &data, size, *start, limit)
+                let field = StaticField::from_gridded(name, &data, size, *start, limit);
+                gridded = Some(data);
+                field
             }
             _ => {
                 let samples = load_samples_as(file, used, opts).map_err(data_err)?;
@@ -116,7 +214,20 @@ impl Config {
             FieldError::Limit(l) => err(&l.key, l.message),
             e => err("environment", e.to_string()),
         })?;
-        Ok((field, used, kind))
+        let mask = match no_data {
+            NoData::Interpolate => None,
+            NoData::Obstacle => {
+                let data = match gridded {
+                    Some(d) => d,
+                    None => load_gridded_as(file, used, opts).map_err(data_err)?,
+                };
+                // The grid spans the cells with data, so the raster covers it.
+                let m = obstacle_sources::from_gridded(&data, field.grid(), f64::is_nan)
+                    .map_err(|m| err("environment.no_data", m))?;
+                Some(m)
+            }
+        };
+        Ok((field, used, kind, mask))
     }
 
     /// The GP hyperparameters.
@@ -155,11 +266,22 @@ impl Config {
         }
     }
 
-    /// The environment the config names; `None` for a field whose data is not loaded (a
-    /// config assembled by hand rather than parsed).
+    /// The environment the config names, with its obstacles; `None` for a field whose
+    /// data is not loaded (a config assembled by hand rather than parsed).
     pub fn environment(&self) -> Option<Arc<dyn Environment>> {
+        let base = self.base_environment()?;
+        Some(match &self.obstacles {
+            None => base,
+            Some(o) => {
+                Arc::new(Obstructed::new(base, o.mask.clone()).expect("checked when loaded"))
+            }
+        })
+    }
+
+    /// The environment without obstacles.
+    fn base_environment(&self) -> Option<Arc<dyn Environment>> {
         match (&self.environment, &self.field) {
-            (EnvironmentConfig::Dynamic {}, _) => Some(Arc::new(DynamicFunction::new())),
+            (EnvironmentConfig::Dynamic { .. }, _) => Some(Arc::new(DynamicFunction::new())),
             (EnvironmentConfig::Field { .. }, Some(f)) => Some(f.0.clone()),
             (EnvironmentConfig::Field { .. }, None) => None,
         }
@@ -264,13 +386,14 @@ fn time_varying_field(
     time_step: f64,
     opts: &LoadOptions,
     path: &Path,
-) -> Result<(StaticField, FileFormat, InterpolationKind), ConfigError> {
+) -> Result<(StaticField, FileFormat, InterpolationKind, Option<CellMask>), ConfigError> {
     let EnvironmentConfig::Field {
         format,
         interpolation,
         frame_interval,
         cells,
         start,
+        no_data,
         ..
     } = env
     else {
@@ -303,7 +426,9 @@ fn time_varying_field(
     let frames = load_frames_as(file, used, opts).map_err(data_err)?;
     let field = StaticField::time_varying(name, &frames, time_step, *start)
         .map_err(|e| err("environment.time_step", e.to_string()))?;
-    Ok((field, used, InterpolationKind::Raster))
+    let mask = (*no_data == NoData::Obstacle)
+        .then(|| obstacle_sources::from_frames(&frames, field.grid()));
+    Ok((field, used, InterpolationKind::Raster, mask))
 }
 
 #[cfg(test)]

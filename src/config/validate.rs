@@ -66,7 +66,7 @@ fn steps(e: &EpisodeConfig, env: &EnvironmentConfig) -> Result<(), LimitError> {
             ),
         ));
     }
-    if matches!(env, EnvironmentConfig::Dynamic {}) {
+    if matches!(env, EnvironmentConfig::Dynamic { .. }) {
         let slices = DynamicFunction::new().grid().dims[2];
         if e.steps > slices {
             return Err(LimitError::new(

@@ -27,6 +27,7 @@ impl DynamicFunction {
             origin: [0.0; 3],
             step: [0.6, 0.6, 0.15],
             actions: vec![[0, 0, 1], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1]],
+            blocked: None,
         };
         Self { grid }
     }

@@ -172,6 +172,7 @@ impl StaticField {
             origin: [0.0; 3],
             step: [frames.cell, frames.cell, time_step],
             actions: vec![[0, 0, 1], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1]],
+            blocked: None,
         };
         let start = match start {
             None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),
@@ -253,6 +254,7 @@ fn layout(
         origin: [lo[0], lo[1], if three_d { lo[2] } else { 0.0 }],
         step,
         actions,
+        blocked: None,
     };
     let start = match start {
         None => grid.cell([dims[0] / 2, dims[1] / 2, 0]),

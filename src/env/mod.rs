@@ -6,6 +6,7 @@
 pub mod dynamic;
 pub mod field;
 pub mod loaders;
+pub mod obstacles;
 pub mod synth;
 
 /// Linear index of a grid cell: `ix + nx * (iy + ny * iz)`.
@@ -16,7 +17,8 @@ pub type CellId = u32;
 /// A 2-D environment uses `dims[2] == 1`; a time-varying one advances its time axis with
 /// every action (the action offsets say so explicitly). It serialises as its four fields
 /// (`dims`, `origin`, `step`, `actions`): what `serve`'s `info` and Python's
-/// `Planner.grid` show.
+/// `Planner.grid` show, plus `blocked` (the sorted ids of the blocked cells) where the
+/// environment has obstacles.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Grid {
     /// Number of cells along each axis.
@@ -27,6 +29,20 @@ pub struct Grid {
     pub step: [f64; 3],
     /// Cell offset of each action; action 0 must be "stay" (the fallback of off-grid moves).
     pub actions: Vec<[i32; 3]>,
+    /// Cells the robot may not enter ([`obstacles`]); `None`: every cell is free.
+    #[serde(
+        skip_serializing_if = "Option::is_none",
+        serialize_with = "serialize_blocked"
+    )]
+    pub blocked: Option<std::sync::Arc<obstacles::CellMask>>,
+}
+
+// serde's `rc` feature would serialise any Arc; this is the one place that needs it.
+fn serialize_blocked<S: serde::Serializer>(
+    b: &Option<std::sync::Arc<obstacles::CellMask>>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&b.as_deref(), s)
 }
 
 impl Grid {
@@ -59,6 +75,13 @@ impl Grid {
         std::array::from_fn(|i| self.origin[i] + self.step[i] * c[i] as f64)
     }
 
+    /// Whether `cell` is blocked by an obstacle.
+    #[inline]
+    pub fn is_blocked(&self, cell: CellId) -> bool {
+        self.blocked.as_ref().is_some_and(|m| m.contains(cell))
+    }
+
+    /// The cell at `off` from `c`, if it is on the grid and free.
     fn offset(&self, c: [u32; 3], off: [i32; 3]) -> Option<[u32; 3]> {
         let mut out = [0u32; 3];
         for i in 0..3 {
@@ -68,15 +91,18 @@ impl Grid {
             }
             out[i] = v as u32;
         }
-        Some(out)
+        match &self.blocked {
+            Some(m) if m.contains(self.cell(out)) => None,
+            _ => Some(out),
+        }
     }
 
     /// The cell reached by taking `action` in `cell`.
     ///
-    /// A move that would leave the grid becomes "stay" (action 0), as in the paper. If even
-    /// "stay" would leave the grid (the time axis past its last slice, which the planner
-    /// never asks for because simulations end with the episode's budget) the robot keeps
-    /// its cell, so the function is total.
+    /// A move that would leave the grid, or enter a blocked cell, becomes "stay" (action
+    /// 0), as in the paper. If even "stay" would leave the grid (the time axis past its
+    /// last slice, which the planner never asks for because simulations end with the
+    /// episode's budget) the robot keeps its cell, so the function is total.
     pub fn transition(&self, cell: CellId, action: usize) -> CellId {
         self.cell(self.transition_coords(self.coords(cell), action))
     }

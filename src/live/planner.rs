@@ -515,6 +515,7 @@ mod tests {
             origin: [10.0, -2.0, 0.0],
             step: [2.0, 0.5, 1.0],
             actions: vec![[0, 0, 0], [1, 0, 0]],
+            blocked: None,
         }
     }
 

@@ -191,6 +191,7 @@ mod tests {
             origin: [0.0; 3],
             step: [1.0; 3],
             actions: vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]],
+            blocked: None,
         }
     }
 
@@ -251,6 +252,7 @@ mod tests {
             dims: [4, 4, 40],
             origin: [0.0; 3],
             step: [1.0; 3],
+            blocked: None,
             actions: vec![[0, 0, 1], [1, 0, 1], [-1, 0, 1], [0, 1, 1], [0, -1, 1]],
         };
         let start = g.cell([0, 0, 0]);

@@ -276,6 +276,7 @@ mod tests {
             origin: [0.0; 3],
             step: [0.6, 0.6, 0.15],
             actions: vec![[0, 0, 0]],
+            blocked: None,
         };
         let mut gp = Gp::new(Hyperparams {
             mean: 0.02,

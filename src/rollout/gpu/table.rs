@@ -61,6 +61,7 @@ mod tests {
             origin: [0.0; 3],
             step: [1.0; 3],
             actions: vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]],
+            blocked: None,
         };
         let root = grid.cell([10, 10, 0]);
         for d in 0..5u32 {
