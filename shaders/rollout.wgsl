@@ -102,17 +102,28 @@ fn offset(m: BeliefMeta, cell: u32, off: vec4<i32>) -> u32 {
     return u.x + m.dims.x * (u.y + m.dims.y * u.z);
 }
 
-// Grid::transition: off-grid moves become "stay" (action 0); if that too leaves the
-// grid the cell is kept.
-fn transition(m: BeliefMeta, cell: u32, action: u32) -> u32 {
+// Grid::transition with the table slot of the cell reached: a move off the grid, or into
+// a cell the call's hash marks BLOCKED (the host puts every wall a walk can meet there,
+// rollout/gpu/table.rs), becomes "stay" (action 0); if that too is off the grid or
+// blocked, the cell is kept. Returns (cell, slot), the slot EMPTY for a cell outside the
+// table (a host bug, reported by the caller).
+fn step_to(m: BeliefMeta, b: u32, cell: u32, slot: u32, action: u32) -> vec2<u32> {
     var next = offset(m, cell, m.actions[action]);
-    if (next == EMPTY) {
+    var s = EMPTY;
+    if (next != EMPTY) {
+        s = lookup(b, m.hash_mask, next);
+    }
+    if (next == EMPTY || s == BLOCKED) {
         next = offset(m, cell, m.actions[0]);
+        if (next != EMPTY) {
+            s = lookup(b, m.hash_mask, next);
+        }
+        if (next == EMPTY || s == BLOCKED) {
+            next = cell;
+            s = slot;
+        }
     }
-    if (next == EMPTY) {
-        next = cell;
-    }
-    return next;
+    return vec2<u32>(next, s);
 }
 
 // Kernel::eval(a, b): e = sum_i (h_i * d_i) * d_i in axis order, then s * exp(e).
@@ -194,17 +205,23 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     var mm: array<real, PATH_TRI>;
 
     var cell = jobs[off + 4u + plen - 1u];
+    // The walk's cell's slot (the path's last cell's, until the walk moves).
+    var cell_slot = lookup(b, m.hash_mask, cell);
     for (var j = 0u; j < steps; j++) {
         var c: u32;
+        var slot: u32;
         if (j + 1u < plen) {
             c = jobs[off + 4u + 1u + j];
+            slot = lookup(b, m.hash_mask, c);
         } else {
-            cell = transition(m, cell, rollout_action(key, j + 1u - plen, k));
+            let next = step_to(m, b, cell, cell_slot, rollout_action(key, j + 1u - plen, k));
+            cell = next.x;
+            cell_slot = next.y;
             c = cell;
+            slot = cell_slot;
         }
         let out_index = i * MAX_STEPS + j;
-        let slot = lookup(b, m.hash_mask, c);
-        if (slot == EMPTY) {
+        if (slot == EMPTY || slot == BLOCKED) {
             // The walk left the precomputed region (a host bug): report it with the
             // cell and an infinite reward, and stop this simulation.
             outs[out_index] = StepOut(real(bitcast<f32>(0x7f800000u)), c, 0u);

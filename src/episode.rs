@@ -67,6 +67,10 @@ pub struct EpisodeSummary {
     /// cell of the environment's grid ([`crate::metrics`]); null if the GP cannot be built.
     pub map_rmse: Option<f64>,
     pub map_mae: Option<f64>,
+    /// The cells the map metrics compare where obstacles leave fewer than the grid's
+    /// (the free cells only); absent without obstacles (every cell).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_cells: Option<u64>,
     pub wall_seconds: f64,
     pub backend: String,
     /// `planner.time_budget_ms` where one was set: the calls stopped at a deadline, so
@@ -614,6 +618,9 @@ impl Episode {
             accumulated_reward: self.accumulated,
             map_rmse: map.map(|m| m.rmse),
             map_mae: map.map(|m| m.mae),
+            map_cells: map
+                .filter(|_| self.grid.blocked.is_some())
+                .map(|m| m.cells as u64),
             wall_seconds,
             backend: backend.label(),
             time_budget_ms: self.settings.time_budget_ms,

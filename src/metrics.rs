@@ -1,6 +1,6 @@
 //! How well a belief maps the field: errors of the GP posterior mean against the ground
-//! truth over every cell of the environment's grid (space–time cells for the dynamic
-//! function).
+//! truth over every free cell of the environment's grid (space–time cells for the
+//! dynamic function; a blocked cell is land, where no map is wanted).
 //!
 //! Exact and batched: with α = K⁻¹(y − m) the mean at x is m + Σ_j α_j k(x, x_j), O(n)
 //! per cell. The RBF kernel factorises over the axes of a regular grid,
@@ -43,7 +43,8 @@ fn posterior(
     Ok(gp)
 }
 
-/// [`MapErrors`] of the posterior mean after `samples`, over every cell of `env`'s grid.
+/// [`MapErrors`] of the posterior mean after `samples`, over every free cell of `env`'s
+/// grid.
 pub fn map_errors(
     env: &dyn Environment,
     hyp: Hyperparams,
@@ -94,8 +95,12 @@ pub fn map_errors(
                 }
                 dots(simd, &w, &x_rows, &mut row_dots);
                 for (ix, &row_dot) in row_dots.iter().enumerate() {
+                    let cell = (iz * ny + iy) * nx + ix;
+                    if grid.is_blocked(cell as CellId) {
+                        continue;
+                    }
                     let mean = hyp.mean + row_dot;
-                    let e = mean - truth[(iz * ny + iy) * nx + ix];
+                    let e = mean - truth[cell];
                     sq += e * e;
                     abs += e.abs();
                 }
@@ -103,7 +108,7 @@ pub fn map_errors(
             (sq, abs)
         })
         .collect();
-    let cells = nx * ny * nz;
+    let cells = nx * ny * nz - grid.blocked.as_ref().map_or(0, |m| m.count());
     let (sq, abs) = per_slice
         .iter()
         .fold((0.0, 0.0), |(a, b), &(s, t)| (a + s, b + t));

@@ -81,8 +81,8 @@ impl Grid {
         self.blocked.as_ref().is_some_and(|m| m.contains(cell))
     }
 
-    /// The cell at `off` from `c`, if it is on the grid and free.
-    fn offset(&self, c: [u32; 3], off: [i32; 3]) -> Option<[u32; 3]> {
+    /// The cell at `off` from `c`, if it is on the grid, blocked or not.
+    fn on_grid(&self, c: [u32; 3], off: [i32; 3]) -> Option<[u32; 3]> {
         let mut out = [0u32; 3];
         for i in 0..3 {
             let v = c[i] as i64 + off[i] as i64;
@@ -91,10 +91,22 @@ impl Grid {
             }
             out[i] = v as u32;
         }
+        Some(out)
+    }
+
+    /// The cell at `off` from `c`, if it is on the grid and free.
+    fn offset(&self, c: [u32; 3], off: [i32; 3]) -> Option<[u32; 3]> {
+        let out = self.on_grid(c, off)?;
         match &self.blocked {
             Some(m) if m.contains(self.cell(out)) => None,
             _ => Some(out),
         }
+    }
+
+    /// The cell `action` aims at from `cell`, if it is on the grid, blocked or not.
+    pub fn target(&self, cell: CellId, action: usize) -> Option<CellId> {
+        self.on_grid(self.coords(cell), self.actions[action])
+            .map(|c| self.cell(c))
     }
 
     /// The cell reached by taking `action` in `cell`.

@@ -133,7 +133,12 @@ fn argmax_first(values: &[f64]) -> Option<usize> {
 /// one slice per step as with every action, so from its start (25, 25) the 199-step
 /// budget spends 48 steps reaching the corner (49, 49) and sweeps about three rows of the
 /// 50 × 50 plane (198 distinct x-y cells) while the bump circles elsewhere.
+///
+/// With obstacles the sweep is [`lawnmower_around`]'s.
 pub fn lawnmower_actions(grid: &Grid, start: CellId, n: usize) -> Vec<usize> {
+    if grid.blocked.is_some() {
+        return lawnmower_around(grid, start, n);
+    }
     let [nx, ny, _] = grid.dims.map(i64::from);
     let stay_dz = grid.actions[0][2];
     let action_for = |dx: i64, dy: i64| {
@@ -174,6 +179,109 @@ pub fn lawnmower_actions(grid: &Grid, start: CellId, n: usize) -> Vec<usize> {
                 push(0, dy, &mut x, &mut y, &mut out);
             }
         }
+    }
+    out.truncate(n);
+    out
+}
+
+/// The lawnmower on a grid with obstacles: the same rows (from the x-y corner nearest
+/// the start, along x, reversing each row), visiting the free cells reachable from the
+/// start in that order. Blocked cells are skipped; the way to the next unvisited cell of
+/// the sweep is a shortest path over free cells (breadth-first, in action order), which
+/// detours around an island and along a shore; cells passed on the way count as visited.
+/// When every reachable cell is visited the sweep runs again, backwards.
+pub fn lawnmower_around(grid: &Grid, start: CellId, n: usize) -> Vec<usize> {
+    let [nx, ny, _] = grid.dims;
+    let stay_dz = grid.actions[0][2];
+    let c = grid.coords(start);
+    let z = c[2];
+    let free = |x: u32, y: u32| !grid.is_blocked(grid.cell([x, y, z]));
+    // The x-y moves, as (action, dx, dy).
+    let moves: Vec<(usize, i64, i64)> = grid
+        .actions
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o[2] == stay_dz && (o[0], o[1]) != (0, 0))
+        .map(|(a, o)| (a, i64::from(o[0]), i64::from(o[1])))
+        .collect();
+    let step = |x: u32, y: u32, dx: i64, dy: i64| {
+        let (tx, ty) = (x as i64 + dx, y as i64 + dy);
+        (tx >= 0 && ty >= 0 && tx < nx as i64 && ty < ny as i64 && free(tx as u32, ty as u32))
+            .then_some((tx as u32, ty as u32))
+    };
+    // Breadth-first paths from (x, y): the predecessor (cell, action) of every reached cell.
+    let paths_from = |x: u32, y: u32| {
+        let mut prev: Vec<Option<(u32, usize)>> = vec![None; (nx * ny) as usize];
+        let mut seen = vec![false; (nx * ny) as usize];
+        seen[(y * nx + x) as usize] = true;
+        let mut queue = std::collections::VecDeque::from([(x, y)]);
+        while let Some((qx, qy)) = queue.pop_front() {
+            for &(a, dx, dy) in &moves {
+                if let Some((tx, ty)) = step(qx, qy, dx, dy) {
+                    let i = (ty * nx + tx) as usize;
+                    if !seen[i] {
+                        seen[i] = true;
+                        prev[i] = Some((qy * nx + qx, a));
+                        queue.push_back((tx, ty));
+                    }
+                }
+            }
+        }
+        (seen, prev)
+    };
+    let (reachable, _) = paths_from(c[0], c[1]);
+    let (x0, y0) = (
+        if c[0] <= nx - 1 - c[0] { 0 } else { nx - 1 },
+        if c[1] <= ny - 1 - c[1] { 0 } else { ny - 1 },
+    );
+    let mut sweep = Vec::new();
+    for r in 0..ny {
+        let y = if y0 == 0 { r } else { ny - 1 - r };
+        for k in 0..nx {
+            let x = if (x0 == 0) == (r % 2 == 0) {
+                k
+            } else {
+                nx - 1 - k
+            };
+            if reachable[(y * nx + x) as usize] {
+                sweep.push((x, y));
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(n);
+    if sweep.len() <= 1 {
+        out.resize(n, 0);
+        return out;
+    }
+    let (mut x, mut y) = (c[0], c[1]);
+    let mut visited = vec![false; (nx * ny) as usize];
+    visited[(y * nx + x) as usize] = true;
+    let mut next = 0;
+    while out.len() < n {
+        if next == sweep.len() {
+            // Everything visited: sweep back.
+            sweep.reverse();
+            visited.iter_mut().for_each(|v| *v = false);
+            visited[(y * nx + x) as usize] = true;
+            next = 0;
+        }
+        let (wx, wy) = sweep[next];
+        next += 1;
+        if visited[(wy * nx + wx) as usize] {
+            continue;
+        }
+        let (_, prev) = paths_from(x, y);
+        let mut route = Vec::new();
+        let mut at = wy * nx + wx;
+        while let Some((p, a)) = prev[at as usize] {
+            route.push((at, a));
+            at = p;
+        }
+        for &(cell, a) in route.iter().rev() {
+            visited[cell as usize] = true;
+            out.push(a);
+        }
+        (x, y) = (wx, wy);
     }
     out.truncate(n);
     out

@@ -12,6 +12,8 @@ pub const MAX_STEPS: u32 = 32;
 pub const MAX_ACTIONS: usize = 8;
 /// "No cell" / "no slot".
 pub const EMPTY: u32 = u32::MAX;
+/// The table slot of a blocked cell in a call's cell hash (`table.rs`).
+pub const BLOCKED: u32 = u32::MAX - 1;
 /// Threads per workgroup of every entry point.
 pub const WORKGROUP: u32 = 64;
 
@@ -258,6 +260,7 @@ pub fn shader_source(precision: Precision) -> String {
          const MAX_ACTIONS: u32 = {MAX_ACTIONS}u;\n\
          const PATH_TRI: u32 = {tri}u;\n\
          const EMPTY: u32 = {EMPTY}u;\n\
+         const BLOCKED: u32 = {BLOCKED}u;\n\
          const WORKGROUP: u32 = {WORKGROUP}u;\n",
         p = precision.wgsl(),
         tri = MAX_STEPS * (MAX_STEPS + 1) / 2,
@@ -381,7 +384,14 @@ mod tests {
     fn each_constant_is_defined_once_in_the_generated_source() {
         for p in [Precision::F32, Precision::F64] {
             let s = shader_source(p);
-            for name in ["MAX_STEPS", "MAX_ACTIONS", "EMPTY", "WORKGROUP", "PATH_TRI"] {
+            for name in [
+                "MAX_STEPS",
+                "MAX_ACTIONS",
+                "EMPTY",
+                "BLOCKED",
+                "WORKGROUP",
+                "PATH_TRI",
+            ] {
                 assert_eq!(
                     s.matches(&format!("const {name}:")).count(),
                     1,

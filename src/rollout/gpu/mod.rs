@@ -338,9 +338,14 @@ impl RolloutBackend for GpuBackend {
             )));
         }
         let prec = self.dev.precision;
-        // The largest reach of any root: from the grid's centre.
+        // The largest reach of any root: from the grid's centre, without obstacles (which
+        // only shrink a root's reach: its free cells and walls are a subset of it).
+        let open = Grid {
+            blocked: None,
+            ..grid.clone()
+        };
         let centre = grid.cell(grid.dims.map(|d| d / 2));
-        let cell_cap = reachable_cells(grid, centre, self.max_depth).len() as u32;
+        let cell_cap = reachable_cells(&open, centre, self.max_depth).len() as u32;
         let page = match self
             .pages
             .iter()
@@ -458,9 +463,13 @@ impl RolloutBackend for GpuBackend {
             return;
         };
         let page = &self.pages[b.page];
-        let cells = reachable_cells(&b.grid, root, max_depth.min(self.max_depth));
-        let cells = &cells[..cells.len().min(page.dims.cell_cap as usize)];
-        let hash = table::build_hash(cells, page.dims.hash_cap);
+        let reach = table::reach(&b.grid, root, max_depth.min(self.max_depth));
+        let cells = &reach.cells[..reach.cells.len().min(page.dims.cell_cap as usize)];
+        let walls = &reach.walls[..reach
+            .walls
+            .len()
+            .min(page.dims.cell_cap as usize - cells.len())];
+        let hash = table::build_hash(cells, walls, page.dims.hash_cap);
         let mut entries = Bytes::new(prec);
         for &cell in cells {
             entries.reals(&[0.0, 0.0]);

@@ -3,18 +3,43 @@
 
 use std::collections::HashSet;
 
-use super::layout::EMPTY;
+use super::layout::{BLOCKED, EMPTY};
 use crate::env::{CellId, Grid};
 
 /// The cells within `depth` moves of `root`, root first, in breadth-first order.
 pub fn reachable_cells(grid: &Grid, root: CellId, depth: u32) -> Vec<CellId> {
+    reach(grid, root, depth).cells
+}
+
+/// What a planning call's simulations can touch: the free cells within reach, and the
+/// blocked cells a move from one of them (with a move left) could try to enter.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CallReach {
+    /// Free cells within `depth` moves of the root, root first, breadth-first.
+    pub cells: Vec<CellId>,
+    /// Blocked cells next to a cell fewer than `depth` moves from the root: the walls the
+    /// shader must recognise to turn such a move into "stay". Both sets lie within
+    /// `depth` moves of the root on the grid without obstacles, so together they never
+    /// outnumber that grid's reach, which sizes the table.
+    pub walls: Vec<CellId>,
+}
+
+/// The [`CallReach`] of `root` within `depth` moves.
+pub fn reach(grid: &Grid, root: CellId, depth: u32) -> CallReach {
     let mut seen = HashSet::from([root]);
     let mut order = vec![root];
+    let mut walls = Vec::new();
+    let mut wall_seen = HashSet::new();
     let mut frontier = vec![root];
     for _ in 0..depth {
         let mut next = Vec::new();
         for &c in &frontier {
             for a in 0..grid.num_actions() {
+                if let Some(t) = grid.target(c, a).filter(|&t| grid.is_blocked(t)) {
+                    if wall_seen.insert(t) {
+                        walls.push(t);
+                    }
+                }
                 let n = grid.transition(c, a);
                 if seen.insert(n) {
                     order.push(n);
@@ -24,7 +49,10 @@ pub fn reachable_cells(grid: &Grid, root: CellId, depth: u32) -> Vec<CellId> {
         }
         frontier = next;
     }
-    order
+    CallReach {
+        cells: order,
+        walls,
+    }
 }
 
 /// The shader's hash of a cell id (the same PCG hash as the rollout keys).
@@ -32,18 +60,24 @@ fn hash_slot(cell: CellId, mask: u32) -> u32 {
     super::super::rng::pcg_hash(cell) & mask
 }
 
-/// Linear-probing hash of `cells` (slot i holds `cells[i]`) with `capacity` entries, a
-/// power of two larger than `cells.len()`; entries are [cell, slot], EMPTY when free.
-pub fn build_hash(cells: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
-    debug_assert!(capacity.is_power_of_two() && cells.len() < capacity as usize);
+/// Linear-probing hash of `cells` (slot i holds `cells[i]`) and of `walls` (marked
+/// [`BLOCKED`]) with `capacity` entries, a power of two larger than both together;
+/// entries are [cell, slot], EMPTY when free.
+pub fn build_hash(cells: &[CellId], walls: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
+    debug_assert!(capacity.is_power_of_two() && cells.len() + walls.len() < capacity as usize);
     let mask = capacity - 1;
     let mut hash = vec![[EMPTY, EMPTY]; capacity as usize];
-    for (slot, &c) in cells.iter().enumerate() {
+    let entries = cells
+        .iter()
+        .enumerate()
+        .map(|(slot, &c)| (c, slot as u32))
+        .chain(walls.iter().map(|&w| (w, BLOCKED)));
+    for (c, slot) in entries {
         let mut h = hash_slot(c, mask);
         while hash[h as usize][0] != EMPTY {
             h = (h + 1) & mask;
         }
-        hash[h as usize] = [c, slot as u32];
+        hash[h as usize] = [c, slot];
     }
     hash
 }
@@ -76,7 +110,7 @@ mod tests {
     #[test]
     fn hash_finds_every_cell_and_nothing_else() {
         let cells: Vec<u32> = (0..100).map(|i| i * 7 + 3).collect();
-        let hash = build_hash(&cells, 256);
+        let hash = build_hash(&cells, &[], 256);
         let lookup = |cell: u32| {
             let mut h = hash_slot(cell, 255);
             loop {
