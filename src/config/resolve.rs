@@ -102,6 +102,7 @@ impl Config {
         };
         let grid = base.grid();
         let mut mask = mask;
+        let file_abs = file.as_ref().and_then(|(f, _)| std::path::absolute(f).ok());
         if let Some((file, side)) = file {
             let opts = match &self.environment {
                 EnvironmentConfig::Field { .. } => load_options(&self.environment, path)?,
@@ -132,6 +133,14 @@ impl Config {
                 None => m,
                 Some(nd) => CellMask::from_fn(m.cells(), |c| m.contains(c) || nd.contains(c)),
             });
+        }
+        // The written config names the file absolutely, so that a summary's config loads
+        // the same obstacles from anywhere on this machine (its figures draw them).
+        if let Some(abs) = file_abs {
+            match &mut self.environment {
+                EnvironmentConfig::Dynamic { obstacles, .. }
+                | EnvironmentConfig::Field { obstacles, .. } => *obstacles = Some(abs),
+            }
         }
         let mask = Arc::new(mask.expect("a file or a no-data mask"));
         let mut g = grid.clone();

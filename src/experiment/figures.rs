@@ -172,11 +172,18 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
     made.push(p);
     // Trajectories of seed 0 over the field's maximum over time (the bump's track):
     // drawn for the dynamic function only, whose field is known without its data.
-    if environment_of(&seed_dir(&methods[0].1, 0).join("summary.json"))?.as_deref()
-        == Some("dynamic")
-    {
-        let env = crate::env::dynamic::DynamicFunction::new();
-        let field = crate::env::dynamic::max_over_time(&env);
+    let summary0 = seed_dir(&methods[0].1, 0).join("summary.json");
+    if environment_of(&summary0)?.as_deref() == Some("dynamic") {
+        let env = dynamic_of(&summary0);
+        let field = crate::env::dynamic::max_over_time(&*env);
+        let g = env.grid();
+        let blocked: Vec<Vec<bool>> = (0..g.dims[1])
+            .map(|iy| {
+                (0..g.dims[0])
+                    .map(|ix| g.is_blocked(g.cell([ix, iy, 0])))
+                    .collect()
+            })
+            .collect();
         let mut panels = Vec::new();
         for (name, p) in &methods {
             let steps = seed_dir(p, 0).join("steps.csv");
@@ -191,10 +198,25 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             ));
         }
         let p = dir.join("trajectories.svg");
-        super::plot::trajectories(&p, &field, &panels)?;
+        super::plot::trajectories(&p, &field, &blocked, &panels)?;
         made.push(p);
     }
     Ok(made)
+}
+
+/// The dynamic function as the episode of `summary` (a summary.json) ran it: with the
+/// obstacles its config names (recorded as an absolute path), or without any where that
+/// config no longer loads (a file since moved), so the figure is still drawn.
+fn dynamic_of(summary: &Path) -> std::sync::Arc<dyn crate::env::Environment> {
+    let cfg = std::fs::read_to_string(summary)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("config")?.as_str().map(str::to_string))
+        .and_then(|c| Config::from_toml(&c, summary).ok());
+    match cfg.and_then(|c| c.environment()) {
+        Some(env) => env,
+        None => std::sync::Arc::new(crate::env::dynamic::DynamicFunction::new()),
+    }
 }
 
 /// The `environment` an episode's summary.json names (`None` without the file).

@@ -295,10 +295,12 @@ pub fn band(
 }
 
 /// Figs. 1a/5: trajectories (grid x, y) over a background field, one panel per method.
-/// `field[iy][ix]` is drawn as a heat map.
+/// `field[iy][ix]` is drawn as a heat map, and the cells where `blocked[iy][ix]` (empty:
+/// none) in dark grey.
 pub fn trajectories(
     path: &Path,
     field: &[Vec<f64>],
+    blocked: &[Vec<bool>],
     panels: &[(String, Vec<(u32, u32)>)],
 ) -> Result<(), PlotError> {
     let e = err(path);
@@ -336,9 +338,13 @@ pub fn trajectories(
             .draw_series(field.iter().enumerate().flat_map(|(iy, row)| {
                 row.iter().enumerate().map(move |(ix, &v)| {
                     let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.0 };
+                    let colour = match blocked.get(iy).and_then(|r| r.get(ix)) {
+                        Some(true) => RGBColor(70, 70, 70).filled(),
+                        _ => heat(t).mix(0.6).filled(),
+                    };
                     Rectangle::new(
                         [(ix as f64, iy as f64), (ix as f64 + 1.0, iy as f64 + 1.0)],
-                        heat(t).mix(0.6).filled(),
+                        colour,
                     )
                 })
             }))
