@@ -235,7 +235,8 @@ fn geotiff_cells_at_their_model_coordinates_with_gdal_nodata() {
     .unwrap();
     assert_eq!(s.len(), 11);
     let mut k = 0;
-    for i in 0..3 {
+    // The samples run south to north (the last row first), whichever way the file does.
+    for i in (0..3).rev() {
         for j in 0..4 {
             if i * 4 + j == 6 {
                 continue;
@@ -273,16 +274,17 @@ fn esri_ascii_grid_north_row_first_and_nodata() {
     std::fs::write(&p, ASC).unwrap();
     assert_eq!(detect_format(&p).unwrap(), FileFormat::Asc);
     let s = load_raster(&p, FileFormat::Asc, &RasterOptions::default()).unwrap();
-    assert_eq!(s.values, vec![1.0, 2.0, 3.0, 4.0, 6.0]);
+    // The samples run south to north: the file's second (south) row first.
+    assert_eq!(s.values, vec![4.0, 6.0, 1.0, 2.0, 3.0]);
     // Lower-left corner (100, 200), 5 m cells: the first (north) row's centres are at
     // y = 200 + 1.5·5, the second's at 200 + 0.5·5.
-    assert_eq!(s.points[0], [102.5, 207.5, 0.0]);
-    assert_eq!(s.points[2], [112.5, 207.5, 0.0]);
-    assert_eq!(s.points[4], [112.5, 202.5, 0.0]);
+    assert_eq!(s.points[2], [102.5, 207.5, 0.0]);
+    assert_eq!(s.points[4], [112.5, 207.5, 0.0]);
+    assert_eq!(s.points[1], [112.5, 202.5, 0.0]);
     // Centre registration.
     std::fs::write(&p, ASC.replace("llcorner", "llcenter")).unwrap();
     let s = load_raster(&p, FileFormat::Asc, &RasterOptions::default()).unwrap();
-    assert_eq!(s.points[0], [100.0, 205.0, 0.0]);
+    assert_eq!(s.points[2], [100.0, 205.0, 0.0]);
     for (text, needle) in [
         (ASC.replace("ncols 3", "ncols x"), "line 1: ncols"),
         (ASC.replace("cellsize 5", ""), "no `cellsize`"),

@@ -1,6 +1,12 @@
 //! ESRI ASCII grids (`.asc`): a header of `ncols`, `nrows`, `xllcorner`/`xllcenter`,
 //! `yllcorner`/`yllcenter`, `cellsize` and an optional `NODATA_value`, then `nrows` rows
 //! of `ncols` numbers, the northernmost row first.
+//!
+//! The format fixes its axes' directions: y descends down the file (north row first) and
+//! x ascends along a row; the raster code puts the cells in increasing y when it makes
+//! samples or a grid of them, keeping each cell's position. There is no way to write an
+//! ascending y or a descending x in the format, and a negative `cellsize` (which some
+//! tools might mean as either) is refused rather than guessed at.
 
 use std::path::Path;
 

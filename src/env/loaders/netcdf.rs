@@ -208,6 +208,11 @@ fn read(path: &Path, variable: Option<&str>) -> Result<NcVar, LoadError> {
     })
 }
 
+/// Whether coordinates `c` strictly decrease (more than one of them).
+fn decreasing(c: &[f64]) -> bool {
+    c.len() > 1 && c.windows(2).all(|w| w[1] < w[0])
+}
+
 /// The spacing of evenly spaced coordinates `c` (named `what`).
 fn spacing(path: &Path, what: &str, c: &[f64]) -> Result<f64, LoadError> {
     let d = c[1] - c[0];
@@ -248,7 +253,9 @@ fn frame_times(path: &Path, what: &str, c: &[f64]) -> Result<(f64, Option<Vec<f6
     if !c.windows(2).all(|w| w[1] > w[0]) || !c.iter().all(|t| t.is_finite()) {
         return Err(LoadError::Data {
             path: path.to_path_buf(),
-            message: format!("time coordinate {what:?} must be finite and strictly increasing"),
+            message: format!(
+                "time coordinate {what:?} must be finite and strictly increasing (or strictly decreasing)"
+            ),
         });
     }
     let t0 = c[0];
@@ -330,11 +337,22 @@ fn samples_of(path: &Path, v: &NcVar, nodata: Option<f64>) -> Result<Samples, Lo
         values: Vec::new(),
         three_d,
     };
-    let mut values = v.values.iter();
-    for &z in cz.iter().take(nz) {
-        for &y in cy.iter().take(ny) {
-            for &x in cx.iter().take(nx) {
-                let val = *values.next().expect("the shape's count of values");
+    // Each axis in increasing coordinate, whichever way the file stores it (north-first
+    // latitude, a depth axis stored bottom up): a file and its mirror image give the same
+    // samples in the same order, so kNN ties, the GP's sample order and the fit's strided
+    // subset do not depend on the file's axis order.
+    let order = |c: &[f64], n: usize| -> Vec<usize> {
+        if decreasing(c) {
+            (0..n).rev().collect()
+        } else {
+            (0..n).collect()
+        }
+    };
+    for k in order(cz, nz) {
+        for i in order(cy, ny) {
+            for j in order(cx, nx) {
+                let (x, y, z) = (cx[j], cy[i], cz[k]);
+                let val = v.values[(k * ny + i) * nx + j];
                 if val.is_nan() || Some(val) == nodata {
                     continue;
                 }
@@ -353,9 +371,11 @@ fn samples_of(path: &Path, v: &NcVar, nodata: Option<f64>) -> Result<Samples, Lo
 }
 
 /// A (time, y, x) variable as [`Frames`]: x and y evenly spaced with one spacing (the
-/// cells); time increasing, evenly spaced (the frame interval) or not (daily satellite
-/// products with missing days: the frames keep their times); positions and times are
-/// shifted to start at 0. Every value must be data.
+/// cells), each increasing or decreasing; time strictly monotonic, evenly spaced (the
+/// frame interval) or not (daily satellite products with missing days: the frames keep
+/// their times); a decreasing axis is read backwards, so the frames run forward in time,
+/// south to north and west to east; positions and times are shifted to start at 0. Every
+/// value must be data.
 pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames, LoadError> {
     let bad = |message: String| LoadError::Data {
         path: path.to_path_buf(),
@@ -375,7 +395,14 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
             v.shape
         )));
     }
-    let (interval, times) = frame_times(path, &v.dims[0], &v.coords[0])?;
+    // Frames stored latest first are read in time order, like a decreasing x or y.
+    let flip_t = decreasing(&v.coords[0]);
+    let t_coords: Vec<f64> = if flip_t {
+        v.coords[0].iter().rev().copied().collect()
+    } else {
+        v.coords[0].clone()
+    };
+    let (interval, times) = frame_times(path, &v.dims[0], &t_coords)?;
     let (dy, flip_y) = spacing_either_way(path, &v.dims[1], &v.coords[1])?;
     let (dx, flip_x) = spacing_either_way(path, &v.dims[2], &v.coords[2])?;
     if ((dx - dy) / dx).abs() > 1e-9 {
@@ -391,13 +418,14 @@ pub fn load_netcdf_frames(path: &Path, variable: Option<&str>) -> Result<Frames,
     }
     // The engine's frames run south to north and west to east: a decreasing axis is read
     // backwards, so a frame's row i is still the i-th smallest y.
-    let data = if flip_x || flip_y {
+    let data = if flip_x || flip_y || flip_t {
         let at = |n: usize, i: usize, flip: bool| if flip { n - 1 - i } else { i };
         let mut out = Vec::with_capacity(v.values.len());
         for t in 0..nt {
             for i in 0..ny {
                 for j in 0..nx {
-                    out.push(v.values[(t * ny + at(ny, i, flip_y)) * nx + at(nx, j, flip_x)]);
+                    let f = at(nt, t, flip_t);
+                    out.push(v.values[(f * ny + at(ny, i, flip_y)) * nx + at(nx, j, flip_x)]);
                 }
             }
         }

@@ -73,10 +73,18 @@ fn cells_to_samples(
 ) -> Result<Samples, LoadError> {
     let mut points = Vec::new();
     let mut vals = Vec::new();
-    for (l, r) in layers.iter().enumerate() {
+    // Layers are visited in increasing depth, rows in increasing y and columns in
+    // increasing x, whichever way the file runs (a north-up GeoTIFF or ESRI grid stores
+    // its northernmost row first): the samples of a file and of its mirror image are the
+    // same list, so kNN ties and the GP's sample order, and with them the ground truth and
+    // the fit, do not depend on the file's row order. Each cell keeps the position its
+    // own index gives, bit for bit.
+    let depth_order = ascending(layers.len(), depth.map_or(1.0, |d| d.1));
+    for l in depth_order {
+        let r = &layers[l];
         let z = depth.map_or(0.0, |(z0, dz)| z0 + l as f64 * dz);
-        for i in 0..r.rows {
-            for j in 0..r.cols {
+        for i in ascending(r.rows, r.georef.dy) {
+            for j in ascending(r.cols, r.georef.dx) {
                 let v = r.values[i * r.cols + j];
                 if v.is_nan() || Some(v) == nodata {
                     continue;
@@ -127,6 +135,16 @@ fn cells_to_samples(
         });
     }
     Ok(s)
+}
+
+/// The indices 0..`n` of cells `step` apart, in increasing coordinate: backwards for a
+/// negative step.
+fn ascending(n: usize, step: f64) -> Box<dyn Iterator<Item = usize>> {
+    if step < 0.0 {
+        Box::new((0..n).rev())
+    } else {
+        Box::new(0..n)
+    }
 }
 
 /// The old entry point of the plain rasters: cell (i, j) at (j·cell, i·cell), NaN only.
@@ -239,6 +257,9 @@ impl Frames {
 
 /// Loads a 3-D array (t, y, x) of a `.npy` or `.npz` file as [`Frames`] `interval` apart.
 /// Every value must be finite (no-data cells are not supported in time-varying fields).
+/// The array has no coordinates, so no axis of it can be descending: index f is frame f,
+/// row i is at y = i·`cell`, column j at x = j·`cell` (a NetCDF file's coordinates, which
+/// may run either way, are read by the `netcdf` loader).
 pub fn load_frames(
     path: &Path,
     format: FileFormat,
@@ -349,6 +370,12 @@ fn read_raster(path: &Path, format: FileFormat, opts: &RasterOptions) -> Result<
 
 /// Loads a raster from a CSV matrix (rows = y, columns = x, no header; `nan` marks no
 /// data; `#` comment lines and blank lines are skipped) with `cell` metres between cells.
+///
+/// The matrix has no coordinates, so it has no axis that could be descending: its rows are
+/// positions, the first at y = 0 and each next one `cell` further north, its columns from
+/// x = 0 eastwards. A matrix written northernmost row first (as a map is read) comes out
+/// mirrored north to south, and nothing in the file could say so: reverse its rows, or
+/// write it as an ESRI grid (`.asc`), whose rows are north-first by definition.
 pub fn load_raster_csv(path: &Path, cell: f64) -> Result<Samples, LoadError> {
     let (rows, cols, values) = load_raster_csv_raw(path)?;
     raster_samples(path, rows, cols, &values, cell)
@@ -407,6 +434,8 @@ fn load_raster_csv_raw(path: &Path) -> Result<(usize, usize, Vec<f64>), LoadErro
 
 /// Loads a raster from a NumPy `.npy` file: a 2-D array of any integer or float dtype
 /// (either byte order, C or Fortran order), rows = y, with `cell` metres between cells.
+/// A bare array has no coordinates (so no descending axis): row i is at y = i·`cell`,
+/// column j at x = j·`cell`, as for a CSV matrix ([`load_raster_csv`]).
 pub fn load_npy(path: &Path, cell: f64) -> Result<Samples, LoadError> {
     let r = array_raster(path, npy::read_npy(path)?, cell)?;
     raster_to_samples(path, &r, None)
