@@ -26,9 +26,12 @@ pub struct StepRecord {
     pub ix: u32,
     pub iy: u32,
     pub iz: u32,
-    /// Ground-truth value sampled there.
+    /// The value measured there, which the belief took: the ground truth plus the sensor's
+    /// noise (`environment.sensor_noise`, 0 by default), or a live caller's measurement.
     pub value: f64,
-    /// Sum of every ground-truth sample so far, the first included.
+    /// The ground truth there; empty for a live caller's measurement.
+    pub truth: Option<f64>,
+    /// Sum of the ground truth (live: of the measurements) so far, the first included.
     pub accumulated_reward: f64,
     /// The planning call that chose this step's action (empty for step 0).
     pub planning_call: Option<u32>,
@@ -62,7 +65,12 @@ pub struct EpisodeSummary {
     pub leaf_rollouts: u64,
     /// How many planning calls committed to each number of steps.
     pub commitment_counts: BTreeMap<u32, u32>,
+    /// Sum of the ground truth at the visited cells (the paper's score).
     pub accumulated_reward: f64,
+    /// Sum of the measured values (steps.csv's `value`), what the planner saw; absent from
+    /// summaries written before it.
+    #[serde(default)]
+    pub accumulated_measured: Option<f64>,
     /// RMSE and MAE of the final GP posterior mean against the ground truth over every
     /// cell of the environment's grid ([`crate::metrics`]); null if the GP cannot be built.
     pub map_rmse: Option<f64>,
@@ -152,6 +160,7 @@ pub struct Episode {
     belief: BeliefId,
     cell: CellId,
     accumulated: f64,
+    measured: f64,
     budget: u32,
     step: u32,
     calls: u32,
@@ -171,17 +180,20 @@ impl Episode {
         backend: &mut dyn RolloutBackend,
     ) -> Result<Self, EpisodeError> {
         let cell = scenario.env.start();
-        let value = scenario.env.truth(cell);
-        Self::start_at(scenario, seed, backend, cell, value)
+        let truth = scenario.env.truth(cell);
+        let value = crate::sensor::measure(truth, scenario.sensor_noise, seed, 0);
+        Self::start_at(scenario, seed, backend, cell, Some(truth), value)
     }
 
     /// Opens the episode's belief with a first sample given by the caller (a live robot's
-    /// first measurement at `cell`) instead of the environment's start and ground truth.
+    /// first measurement `value` at `cell`, `truth` = `None`: the ground truth there is
+    /// not known) instead of the environment's start and ground truth.
     pub fn start_at(
         scenario: &Scenario,
         seed: u64,
         backend: &mut dyn RolloutBackend,
         cell: CellId,
+        truth: Option<f64>,
         value: f64,
     ) -> Result<Self, EpisodeError> {
         let started = Instant::now();
@@ -212,7 +224,8 @@ impl Episode {
             iy: c[1],
             iz: c[2],
             value,
-            accumulated_reward: value,
+            truth,
+            accumulated_reward: truth.unwrap_or(value),
             planning_call: None,
             simulations: 0,
             total_simulations: 0,
@@ -232,7 +245,8 @@ impl Episode {
             grid,
             belief,
             cell,
-            accumulated: value,
+            accumulated: truth.unwrap_or(value),
+            measured: value,
             budget: scenario.steps,
             step: 0,
             calls: 0,
@@ -405,8 +419,9 @@ impl Episode {
         let plan = self.conclude_call(call);
         for i in 0..plan.actions.len() {
             let cell = self.grid.transition(self.cell, plan.actions[i]);
-            let value = self.env.truth(cell);
-            let rec = self.take_sample(Some((&plan, i)), cell, value, backend)?;
+            let (truth, sigma) = (self.env.truth(cell), self.scenario.sensor_noise);
+            let value = crate::sensor::measure(truth, sigma, self.seed, self.step + 1);
+            let rec = self.take_sample(Some((&plan, i)), cell, Some(truth), value, backend)?;
             on_step(&rec);
         }
         Ok(())
@@ -509,7 +524,8 @@ impl Episode {
         Ok(Some(self.conclude_call(call)))
     }
 
-    /// Takes a real sample: the robot is at `cell` and measured `value` there. `planned`
+    /// Takes a real sample: the robot is at `cell` and measured `value` there, where the
+    /// ground truth is `truth` (`None` for a live caller's sample: not known). `planned`
     /// names the action of a [`CallPlan`] that brought it there (its index in the plan),
     /// or `None` for a sample no plan asked for (recorded without an action). Every sample
     /// after the first spends one step of the budget (never below the last one).
@@ -517,11 +533,13 @@ impl Episode {
         &mut self,
         planned: Option<(&CallPlan, usize)>,
         cell: CellId,
+        truth: Option<f64>,
         value: f64,
         backend: &mut dyn RolloutBackend,
     ) -> Result<StepRecord, EpisodeError> {
-        let accumulated = self.accumulated + value;
-        if !accumulated.is_finite() {
+        let accumulated = self.accumulated + truth.unwrap_or(value);
+        let measured = self.measured + value;
+        if !(accumulated.is_finite() && measured.is_finite()) {
             return Err(EpisodeError::NonFiniteReward {
                 step: self.step + 1,
                 value,
@@ -533,6 +551,7 @@ impl Episode {
         backend.observe(self.belief, cell, value)?;
         self.cell = cell;
         self.accumulated = accumulated;
+        self.measured = measured;
         self.budget = self.budget.saturating_sub(1).max(1);
         self.step += 1;
         let c = self.grid.coords(self.cell);
@@ -544,6 +563,7 @@ impl Episode {
             iy: c[1],
             iz: c[2],
             value,
+            truth,
             accumulated_reward: self.accumulated,
             planning_call: planned.map(|(p, _)| p.call),
             simulations: match planned {
@@ -612,6 +632,7 @@ impl Episode {
             leaf_rollouts: self.total * self.settings.rollouts_per_leaf.max(1) as u64,
             commitment_counts: self.commitment_counts,
             accumulated_reward: self.accumulated,
+            accumulated_measured: Some(self.measured),
             map_rmse: map.map(|m| m.rmse),
             map_mae: map.map(|m| m.mae),
             wall_seconds,

@@ -8,7 +8,8 @@
 //! - [`runner`]: the one place that decides how episodes execute (episode-parallel on the
 //!   CPU, lockstep on the GPU, [`runner::lockstep`]).
 //! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
-//! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief.
+//! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief;
+//!   [`sensor`]: what the simulated sensor measures there (the truth, or truth + noise).
 //! - [`live`]: the same loop for live use (samples from the caller, [`live::planner`]);
 //!   [`live::serve`] puts it on JSON lines.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
@@ -39,5 +40,6 @@ pub mod planner;
 pub mod rollout;
 pub mod runner;
 pub mod scenario;
+pub mod sensor;
 pub mod simd;
 pub mod stats;

@@ -44,6 +44,10 @@ pub struct Scenario {
     /// The config's backend choice and GPU precision (a command line may override them).
     pub backend: BackendKind,
     pub gpu_precision: PrecisionChoice,
+    /// The simulated sensor's noise σ (`environment.sensor_noise`; 0 = the ground truth),
+    /// applied to the samples an episode executes ([`crate::sensor`]), never to a live
+    /// caller's own measurements.
+    pub sensor_noise: f64,
     /// The config as TOML, recorded in every summary.
     pub config_toml: Arc<str>,
 }

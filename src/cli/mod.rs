@@ -36,6 +36,7 @@ pub fn load_config(path: &Path) -> Result<Config> {
     let cfg = Config::from_path(path)?;
     print::say_detected(&cfg);
     print::say_deadline(&cfg);
+    print::say_sensor_noise(&cfg);
     Ok(cfg)
 }
 

@@ -39,6 +39,14 @@ pub fn say_deadline(cfg: &Config) {
     }
 }
 
+/// A noisy sensor whose variance the belief's GP noise does not cover: said once, when
+/// the config is loaded ([`Config::sensor_noise_warning`]).
+pub fn say_sensor_noise(cfg: &Config) {
+    if let Some(w) = cfg.sensor_noise_warning() {
+        eprintln!("warning: {w}");
+    }
+}
+
 /// The error and its causes on one line, leaving out a cause whose text the line already
 /// holds: many errors spell their source in their own message (thiserror's `{source}`,
 /// `{0}` of a `#[from]`), and printing the chain as well said everything twice.

@@ -105,10 +105,15 @@ pub struct Config {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum EnvironmentConfig {
-    /// The paper's dynamic function (eq. 2). (Empty structs rather than unit variants
-    /// here and below, so that a key beside the tag is an error: serde ignores the rest of
-    /// an internally tagged unit variant's table even with deny_unknown_fields.)
-    Dynamic {},
+    /// The paper's dynamic function (eq. 2). (A struct variant rather than a unit one, so
+    /// that a key beside the tag is an error: serde ignores the rest of an internally
+    /// tagged unit variant's table even with deny_unknown_fields.)
+    Dynamic {
+        /// The simulated sensor's noise σ (field units; 0, the default: the truth), read
+        /// with [`EnvironmentConfig::sensor_noise`] ([`crate::sensor`]).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        sensor_noise: f64,
+    },
     /// A static field from scattered survey samples (CSV), see [`crate::env::field`].
     // The keys are the file's, flat under `[environment]`; those about reading the file
     // become a [`LoadOptions`] when it is loaded (`resolve.rs`). They cannot be that type
@@ -176,6 +181,9 @@ pub enum EnvironmentConfig {
             deserialize_with = "crate::limits::exact_array"
         )]
         start: Option<[u32; 3]>,
+        /// The simulated sensor's noise σ, as for the dynamic function.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        sensor_noise: f64,
     },
 }
 
@@ -207,6 +215,7 @@ impl EnvironmentConfig {
             raster_cell_size: None,
             cells,
             start,
+            sensor_noise: 0.0,
         }
     }
 }
@@ -246,6 +255,10 @@ impl PartialEq for LoadedField {
     fn eq(&self, other: &Self) -> bool {
         Arc::ptr_eq(&self.0, &other.0)
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {

@@ -159,7 +159,7 @@ impl Config {
     /// config assembled by hand rather than parsed).
     pub fn environment(&self) -> Option<Arc<dyn Environment>> {
         match (&self.environment, &self.field) {
-            (EnvironmentConfig::Dynamic {}, _) => Some(Arc::new(DynamicFunction::new())),
+            (EnvironmentConfig::Dynamic { .. }, _) => Some(Arc::new(DynamicFunction::new())),
             (EnvironmentConfig::Field { .. }, Some(f)) => Some(f.0.clone()),
             (EnvironmentConfig::Field { .. }, None) => None,
         }
@@ -190,8 +190,18 @@ impl Config {
             seed: self.seed,
             backend: self.backend,
             gpu_precision: self.gpu_precision,
+            sensor_noise: self.environment.sensor_noise(),
             config_toml: self.to_toml().into(),
         })
+    }
+}
+
+impl EnvironmentConfig {
+    /// The simulated sensor's noise σ (`sensor_noise`, either kind; 0 = noiseless).
+    pub fn sensor_noise(&self) -> f64 {
+        match self {
+            Self::Dynamic { sensor_noise } | Self::Field { sensor_noise, .. } => *sensor_noise,
+        }
     }
 }
 

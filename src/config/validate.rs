@@ -17,6 +17,7 @@ impl Config {
         let keyed = limit_error(path);
         self.gp.validate().map_err(&keyed)?;
         reward_c(self.reward.c).map_err(&keyed)?;
+        sensor_noise(self.environment.sensor_noise()).map_err(&keyed)?;
         self.planner.validate().map_err(&keyed)?;
         allocation(&self.episode.allocation, path)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
@@ -33,6 +34,36 @@ fn reward_c(c: f64) -> Result<(), LimitError> {
         ));
     }
     Ok(())
+}
+
+/// `environment.sensor_noise`, the simulated sensor's σ: finite, ≥ 0 and at most the
+/// limit on a field value (a measurement must stay a value the belief takes).
+fn sensor_noise(sigma: f64) -> Result<(), LimitError> {
+    let limit = crate::limits::MAX_OBSERVED_VALUE;
+    if !(sigma.is_finite() && (0.0..=limit).contains(&sigma)) {
+        return Err(LimitError::new(
+            "environment.sensor_noise",
+            format!("must be finite, >= 0 and at most {limit:e}, got {sigma}"),
+        ));
+    }
+    Ok(())
+}
+
+impl Config {
+    /// The warning a config with a noisy sensor deserves when its belief's GP `noise` (a
+    /// variance) is below the sensor's σ²: the belief then trusts each measurement more
+    /// than it should. `None` when there is nothing to say (σ = 0, or noise ≥ σ²). The
+    /// binary prints it on stderr when it loads the config.
+    pub fn sensor_noise_warning(&self) -> Option<String> {
+        let sigma = self.environment.sensor_noise();
+        let noise = self.hyperparams().noise;
+        (sigma > 0.0 && noise < sigma * sigma).then(|| {
+            format!(
+                "environment.sensor_noise = {sigma}: gp.noise = {noise} is below the sensor's variance σ² = {}, so the belief trusts each measurement more than it should (set gp.noise to at least σ², e.g. σ² + the fitted noise)",
+                sigma * sigma
+            )
+        })
+    }
 }
 
 /// `episode.allocation`: a beta curve's shapes where its CDF is accurate, an adaptive
@@ -66,7 +97,7 @@ fn steps(e: &EpisodeConfig, env: &EnvironmentConfig) -> Result<(), LimitError> {
             ),
         ));
     }
-    if matches!(env, EnvironmentConfig::Dynamic {}) {
+    if matches!(env, EnvironmentConfig::Dynamic { .. }) {
         let slices = DynamicFunction::new().grid().dims[2];
         if e.steps > slices {
             return Err(LimitError::new(

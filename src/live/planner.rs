@@ -395,12 +395,13 @@ impl Planner {
                     self.seed,
                     self.backend.as_mut(),
                     cell,
+                    None,
                     value,
                 )?);
             }
             Some(ep) => {
                 let planned = index.and_then(|i| self.committed.as_ref().map(|c| (&c.plan, i)));
-                ep.take_sample(planned, cell, value, self.backend.as_mut())?;
+                ep.take_sample(planned, cell, None, value, self.backend.as_mut())?;
             }
         }
         Ok(())

@@ -28,10 +28,13 @@ total_simulations = {total}
     Config::from_toml(&text, Path::new("<test>")).unwrap()
 }
 
-/// A record without its wall-clock field.
+/// A record without its wall-clock field and its ground truth (a live caller gives only
+/// its measurement; without sensor noise the episode's truth is its value).
 fn strip(r: &StepRecord) -> StepRecord {
+    assert!(r.truth.is_none() || r.truth == Some(r.value), "{r:?}");
     StepRecord {
         planning_seconds: 0.0,
+        truth: None,
         ..r.clone()
     }
 }
