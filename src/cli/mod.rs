@@ -37,6 +37,7 @@ pub fn load_config(path: &Path) -> Result<Config> {
     print::say_detected(&cfg);
     print::say_deadline(&cfg);
     print::say_obstacles(&cfg);
+    print::say_sensor_noise(&cfg);
     Ok(cfg)
 }
 

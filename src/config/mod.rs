@@ -122,6 +122,10 @@ pub enum EnvironmentConfig {
         /// GeoJSON obstacles: which side of the polygons is blocked (default "outside").
         #[serde(default, skip_serializing_if = "Option::is_none")]
         blocked: Option<BlockedSide>,
+        /// The simulated sensor's noise σ (field units; 0, the default: the truth), read
+        /// with [`EnvironmentConfig::sensor_noise`] ([`crate::sensor`]).
+        #[serde(default, skip_serializing_if = "is_zero")]
+        sensor_noise: f64,
     },
     /// A static field from scattered survey samples (CSV), see [`crate::env::field`].
     // The keys are the file's, flat under `[environment]`; those about reading the file
@@ -201,6 +205,9 @@ pub enum EnvironmentConfig {
         /// "obstacle" blocks them (land around a lake).
         #[serde(default, skip_serializing_if = "is_default_no_data")]
         no_data: NoData,
+        /// The simulated sensor's noise σ, as for the dynamic function.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        sensor_noise: f64,
     },
 }
 
@@ -235,13 +242,16 @@ impl EnvironmentConfig {
             obstacles: None,
             blocked: None,
             no_data: NoData::default(),
+            sensor_noise: 0.0,
         }
     }
 
     /// The obstacles file and the side of its polygons that is blocked, if any.
     pub fn obstacles(&self) -> Option<(&Path, Option<BlockedSide>)> {
         match self {
-            Self::Dynamic { obstacles, blocked }
+            Self::Dynamic {
+                obstacles, blocked, ..
+            }
             | Self::Field {
                 obstacles, blocked, ..
             } => obstacles.as_deref().map(|o| (o, *blocked)),
@@ -301,6 +311,10 @@ impl PartialEq for LoadedObstacles {
     fn eq(&self, other: &Self) -> bool {
         Arc::ptr_eq(&self.mask, &other.mask)
     }
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {

@@ -321,8 +321,18 @@ impl Config {
             seed: self.seed,
             backend: self.backend,
             gpu_precision: self.gpu_precision,
+            sensor_noise: self.environment.sensor_noise(),
             config_toml: self.to_toml().into(),
         })
+    }
+}
+
+impl EnvironmentConfig {
+    /// The simulated sensor's noise σ (`sensor_noise`, either kind; 0 = noiseless).
+    pub fn sensor_noise(&self) -> f64 {
+        match self {
+            Self::Dynamic { sensor_noise, .. } | Self::Field { sensor_noise, .. } => *sensor_noise,
+        }
     }
 }
 
