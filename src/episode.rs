@@ -29,8 +29,6 @@ pub struct StepRecord {
     /// The value measured there, which the belief took: the ground truth plus the sensor's
     /// noise (`environment.sensor_noise`, 0 by default), or a live caller's measurement.
     pub value: f64,
-    /// The ground truth there; empty for a live caller's measurement.
-    pub truth: Option<f64>,
     /// Sum of the ground truth (live: of the measurements) so far, the first included.
     pub accumulated_reward: f64,
     /// The planning call that chose this step's action (empty for step 0).
@@ -47,6 +45,9 @@ pub struct StepRecord {
     pub commit_tests: String,
     /// Wall time of the planning call made before this step, seconds (0 if none).
     pub planning_seconds: f64,
+    /// The ground truth there; empty for a live caller's measurement. Last, so that the
+    /// columns scripts read by position before it existed keep their places.
+    pub truth: Option<f64>,
 }
 
 /// The outcome of an episode.

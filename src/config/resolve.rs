@@ -327,15 +327,6 @@ impl Config {
     }
 }
 
-impl EnvironmentConfig {
-    /// The simulated sensor's noise σ (`sensor_noise`, either kind; 0 = noiseless).
-    pub fn sensor_noise(&self) -> f64 {
-        match self {
-            Self::Dynamic { sensor_noise, .. } | Self::Field { sensor_noise, .. } => *sensor_noise,
-        }
-    }
-}
-
 /// The reading options a field's keys give, checked: an error names the key the value
 /// came from (the raster cell defaults to `cell_size`).
 fn load_options(env: &EnvironmentConfig, path: &Path) -> Result<LoadOptions, ConfigError> {

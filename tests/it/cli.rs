@@ -40,9 +40,18 @@ fn run_ok(args: &[&str]) -> String {
 }
 
 fn without_timing_columns(csv: &str) -> String {
-    // planning_seconds (the last column) is wall time; everything else must repeat.
+    // planning_seconds is wall time; everything else must repeat.
+    let at = csv
+        .lines()
+        .next()
+        .and_then(|h| h.split(',').position(|c| c == "planning_seconds"))
+        .expect("a planning_seconds column");
     csv.lines()
-        .map(|l| l.rsplit_once(',').map_or(l, |(head, _)| head).to_string())
+        .map(|l| {
+            let mut f: Vec<&str> = l.split(',').collect();
+            f.remove(at);
+            f.join(",")
+        })
         .collect::<Vec<_>>()
         .join("\n")
 }

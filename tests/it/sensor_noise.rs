@@ -238,8 +238,9 @@ fn a_belief_noise_below_the_sensors_variance_is_warned_about() {
     );
     let seed = dir.path().join("out/seed-0");
     let csv = std::fs::read_to_string(seed.join("steps.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
     assert!(
-        csv.lines().next().unwrap().contains(",value,truth,"),
+        header.contains(",value,accumulated_reward,") && header.ends_with(",truth"),
         "{csv}"
     );
     let summary: serde_json::Value =
