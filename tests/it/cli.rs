@@ -86,10 +86,13 @@ fn run_writes_results_and_is_repeatable() {
     // Header + 30 samples (step 0 is the start), and the accumulated reward is the sum of
     // the sampled values.
     let mut rdr = csv::Reader::from_reader(ca.as_bytes());
+    let header = rdr.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (value, accumulated) = (col("value"), col("accumulated_reward"));
     let rows: Vec<csv::StringRecord> = rdr.records().map(|r| r.unwrap()).collect();
     assert_eq!(rows.len(), 30);
-    let sum: f64 = rows.iter().map(|r| r[5].parse::<f64>().unwrap()).sum();
-    let acc: f64 = rows.last().unwrap()[6].parse().unwrap();
+    let sum: f64 = rows.iter().map(|r| r[value].parse::<f64>().unwrap()).sum();
+    let acc: f64 = rows.last().unwrap()[accumulated].parse().unwrap();
     assert!((sum - acc).abs() < 1e-12);
     assert!((sa["accumulated_reward"].as_f64().unwrap() - acc).abs() < 1e-12);
 }
