@@ -101,6 +101,28 @@ def test_run_takes_a_path_toml_text_or_a_dict(short_config):
     assert [r["seed"] for r in by_path] == [0, 1]
 
 
+def test_run_honours_sensor_noise_and_the_planner_takes_measurements_as_given(tmp_path):
+    # `run` measures with the config's sensor noise as the CLI does: the same summary and
+    # records, every value off its truth, accumulated_measured the sum of the values.
+    p = tmp_path / "noisy.toml"
+    p.write_text(SHORT.replace('kind = "dynamic"', 'kind = "dynamic"\nsensor_noise = 0.05'))
+    expected, steps = cli_run(p, 2, tmp_path / "cli")
+    [got] = gpomcp.run(str(p), seeds=[2], backend="cpu", records=True)
+    records = got.pop("records")
+    assert without_time(got) == without_time(expected)
+    assert [r["value"] for r in records] == [float(s["value"]) for s in steps]
+    assert [r["truth"] for r in records] == [float(s["truth"]) for s in steps]
+    assert all(r["value"] != r["truth"] for r in records)
+    assert got["accumulated_measured"] == sum(r["value"] for r in records)
+    assert got["accumulated_reward"] == sum(r["truth"] for r in records)
+    # Online the caller's measurement is the sample: no noise is added and no truth known.
+    planner = gpomcp.Planner(p, seed=2)
+    start = planner.start_position
+    planner.observe(start, 0.125)
+    [r] = planner.records()
+    assert (r["value"], r["truth"], r["accumulated_reward"]) == (0.125, None, 0.125)
+
+
 def test_the_planner_loop_reproduces_the_cli_trajectory(short_config, tmp_path):
     _, steps = cli_run(short_config, 5, tmp_path / "cli")
     p = gpomcp.Planner(short_config, seed=5)
