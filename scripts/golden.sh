@@ -9,7 +9,8 @@
 # One line per (config, seed): sha256 of steps.csv's result columns (everything but the
 # timing column, selected by name so new columns do not disturb it), then the summary's
 # accumulated_reward and total_simulations as written (exact float round-trip). Seeds 0-4,
-# CPU backend, for every episode config under configs/ (grid-search files excluded).
+# CPU backend, for every episode config under configs/ (grid-search files and configs with
+# a planning deadline excluded).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode="${1:-check}"
@@ -22,6 +23,8 @@ configs() {
   find configs -name '*.toml' | LC_ALL=C sort | while read -r c; do
     grep -q '^\[grid_search\]\|^\[sweep\]\|^\[grid\]' "$c" && continue
     grep -q '^\[environment\]' "$c" || continue
+    # A planning deadline makes a run depend on the machine's speed: nothing to pin.
+    grep -q '^time_budget_ms' "$c" && continue
     echo "$c"
   done | grep -E -- "$filter"
 }
