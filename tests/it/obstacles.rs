@@ -338,3 +338,52 @@ fn run_prints_what_the_obstacles_leave_and_the_summary_counts_free_cells() {
     // Every time slice of the 200 has the same free cells.
     assert_eq!(summary["map_cells"], 1333 * 200);
 }
+
+#[test]
+fn the_trajectories_figure_draws_the_blocked_cells() {
+    // A baselines suite on the dynamic function inside data/dynamic-lake.geojson, one seed,
+    // then its figures: the trajectories panel fills blocked cells dark grey (70, 70, 70),
+    // a colour the heat map never takes.
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("exp");
+    let run = gpomcp()
+        .args([
+            "experiment",
+            "baselines",
+            "--env",
+            "dynamic-shore",
+            "--seeds",
+            "0..1",
+        ])
+        .arg("--configs")
+        .arg(super::common::repo("configs/field-ready"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let plot = gpomcp().arg("plot").arg(&out).output().unwrap();
+    assert!(
+        plot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plot.stderr)
+    );
+    let svg = std::fs::read_to_string(out.join("trajectories.svg")).unwrap();
+    let grey = svg.matches("fill=\"#464646\"").count();
+    // One grey cell per blocked x-y cell in each of the five planners' panels.
+    let cfg = Config::from_path(&super::common::repo(
+        "configs/field-ready/dynamic-shore-baseline.toml",
+    ))
+    .unwrap();
+    let r = cfg.obstacles.as_ref().unwrap().reach;
+    assert_eq!(
+        grey,
+        5 * r.blocked,
+        "five panels of {} blocked cells",
+        r.blocked
+    );
+}
