@@ -197,10 +197,11 @@ pub fn from_geojson(text: &str, grid: &Grid, side: BlockedSide) -> Result<CellMa
     let mut polys = Vec::new();
     match gj {
         geojson::GeoJson::Geometry(g) => collect(&g, "the geometry", &mut polys)?,
-        geojson::GeoJson::Feature(f) => match &f.geometry {
-            Some(g) => collect(g, "the feature", &mut polys)?,
-            None => {}
-        },
+        geojson::GeoJson::Feature(f) => {
+            if let Some(g) = &f.geometry {
+                collect(g, "the feature", &mut polys)?
+            }
+        }
         geojson::GeoJson::FeatureCollection(fc) => {
             for (i, f) in fc.features.iter().enumerate() {
                 if let Some(g) = &f.geometry {
