@@ -35,10 +35,7 @@ fn setup(env: &DynamicFunction, n: usize) -> (CpuBackend, BeliefId, u32) {
         .open_belief(
             grid,
             hyp(),
-            RewardSpec {
-                kind: RewardKind::MeanPlusCStd,
-                c: 10.0,
-            },
+            RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 10.0),
         )
         .unwrap();
     for i in 0..n as u32 {

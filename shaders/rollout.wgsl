@@ -1,12 +1,14 @@
 // Batched rollouts over GP beliefs (host side: src/rollout/gpu/; math: src/gp/fantasy.rs).
 // The host prepends src/rollout/gpu/layout.rs's definitions: `real` (f32 or f64), the
-// constants MAX_STEPS, MAX_ACTIONS, PATH_TRI, EMPTY, WORKGROUP, `kexp` and the dot
-// products dot_* (the CPU's gp::dot, operation for operation). Entry points:
+// constants MAX_STEPS, MAX_ACTIONS, PATH_TRI, EMPTY, WORKGROUP, MAX_MES_SAMPLES, `kexp`,
+// the objectives' `step_reward` (objective_wgsl.rs) and the dot products dot_* (the CPU's
+// gp::dot, operation for operation). Entry points:
 //   solve_cells: per planning call, for every cell within reach of the root:
 //                v = L^-1 k(X, x), mu = m + v.beta, var = s - v.v            (O(n^2) each)
 //   rollout:     per simulation request: walk the tree path and the keyed random rollout,
 //                condition the variance on the fantasised path, write every step's reward.
 //   probe_exp:   kexp of every element of table_v (pins the kernel's exp to the CPU's).
+//   probe_special: the objectives' ln, ln Phi, EI and MES terms, likewise.
 // All buffers are per page (a group of beliefs that fits the adapter's binding limits).
 // Every formula follows the CPU backend's order of operations, so that in f64 the two
 // backends agree to the last bits the hardware allows.
@@ -16,7 +18,8 @@ struct BeliefMeta {
     dims: vec4<u32>,            // nx, ny, nz, number of actions
     actions: array<vec4<i32>, MAX_ACTIONS>,
     n: u32,                     // real samples
-    reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2
+    reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2, 2: information gain,
+                                // 3: expected improvement, 4: max-value entropy
     hash_mask: u32,             // hash slots - 1 (a power of two minus one)
     num_cells: u32,             // cells in this call's table
     origin: array<real, 4>,
@@ -26,6 +29,8 @@ struct BeliefMeta {
     outputscale: real,
     noise: real,
     c: real,
+    objective: array<real, 4>,  // incumbent y*, xi, number of maxima, unused
+    maxima: array<real, MAX_MES_SAMPLES>, // max-value entropy's sampled maxima
 }
 
 // Capacities that index the flat per-page arrays.
@@ -228,15 +233,9 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
         for (var q = 0u; q < j; q++) {
             mm[rowj + q] = w[q];
         }
-        let pred = var_j + m.noise;
-        mm[rowj + j] = sqrt(pred);
-        var reward: real;
-        if (m.reward_kind == 0u) {
-            reward = entry.mean + m.c * sqrt(pred);
-        } else {
-            reward = entry.mean + m.c * pred;
-        }
-        outs[out_index] = StepOut(reward, c, 0u);
+        mm[rowj + j] = sqrt(var_j + m.noise);
+        // objective_wgsl.rs: the CPU's Objective::step_reward.
+        outs[out_index] = StepOut(step_reward(b, entry.mean, var_j, m.noise), c, 0u);
     }
 }
 
@@ -246,4 +245,30 @@ fn probe_exp(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     table_v[gid.x] = kexp(table_v[gid.x]);
+}
+
+// The objectives' functions (objective_wgsl.rs) of every element of table_v, the function
+// chosen by shape.n_cap (GpuBackend::probe_special's SpecialFn): pins them to the CPU's.
+@compute @workgroup_size(WORKGROUP)
+fn probe_special(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= shape.count) {
+        return;
+    }
+    let x = table_v[gid.x];
+    var y: real;
+    switch shape.n_cap {
+        case 0u: {
+            y = sp_ln(x);
+        }
+        case 1u: {
+            y = sp_ln_norm_cdf(x);
+        }
+        case 2u: {
+            y = sp_ei_unit(x);
+        }
+        default: {
+            y = sp_mes_term(x);
+        }
+    }
+    table_v[gid.x] = y;
 }

@@ -87,10 +87,7 @@ pub fn setup_beliefs(
 ) -> (Grid, Vec<(BeliefId, CellId)>) {
     let env = DynamicFunction::new();
     let grid = env.grid().clone();
-    let reward = RewardSpec {
-        kind: RewardKind::MeanPlusCStd,
-        c: 10.0,
-    };
+    let reward = RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 10.0);
     let root = grid.cell([25, 25, 150]);
     let mut out = Vec::new();
     for b in 0..beliefs as u32 {

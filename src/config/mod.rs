@@ -26,7 +26,7 @@ use crate::env::field::StaticField;
 use crate::env::loaders::CsvColumns;
 use crate::env::Environment;
 use crate::planner::allocation::AllocationMode;
-use crate::rollout::RewardKind;
+use crate::rollout::{Incumbent, RewardKind};
 
 pub use gp::GpConfig;
 pub use overrides::overlapping_keys;
@@ -254,13 +254,24 @@ fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {
 
 /// The reward of a visited cell. Keys left out take [`RewardConfig::default`]'s values.
 // The file's spelling of [`crate::rollout::RewardSpec`] (the backends' type, converted by
-// `Config::reward_spec`): the same two fields, with the defaults a file may leave out.
+// `Config::reward_spec`). The keys of one kind only (`incumbent`, `xi`, `samples`) are
+// options, so that a key given for another kind is an error naming it rather than
+// silently unused, and a config that leaves them out is written back without them.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
     pub kind: RewardKind,
-    /// Exploration weight c.
+    /// Exploration weight c (the `mean_plus_c_*` kinds).
     pub c: f64,
+    /// Expected improvement's incumbent: "best_observed" (default) or "best_mean".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub incumbent: Option<Incumbent>,
+    /// Expected improvement's margin ξ (default 0).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub xi: Option<f64>,
+    /// Max-value entropy's sampled maxima per planning call (default 10).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u32>,
 }
 
 impl Default for RewardConfig {
@@ -268,6 +279,9 @@ impl Default for RewardConfig {
         Self {
             kind: RewardKind::default(),
             c: 10.0,
+            incumbent: None,
+            xi: None,
+            samples: None,
         }
     }
 }

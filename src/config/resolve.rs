@@ -126,9 +126,13 @@ impl Config {
 
     /// The reward function.
     pub fn reward_spec(&self) -> RewardSpec {
+        let d = RewardSpec::default();
         RewardSpec {
             kind: self.reward.kind,
             c: self.reward.c,
+            incumbent: self.reward.incumbent.unwrap_or(d.incumbent),
+            xi: self.reward.xi.unwrap_or(d.xi),
+            samples: self.reward.samples.unwrap_or(d.samples),
         }
     }
 

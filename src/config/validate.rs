@@ -6,17 +6,21 @@
 use std::path::Path;
 
 use super::file::{limit_error, value_error};
-use super::{AllocationConfig, Config, ConfigError, EnvironmentConfig, EpisodeConfig};
+use super::{
+    AllocationConfig, Config, ConfigError, EnvironmentConfig, EpisodeConfig, RewardConfig,
+};
 use crate::env::dynamic::DynamicFunction;
 use crate::env::Environment;
 use crate::limits::{LimitError, LimitsConfig};
+use crate::rollout::objective::MAX_MES_SAMPLES;
+use crate::rollout::RewardKind;
 
 impl Config {
     /// Every value checked; the first bad one is an error naming `path` and its key.
     pub(super) fn validate(&self, path: &Path) -> Result<(), ConfigError> {
         let keyed = limit_error(path);
         self.gp.validate().map_err(&keyed)?;
-        reward_c(self.reward.c).map_err(&keyed)?;
+        reward(&self.reward).map_err(&keyed)?;
         self.planner.validate().map_err(&keyed)?;
         allocation(&self.episode.allocation, path)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
@@ -24,15 +28,60 @@ impl Config {
     }
 }
 
-/// `reward.c`, the exploration weight: finite and ≥ 0.
-fn reward_c(c: f64) -> Result<(), LimitError> {
+/// `[reward]`: c finite and ≥ 0; each kind's own keys only with that kind, ξ finite and
+/// ≥ 0, 1 ≤ samples ≤ [`MAX_MES_SAMPLES`].
+fn reward(r: &RewardConfig) -> Result<(), LimitError> {
+    let c = r.c;
     if !(c.is_finite() && c >= 0.0) {
         return Err(LimitError::new(
             "reward.c",
             format!("must be finite and >= 0, got {c}"),
         ));
     }
+    let only = |key: &str, kind: &str| {
+        LimitError::new(
+            key,
+            format!(
+                "applies only to kind = \"{kind}\", not to kind = \"{}\"",
+                kind_name(r.kind)
+            ),
+        )
+    };
+    let ei = r.kind == RewardKind::ExpectedImprovement;
+    if r.incumbent.is_some() && !ei {
+        return Err(only("reward.incumbent", "expected_improvement"));
+    }
+    if let Some(xi) = r.xi {
+        if !ei {
+            return Err(only("reward.xi", "expected_improvement"));
+        }
+        if !(xi.is_finite() && xi >= 0.0) {
+            return Err(LimitError::new(
+                "reward.xi",
+                format!("must be finite and >= 0, got {xi}"),
+            ));
+        }
+    }
+    if let Some(m) = r.samples {
+        if r.kind != RewardKind::MaxValueEntropy {
+            return Err(only("reward.samples", "max_value_entropy"));
+        }
+        if !(1..=MAX_MES_SAMPLES).contains(&m) {
+            return Err(LimitError::new(
+                "reward.samples",
+                format!("must be between 1 and {MAX_MES_SAMPLES}, got {m}"),
+            ));
+        }
+    }
     Ok(())
+}
+
+/// A kind as a file spells it.
+fn kind_name(kind: RewardKind) -> String {
+    toml::Value::try_from(kind)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
 }
 
 /// `episode.allocation`: a beta curve's shapes where its CDF is accurate, an adaptive

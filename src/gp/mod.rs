@@ -16,6 +16,8 @@
 pub mod fantasy;
 pub mod fit;
 pub mod kexp;
+pub mod max_value;
+pub mod special;
 
 pub use kexp::kexp;
 

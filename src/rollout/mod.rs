@@ -7,6 +7,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod objective;
 pub mod rng;
 pub mod select;
 
@@ -14,36 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{CellId, Grid};
 use crate::gp::{GpError, Hyperparams};
-
-/// How a visited cell is scored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardKind {
-    /// μ + c·σ with σ the predictive standard deviation (the paper; default).
-    #[default]
-    MeanPlusCStd,
-    /// μ + c·σ² with σ² the predictive variance (what the published code computes).
-    MeanPlusCVar,
-}
-
-/// The reward function of a belief.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RewardSpec {
-    pub kind: RewardKind,
-    /// Exploration weight c (10 for the dynamic function, 100 for the lake data).
-    pub c: f64,
-}
-
-impl RewardSpec {
-    /// Reward of a cell with posterior mean `mean` and predictive variance `pred_var`.
-    #[inline]
-    pub fn reward(&self, mean: f64, pred_var: f64) -> f64 {
-        match self.kind {
-            RewardKind::MeanPlusCStd => mean + self.c * pred_var.sqrt(),
-            RewardKind::MeanPlusCVar => mean + self.c * pred_var,
-        }
-    }
-}
+pub use objective::{Incumbent, RewardKind, RewardSpec};
 
 /// A wave handed to a backend by [`RolloutBackend::submit_wave`].
 pub struct WaveTicket(Ticket);

@@ -28,10 +28,7 @@ fn root_algorithms_spend_exactly_the_budget_on_root_arms() {
         .open_belief(
             &grid,
             h,
-            RewardSpec {
-                kind: RewardKind::MeanPlusCStd,
-                c: 10.0,
-            },
+            RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 10.0),
         )
         .unwrap();
     be.observe(b, env.start(), env.truth(env.start())).unwrap();

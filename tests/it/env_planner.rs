@@ -70,10 +70,7 @@ fn tree_bookkeeping_is_consistent() {
         .open_belief(
             &grid,
             h,
-            RewardSpec {
-                kind: RewardKind::MeanPlusCStd,
-                c: 10.0,
-            },
+            RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 10.0),
         )
         .unwrap();
     be.observe(b, env.start(), env.truth(env.start())).unwrap();

@@ -198,10 +198,11 @@ fn fantasy_conditioned_rewards_match_refitting() {
     for (kind, c) in [
         (RewardKind::MeanPlusCVar, 1.0),
         (RewardKind::MeanPlusCStd, 10.0),
+        (RewardKind::InformationGain, 0.0),
     ] {
         let mut backend = CpuBackend::new(1);
         let b = backend
-            .open_belief(grid, h, RewardSpec { kind, c })
+            .open_belief(grid, h, RewardSpec::mean_plus_c(kind, c))
             .unwrap();
         // A real trajectory of 40 samples.
         let mut cell = env.start();
@@ -248,6 +249,8 @@ fn fantasy_conditioned_rewards_match_refitting() {
             let expected = match kind {
                 RewardKind::MeanPlusCVar => m + c * pred,
                 RewardKind::MeanPlusCStd => m + c * pred.sqrt(),
+                RewardKind::InformationGain => 0.5 * (pred / h.noise).ln(),
+                other => unreachable!("{other:?} is not in the cases"),
             };
             assert!(
                 rel(out[0][j], expected) < 1e-9,

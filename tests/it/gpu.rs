@@ -17,7 +17,7 @@ use gpomcp::env::{Environment, Grid};
 use gpomcp::gp::Hyperparams;
 use gpomcp::rollout::cpu::CpuBackend;
 use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, Precision, PrecisionChoice};
-use gpomcp::rollout::{RewardKind, RewardSpec, RolloutBackend, SimRequest};
+use gpomcp::rollout::{Incumbent, RewardKind, RewardSpec, RolloutBackend, SimRequest};
 
 fn gpu(precision: PrecisionChoice) -> Option<GpuBackend> {
     gpu_with(precision, 24, None)
@@ -127,6 +127,63 @@ fn f64_rewards_and_walks_match_the_cpu_backend() {
     parity(gpu, 300, 24, F64_REL_TOL);
 }
 
+/// The objectives in f64: the shader's `ln`, ln Φ, EI and MES terms are the CPU's
+/// operations on the CPU's constants (tails and the method boundaries included). As for
+/// the kernel's exp, a driver may still fuse a multiply and an add (SPIR-V allows it;
+/// lavapipe does, e.g. in `ln`'s k·ln2_hi + …), so the bound is a few units in the last
+/// place rather than the bits, and the count of bit-identical values is printed; the
+/// rewards of whole simulations are then held to the other kinds' tolerance.
+#[test]
+fn f64_objectives_match_the_cpus_to_the_last_bits() {
+    use gpomcp::gp::special;
+    use gpomcp::rollout::gpu::SpecialFn;
+    let Some(mut gpu) = gpu(PrecisionChoice::F64) else {
+        return;
+    };
+    let mut xs: Vec<f64> = (0..4000)
+        .map(|i| -40.0 + 80.0 * i as f64 / 3999.0)
+        .collect();
+    xs.extend([
+        -38.0,
+        -3.0,
+        -3.0f64.next_down(),
+        -3.0f64.next_up(),
+        0.0,
+        -0.0,
+        3.0,
+        40.0,
+    ]);
+    let positive: Vec<f64> = (0..4000)
+        .map(|i| 10f64.powf(-300.0 + 600.0 * i as f64 / 3999.0))
+        .chain([1.0, 1.0f64.next_up(), 1.0f64.next_down(), 5e-324, f64::MAX])
+        .collect();
+    type Pinned<'a> = (SpecialFn, fn(f64) -> f64, &'a [f64]);
+    let cases: [Pinned; 4] = [
+        (SpecialFn::Ln, special::ln, &positive),
+        (SpecialFn::LnNormCdf, special::ln_norm_cdf, &xs),
+        (SpecialFn::EiUnit, special::ei_unit, &xs),
+        (SpecialFn::MesTerm, special::mes_term, &xs),
+    ];
+    for (f, cpu, args) in cases {
+        let got = gpu.probe_special(f, args).unwrap();
+        let mut identical = 0;
+        for (x, g) in args.iter().zip(&got) {
+            let want = cpu(*x);
+            identical += usize::from(g.to_bits() == want.to_bits());
+            // ulps where both are normal; a relative bound where a subtraction amplifies a
+            // last-bit difference (mes_term's, ei_unit's near their method boundaries).
+            let ok = (g - want).abs() <= 1e-13 * want.abs().max(1e-300)
+                || g.to_bits().abs_diff(want.to_bits()) <= 2;
+            assert!(ok, "{f:?}({x:e}): gpu {g:e}, cpu {want:e}");
+        }
+        eprintln!(
+            "{f:?}: {identical} of {} bit-identical to the CPU's",
+            args.len()
+        );
+    }
+    parity_of(gpu, &objective_cases(), 200, 24, F64_REL_TOL);
+}
+
 /// With simulations of 6 steps a belief's table is 231 cells × 256 samples × 4 B = 236,544
 /// B. A pretended binding limit of 300,000 B then holds one belief per page (three pages)
 /// and ⌊300,000 / (32 steps × 12 B of f32 outputs)⌋ = 781 requests per dispatch, so each
@@ -143,9 +200,7 @@ fn gpu_splits_pages_and_batches_without_changing_numbers() {
     assert_eq!(gpu.rollout_dispatches(), 12 + walks);
 }
 
-fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> GpuBackend {
-    let env = DynamicFunction::new();
-    let grid = env.grid();
+fn parity(gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> GpuBackend {
     let cases = [
         Case {
             hyp: Hyperparams {
@@ -154,10 +209,7 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
                 lengthscales: [3.0, 3.0, 2.0],
                 noise: 0.003,
             },
-            reward: RewardSpec {
-                kind: RewardKind::MeanPlusCStd,
-                c: 10.0,
-            },
+            reward: RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 10.0),
             n: 200,
         },
         Case {
@@ -167,10 +219,7 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
                 lengthscales: [14.134; 3],
                 noise: 0.69325,
             },
-            reward: RewardSpec {
-                kind: RewardKind::MeanPlusCVar,
-                c: 10.0,
-            },
+            reward: RewardSpec::mean_plus_c(RewardKind::MeanPlusCVar, 10.0),
             n: 120,
         },
         Case {
@@ -180,18 +229,89 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
                 lengthscales: [1.5, 2.5, 1.0],
                 noise: 0.05,
             },
-            reward: RewardSpec {
-                kind: RewardKind::MeanPlusCStd,
-                c: 2.0,
-            },
+            reward: RewardSpec::mean_plus_c(RewardKind::MeanPlusCStd, 2.0),
             n: 7,
         },
     ];
+    parity_of(gpu, &cases, per_belief, depth, tol)
+}
+
+/// The three objectives, each on a belief of its own: (kind, hyperparameters, samples).
+fn objective_cases() -> Vec<Case> {
+    let well = Hyperparams {
+        mean: 0.02,
+        outputscale: 0.03,
+        lengthscales: [3.0, 3.0, 2.0],
+        noise: 0.003,
+    };
+    let published = Hyperparams {
+        mean: 0.0215,
+        outputscale: 0.02838,
+        lengthscales: [14.134; 3],
+        noise: 0.69325,
+    };
+    let spec = |kind| RewardSpec {
+        kind,
+        ..RewardSpec::default()
+    };
+    vec![
+        Case {
+            hyp: well,
+            reward: spec(RewardKind::InformationGain),
+            n: 150,
+        },
+        Case {
+            hyp: published,
+            reward: spec(RewardKind::InformationGain),
+            n: 40,
+        },
+        Case {
+            hyp: well,
+            reward: spec(RewardKind::ExpectedImprovement),
+            n: 120,
+        },
+        Case {
+            hyp: published,
+            reward: RewardSpec {
+                incumbent: Incumbent::BestMean,
+                xi: 0.001,
+                ..spec(RewardKind::ExpectedImprovement)
+            },
+            n: 60,
+        },
+        Case {
+            hyp: well,
+            reward: spec(RewardKind::MaxValueEntropy),
+            n: 100,
+        },
+        Case {
+            hyp: published,
+            reward: RewardSpec {
+                samples: 64,
+                ..spec(RewardKind::MaxValueEntropy)
+            },
+            n: 30,
+        },
+    ]
+}
+
+/// The CPU's and the GPU's rewards of the same requests over `cases`' beliefs: within
+/// `tol` (relative).
+fn parity_of(
+    mut gpu: GpuBackend,
+    cases: &[Case],
+    per_belief: usize,
+    depth: usize,
+    tol: f64,
+) -> GpuBackend {
+    let env = DynamicFunction::new();
+    let grid = env.grid();
     let mut cpu = CpuBackend::new(1);
     let mut rng = StdRng::seed_from_u64(11);
     let mut worst: f64 = 0.0;
+    let (mut identical, mut steps) = (0, 0);
     let mut all = Vec::new();
-    for case in &cases {
+    for case in cases {
         let bc = cpu.open_belief(grid, case.hyp, case.reward).unwrap();
         let bg = gpu.open_belief(grid, case.hyp, case.reward).unwrap();
         let mut cell = grid.cell([25, 25, 0]);
@@ -220,6 +340,8 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
         for (j, (a, b)) in c.iter().zip(g).enumerate() {
             let rel = (a - b).abs() / a.abs().max(1e-3);
             worst = worst.max(rel);
+            identical += usize::from(a.to_bits() == b.to_bits());
+            steps += 1;
             assert!(
                 rel < tol,
                 "request {i} step {j}: cpu {a} gpu {b} (rel {rel:e})"
@@ -227,7 +349,7 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
         }
     }
     eprintln!(
-        "worst relative difference GPU vs CPU over {} requests: {worst:e}",
+        "worst relative difference GPU vs CPU over {} requests: {worst:e}; {identical} of {steps} rewards bit-identical",
         all.len()
     );
     for req in all.iter().step_by(37) {
@@ -242,6 +364,11 @@ fn parity(mut gpu: GpuBackend, per_belief: usize, depth: usize, tol: f64) -> Gpu
 
 /// The paper's dynamic-function baseline with either GP, shortened to `steps` for CI.
 fn dynamic_config(gp: &str, planner: &str, steps: u32) -> Config {
+    dynamic_config_with(gp, "kind = \"mean_plus_c_std\"\nc = 10.0", planner, steps)
+}
+
+/// [`dynamic_config`] with the `[reward]` section's lines `reward`.
+fn dynamic_config_with(gp: &str, reward: &str, planner: &str, steps: u32) -> Config {
     let text = format!(
         r#"
 [environment]
@@ -249,8 +376,7 @@ kind = "dynamic"
 [gp]
 {gp}
 [reward]
-kind = "mean_plus_c_std"
-c = 10.0
+{reward}
 [planner]
 gamma = 0.8
 exploration = "observed"
@@ -296,6 +422,29 @@ fn f64_episodes_follow_the_cpu_trajectories_for_both_gps() {
     };
     let fitted = dynamic_config(FITTED_GP, "", 40);
     let published = dynamic_config(PUBLISHED_GP, "", 40);
+    follow_the_cpu(&mut gpu, &fitted, &published);
+}
+
+/// The same 16-episode comparison for each objective (20 steps each).
+#[test]
+fn f64_episodes_follow_the_cpu_trajectories_for_each_objective() {
+    let Some(mut gpu) = gpu(PrecisionChoice::F64) else {
+        return;
+    };
+    for reward in [
+        "kind = \"information_gain\"",
+        "kind = \"expected_improvement\"",
+        "kind = \"max_value_entropy\"",
+    ] {
+        eprintln!("{reward}");
+        let fitted = dynamic_config_with(FITTED_GP, reward, "", 20);
+        let published = dynamic_config_with(PUBLISHED_GP, reward, "", 20);
+        follow_the_cpu(&mut gpu, &fitted, &published);
+    }
+}
+
+/// 16 seeds, 8 per config, in one lockstep batch on the GPU, against the CPU one by one.
+fn follow_the_cpu(gpu: &mut GpuBackend, fitted: &Config, published: &Config) {
     let (fitted, published) = (fitted.build().unwrap(), published.build().unwrap());
     let jobs: Vec<Job> = (0..16u64)
         .map(|i| Job {
@@ -303,7 +452,7 @@ fn f64_episodes_follow_the_cpu_trajectories_for_both_gps() {
             seed: i % 8,
         })
         .collect();
-    let on_gpu = run_lockstep(&jobs, &mut gpu, |_, _| {}).unwrap();
+    let on_gpu = run_lockstep(&jobs, gpu, |_, _| {}).unwrap();
     for (i, job) in jobs.iter().enumerate() {
         let seed = job.seed;
         let on_cpu = run_episode_with(job.scenario, seed, &mut CpuBackend::new(1), |_| {}).unwrap();

@@ -21,6 +21,7 @@ mod grid_search;
 mod lake;
 mod lockstep;
 mod netcdf;
+mod objectives;
 mod online;
 mod raster;
 mod raster_truth;

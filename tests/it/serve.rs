@@ -74,8 +74,26 @@ fn truth(p: &Value) -> f64 {
 
 #[test]
 fn a_live_session_on_the_ground_truth_retraces_the_episode() {
+    retrace(CONFIG);
+}
+
+/// The config's `[reward]` drives a session's planner: each objective retraces `run`.
+#[test]
+fn a_live_session_plans_with_each_objective() {
+    for kind in [
+        "information_gain",
+        "expected_improvement",
+        "max_value_entropy",
+    ] {
+        retrace(&format!("{CONFIG}[reward]\nkind = \"{kind}\"\n"));
+    }
+}
+
+/// A live session under `text` that samples the ground truth walks `run`'s cells.
+fn retrace(text: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let path = write_config(dir.path());
+    let path = dir.path().join("live.toml");
+    std::fs::write(&path, text).unwrap();
     let cfg = Config::from_path(&path).unwrap();
     let reference = gpomcp::runner::run_episode(&cfg.build().unwrap(), 2).unwrap();
     let mut s = Session::start(&path);

@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 
+use super::objective::Objective;
 use super::{walk_cells, BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
 use crate::env::{CellId, Grid};
 use crate::gp::{path_values_len, Gp, Hyperparams};
@@ -23,7 +24,7 @@ struct CpuBelief {
     grid: Grid,
     gp: Gp,
     cache: PosteriorCache,
-    reward: RewardSpec,
+    objective: Objective,
     simd: Simd,
     /// Scratch reused across simulations.
     scratch: Scratch,
@@ -113,7 +114,7 @@ impl CpuBelief {
         path.solve(self.simd, kn_self, noise, var);
         for (&slot, &var) in slots.iter().zip(var.iter()) {
             let p = self.cache.get(slot);
-            out.push(self.reward.reward(p.mean, var + noise));
+            out.push(self.objective.step_reward(p.mean, var, noise));
         }
     }
 }
@@ -206,7 +207,7 @@ impl RolloutBackend for CpuBackend {
             grid: grid.clone(),
             gp: Gp::new(hyp)?,
             cache: PosteriorCache::new(),
-            reward,
+            objective: Objective::new(reward),
             simd: self.simd,
             scratch: Scratch::default(),
         };
@@ -219,6 +220,7 @@ impl RolloutBackend for CpuBackend {
         let b = self.belief_mut(id)?;
         let p = b.grid.point(cell);
         b.gp.push(p, value)?;
+        b.objective.observe(value);
         Ok(())
     }
 
@@ -228,9 +230,13 @@ impl RolloutBackend for CpuBackend {
         }
     }
 
-    fn begin_call(&mut self, id: BeliefId, _root: CellId, _max_depth: u32) {
+    fn begin_call(&mut self, id: BeliefId, root: CellId, max_depth: u32) {
         if let Ok(b) = self.belief_mut(id) {
             b.cache.begin_call();
+            let grid = &b.grid;
+            b.objective.begin_call(&b.gp, grid, root, || {
+                super::gpu::reachable_cells(grid, root, max_depth)
+            });
         }
     }
 

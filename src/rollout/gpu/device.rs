@@ -65,6 +65,8 @@ pub(super) struct Device {
     pub solve: wgpu::ComputePipeline,
     pub rollout: wgpu::ComputePipeline,
     pub probe: wgpu::ComputePipeline,
+    /// The objectives' `ln`, ln Φ, EI and MES terms of every element (pins them to the CPU's).
+    pub probe_special: wgpu::ComputePipeline,
 }
 
 /// The adapters wgpu sees on [`BACKENDS`], as "name (type)" for messages.
@@ -211,6 +213,7 @@ pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<
     let solve = pipeline("solve_cells");
     let rollout = pipeline("rollout");
     let probe = pipeline("probe_exp");
+    let probe_special = pipeline("probe_special");
     if let Some(e) = pollster::block_on(scope.pop()) {
         return Err(GpuError::Shader {
             adapter: info.name.clone(),
@@ -227,5 +230,6 @@ pub(super) fn open(choice: AdapterChoice, precision: PrecisionChoice) -> Result<
         solve,
         rollout,
         probe,
+        probe_special,
     })
 }

@@ -6,6 +6,8 @@
 //! same field order the WGSL structs declare; the offsets are checked by the unit tests
 //! against WGSL's layout rules.
 
+pub use crate::rollout::objective::MAX_MES_SAMPLES;
+
 /// Steps per simulation the shader supports.
 pub const MAX_STEPS: u32 = 32;
 /// Actions per environment the shader supports.
@@ -46,9 +48,10 @@ impl Precision {
         }
     }
 
-    /// Bytes of one `BeliefMeta`: 160 bytes of integers, then 16 reals.
+    /// Bytes of one `BeliefMeta`: 160 bytes of integers, then 16 reals, then the
+    /// objective's 4 + [`MAX_MES_SAMPLES`] reals.
     pub fn meta_bytes(self) -> u64 {
-        160 + 16 * self.bytes()
+        160 + (16 + 4 + MAX_MES_SAMPLES as u64) * self.bytes()
     }
 
     /// Bytes of one sample (`vec4<real>`: x, y, z, β).
@@ -68,14 +71,15 @@ impl Precision {
 }
 
 /// The per-belief constants, written in `BeliefMeta`'s field order.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BeliefMeta {
     /// nx, ny, nz, number of actions.
     pub dims: [u32; 4],
     pub actions: [[i32; 4]; MAX_ACTIONS],
     /// Real samples n.
     pub n: u32,
-    /// 0: μ + cσ, 1: μ + cσ².
+    /// 0: μ + cσ, 1: μ + cσ², 2: information gain, 3: expected improvement, 4: max-value
+    /// entropy.
     pub reward_kind: u32,
     /// Hash slots − 1 (a power of two minus one).
     pub hash_mask: u32,
@@ -89,6 +93,17 @@ pub struct BeliefMeta {
     pub outputscale: f64,
     pub noise: f64,
     pub c: f64,
+    /// The objective's per-call values ([`crate::rollout::objective::CallParams`]).
+    pub objective: ObjectiveMeta,
+}
+
+/// The objective's part of `BeliefMeta`: expected improvement's y* and ξ, max-value
+/// entropy's sampled maxima (the first `maxima.len()` of the shader's array).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ObjectiveMeta {
+    pub incumbent: f64,
+    pub xi: f64,
+    pub maxima: Vec<f64>,
 }
 
 impl BeliefMeta {
@@ -103,6 +118,12 @@ impl BeliefMeta {
             b.reals(&[v[0], v[1], v[2], 0.0]);
         }
         b.reals(&[self.mean, self.outputscale, self.noise, self.c]);
+        let o = &self.objective;
+        debug_assert!(o.maxima.len() <= MAX_MES_SAMPLES as usize);
+        b.reals(&[o.incumbent, o.xi, o.maxima.len() as f64, 0.0]);
+        let mut maxima = [0.0; MAX_MES_SAMPLES as usize];
+        maxima[..o.maxima.len()].copy_from_slice(&o.maxima);
+        b.reals(&maxima);
         debug_assert_eq!(b.0.len() as u64, p.meta_bytes());
         b.0
     }
@@ -258,7 +279,8 @@ pub fn shader_source(precision: Precision) -> String {
          const MAX_ACTIONS: u32 = {MAX_ACTIONS}u;\n\
          const PATH_TRI: u32 = {tri}u;\n\
          const EMPTY: u32 = {EMPTY}u;\n\
-         const WORKGROUP: u32 = {WORKGROUP}u;\n",
+         const WORKGROUP: u32 = {WORKGROUP}u;\n\
+         const MAX_MES_SAMPLES: u32 = {MAX_MES_SAMPLES}u;\n",
         p = precision.wgsl(),
         tri = MAX_STEPS * (MAX_STEPS + 1) / 2,
     );
@@ -266,6 +288,13 @@ pub fn shader_source(precision: Precision) -> String {
         Precision::F32 => EXP_F32,
         Precision::F64 => EXP_F64,
     };
+    // The objectives (objective_wgsl.rs): `ln` per precision, then the shared code.
+    s += &match precision {
+        Precision::F32 => super::objective_wgsl::LN_F32.to_string(),
+        Precision::F64 => super::objective_wgsl::ln_f64(),
+    };
+    s += &super::objective_wgsl::special();
+    s += &super::objective_wgsl::step_reward();
     s += &dot_fn(
         "dot_lv",
         "row: u32, vbase: u32",
@@ -330,7 +359,8 @@ mod tests {
         // WGSL: vec4<u32> (16) + array<vec4<i32>, 8> (128) + 4 × u32 = 160, then three
         // array<real, 4> and four reals; struct alignment 16 (the vec4s), so the array
         // stride is the size rounded up to 16.
-        for (p, size) in [(Precision::F32, 224), (Precision::F64, 288)] {
+        // Then the objective: array<real, 4> and array<real, MAX_MES_SAMPLES>.
+        for (p, size) in [(Precision::F32, 496), (Precision::F64, 832)] {
             assert_eq!(p.meta_bytes(), size);
             assert_eq!(size % 16, 0);
             let m = BeliefMeta {
@@ -347,19 +377,24 @@ mod tests {
                 outputscale: 2.0,
                 noise: 0.125,
                 c: 10.0,
+                objective: ObjectiveMeta {
+                    incumbent: 1.5,
+                    xi: 0.25,
+                    maxima: vec![3.0, 4.0],
+                },
             };
             let bytes = m.encode(p);
             assert_eq!(bytes.len() as u64, size);
             // `n` sits right after the actions.
             assert_eq!(u32::from_le_bytes(bytes[144..148].try_into().unwrap()), 7);
-            // `c` is the last real.
+            // `c` is the 16th real, then the objective's four, then the maxima.
             let rb = p.bytes() as usize;
-            let c = &bytes[size as usize - rb..];
-            let c = match p {
-                Precision::F32 => f32::from_le_bytes(c.try_into().unwrap()) as f64,
-                Precision::F64 => f64::from_le_bytes(c.try_into().unwrap()),
-            };
-            assert_eq!(c, 10.0);
+            let reals = decode_reals(p, &bytes[160..]);
+            assert_eq!(reals.len(), 16 + 4 + MAX_MES_SAMPLES as usize);
+            assert_eq!(reals[15], 10.0);
+            assert_eq!(reals[16..20], [1.5, 0.25, 2.0, 0.0]);
+            assert_eq!(reals[20..23], [3.0, 4.0, 0.0]);
+            assert_eq!(bytes.len(), 160 + reals.len() * rb);
         }
     }
 
@@ -381,7 +416,14 @@ mod tests {
     fn each_constant_is_defined_once_in_the_generated_source() {
         for p in [Precision::F32, Precision::F64] {
             let s = shader_source(p);
-            for name in ["MAX_STEPS", "MAX_ACTIONS", "EMPTY", "WORKGROUP", "PATH_TRI"] {
+            for name in [
+                "MAX_STEPS",
+                "MAX_ACTIONS",
+                "EMPTY",
+                "WORKGROUP",
+                "PATH_TRI",
+                "MAX_MES_SAMPLES",
+            ] {
                 assert_eq!(
                     s.matches(&format!("const {name}:")).count(),
                     1,

@@ -18,6 +18,7 @@
 
 pub mod device;
 pub mod layout;
+mod objective_wgsl;
 pub mod page;
 pub mod table;
 mod wave;
@@ -30,14 +31,35 @@ pub use device::{AdapterChoice, GpuError, PrecisionChoice};
 pub use layout::{Precision, MAX_ACTIONS, MAX_STEPS};
 pub use table::reachable_cells;
 
+use super::objective::Objective;
 use super::{
     BackendError, BeliefId, RewardKind, RewardSpec, RolloutBackend, SimRequest, WaveTicket,
 };
 use crate::env::{CellId, Grid};
 use crate::gp::{Gp, Hyperparams};
-use layout::{BeliefMeta, Bytes, WORKGROUP};
+use layout::{BeliefMeta, Bytes, ObjectiveMeta, WORKGROUP};
 use page::{Page, PageDims};
 use wave::InFlight;
+
+/// What a probe dispatch evaluates.
+#[derive(Clone, Copy)]
+enum Probe {
+    Exp,
+    Special(SpecialFn),
+}
+
+/// The objectives' functions `probe_special` evaluates (the shader's `sp_*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpecialFn {
+    /// [`crate::gp::special::ln`].
+    Ln = 0,
+    /// [`crate::gp::special::ln_norm_cdf`].
+    LnNormCdf = 1,
+    /// [`crate::gp::special::ei_unit`].
+    EiUnit = 2,
+    /// [`crate::gp::special::mes_term`].
+    MesTerm = 3,
+}
 
 /// Host-side state of one belief.
 struct GpuBelief {
@@ -45,6 +67,7 @@ struct GpuBelief {
     local: u32,
     grid: Grid,
     gp: Gp,
+    objective: Objective,
     meta: BeliefMeta,
     /// The table was refilled for a new call and must be solved before simulating.
     dirty: bool,
@@ -246,12 +269,27 @@ impl GpuBackend {
     /// The shader's exp of each value (the kernel's exp: f64 from + and × only, or the
     /// hardware's f32 exp), to pin it to the CPU's.
     pub fn probe_exp(&mut self, xs: &[f64]) -> Result<Vec<f64>, BackendError> {
+        self.probe(Probe::Exp, xs)
+    }
+
+    /// The shader's objective function `f` of each value ([`SpecialFn`]), to pin it to the
+    /// CPU's [`crate::gp::special`].
+    pub fn probe_special(&mut self, f: SpecialFn, xs: &[f64]) -> Result<Vec<f64>, BackendError> {
+        self.probe(Probe::Special(f), xs)
+    }
+
+    fn probe(&mut self, what: Probe, xs: &[f64]) -> Result<Vec<f64>, BackendError> {
         let prec = self.dev.precision;
         let mut b = Bytes::new(prec);
         b.reals(xs);
         let data = self.init("probe", &b.0);
+        // `probe_special` reads the function's number where the pages keep n_cap.
+        let (pipeline, selector) = match what {
+            Probe::Exp => (&self.dev.probe, 0),
+            Probe::Special(f) => (&self.dev.probe_special, f as u32),
+        };
         let dims = PageDims {
-            n_cap: 0,
+            n_cap: selector,
             cell_cap: 0,
             hash_cap: 0,
             beliefs: 0,
@@ -262,14 +300,14 @@ impl GpuBackend {
             .device
             .create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("probe"),
-                layout: &self.dev.probe.get_bind_group_layout(0),
+                layout: &pipeline.get_bind_group_layout(0),
                 entries: &[entry(0, &uniform), entry(2, &data)],
             });
         let size = b.0.len() as u64;
         let staging = self.staging(size);
         let mut encoder = self.dev.device.create_command_encoder(&Default::default());
         let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(&self.dev.probe);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups((xs.len() as u32).div_ceil(WORKGROUP), 1, 1);
         drop(pass);
@@ -383,6 +421,9 @@ impl RolloutBackend for GpuBackend {
             reward_kind: match reward.kind {
                 RewardKind::MeanPlusCStd => 0,
                 RewardKind::MeanPlusCVar => 1,
+                RewardKind::InformationGain => 2,
+                RewardKind::ExpectedImprovement => 3,
+                RewardKind::MaxValueEntropy => 4,
             },
             hash_mask: self.pages[page].dims.hash_cap - 1,
             num_cells: 0,
@@ -393,12 +434,17 @@ impl RolloutBackend for GpuBackend {
             outputscale: hyp.outputscale,
             noise: hyp.noise,
             c: reward.c,
+            objective: ObjectiveMeta {
+                xi: reward.xi,
+                ..ObjectiveMeta::default()
+            },
         };
         let belief = GpuBelief {
             page,
             local: local as u32,
             grid: grid.clone(),
             gp,
+            objective: Objective::new(reward),
             meta,
             dirty: false,
         };
@@ -424,6 +470,7 @@ impl RolloutBackend for GpuBackend {
         }
         let p = b.grid.point(cell);
         b.gp.push(p, value)?;
+        b.objective.observe(value);
         // Incremental upload: the new sample (with its β entry) and the new factor row.
         let beta = b.gp.beta()[i as usize];
         let mut sample = Bytes::new(prec);
@@ -481,6 +528,14 @@ impl RolloutBackend for GpuBackend {
         let num_cells = cells.len() as u32;
         let b = self.beliefs[id.0 as usize].as_mut().expect("checked above");
         b.meta.num_cells = num_cells;
+        // The objective's per-call values, from the same host computation as the CPU's
+        // (over the same cells: `max_depth` as given, not the table's cap).
+        let grid = &b.grid;
+        b.objective
+            .begin_call(&b.gp, grid, root, || reachable_cells(grid, root, max_depth));
+        let call = b.objective.call();
+        b.meta.objective.incumbent = call.incumbent;
+        b.meta.objective.maxima.clone_from(&call.maxima);
         b.dirty = true;
         let b = self.beliefs[id.0 as usize].as_ref().expect("checked above");
         self.write_meta(b);
