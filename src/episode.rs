@@ -67,6 +67,14 @@ pub struct EpisodeSummary {
     /// cell of the environment's grid ([`crate::metrics`]); null if the GP cannot be built.
     pub map_rmse: Option<f64>,
     pub map_mae: Option<f64>,
+    // What the objectives that hunt the maximum are scored by (issue 27); absent in
+    // summaries written before them.
+    /// The highest ground-truth value sampled.
+    #[serde(default)]
+    pub max_found: Option<f64>,
+    /// The field's maximum over the grid's cells minus `max_found`.
+    #[serde(default)]
+    pub regret: Option<f64>,
     pub wall_seconds: f64,
     pub backend: String,
     /// `planner.time_budget_ms` where one was set: the calls stopped at a deadline, so
@@ -603,6 +611,7 @@ impl Episode {
             .map(|r| (self.grid.cell([r.ix, r.iy, r.iz]), r.value))
             .collect();
         let map = crate::metrics::map_errors(&*self.env, self.scenario.hyperparams, &samples).ok();
+        let max_found = crate::metrics::max_found(&*self.env, &samples);
         let summary = EpisodeSummary {
             environment: self.env.name().to_string(),
             seed: self.seed,
@@ -614,6 +623,8 @@ impl Episode {
             accumulated_reward: self.accumulated,
             map_rmse: map.map(|m| m.rmse),
             map_mae: map.map(|m| m.mae),
+            max_found: Some(max_found),
+            regret: Some(crate::metrics::field_maximum(&*self.env) - max_found),
             wall_seconds,
             backend: backend.label(),
             time_budget_ms: self.settings.time_budget_ms,

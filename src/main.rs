@@ -24,8 +24,9 @@ fn main() -> ExitCode {
         Command::Merge {
             out,
             partial,
+            metric,
             inputs,
-        } => cli::sweep::merge(&out, &inputs, partial),
+        } => cli::sweep::merge(&out, &inputs, partial, &metric),
         Command::Experiment(args) => cli::experiment::experiment(args),
         Command::Curves(args) => cli::plot::curves(args),
         Command::Plot { dir, png } => cli::plot::plot(&dir, png),

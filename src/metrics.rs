@@ -114,6 +114,24 @@ pub fn map_errors(
     })
 }
 
+/// The highest ground-truth value at the sampled cells (−∞ for no samples). The truth,
+/// not the sampled value: what an objective that hunts the maximum found, whatever the
+/// sensor read.
+pub fn max_found(env: &dyn Environment, samples: &[(CellId, f64)]) -> f64 {
+    samples
+        .iter()
+        .map(|&(cell, _)| env.truth(cell))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The field's maximum over every cell of the grid (regret's reference).
+pub fn field_maximum(env: &dyn Environment) -> f64 {
+    env.truth_all()
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -33,6 +33,12 @@ pub struct Aggregate {
     pub std_map_rmse: Option<f64>,
     pub mean_map_mae: Option<f64>,
     pub std_map_mae: Option<f64>,
+    /// Mean and sample standard deviation of `max_found` and `regret` (null for summaries
+    /// written before them).
+    pub mean_max_found: Option<f64>,
+    pub std_max_found: Option<f64>,
+    pub mean_regret: Option<f64>,
+    pub std_regret: Option<f64>,
     pub config: String,
 }
 
@@ -52,6 +58,8 @@ impl Aggregate {
         };
         let (mean_map_rmse, std_map_rmse) = spread(|s| s.map_rmse);
         let (mean_map_mae, std_map_mae) = spread(|s| s.map_mae);
+        let (mean_max_found, std_max_found) = spread(|s| s.max_found);
+        let (mean_regret, std_regret) = spread(|s| s.regret);
         Self {
             runs: summaries.len(),
             seeds: summaries.iter().map(|s| s.seed).collect(),
@@ -63,6 +71,10 @@ impl Aggregate {
             std_map_rmse,
             mean_map_mae,
             std_map_mae,
+            mean_max_found,
+            std_max_found,
+            mean_regret,
+            std_regret,
             config: summaries
                 .first()
                 .map(|s| s.config.clone())

@@ -3,6 +3,8 @@
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+pub use super::flags::{BackendArg, GpuPrecisionArg};
+
 #[derive(Parser)]
 #[command(name = "gpomcp", version)]
 #[command(about = "POMCP with a Gaussian-process belief for adaptive sampling")]
@@ -47,6 +49,9 @@ pub enum Command {
         /// Merge even when the shards miss some of the search's jobs.
         #[arg(long)]
         partial: bool,
+        /// What top.md ranks by (as for `sweep`).
+        #[arg(long, default_value = "accumulated_reward")]
+        metric: String,
         inputs: Vec<PathBuf>,
     },
     /// Print the per-step rollout allocation of a beta curve (and draw it), to see a
@@ -156,6 +161,9 @@ pub struct ExperimentArgs {
     /// --out holds an earlier run of this suite: keep its finished seeds, run the rest.
     #[arg(long, conflicts_with = "force")]
     pub resume: bool,
+    /// The metric of the table's paired differences (as for `sweep`).
+    #[arg(long, default_value = "accumulated_reward")]
+    pub metric: String,
     /// --out holds an earlier run: clear gpomcp's results from it first.
     #[arg(long)]
     pub force: bool,
@@ -273,23 +281,7 @@ pub struct SweepArgs {
     /// CPU threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-}
-
-/// `--backend` (the CLI's mirror of the config's `backend`).
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum BackendArg {
-    /// A hardware GPU when a cost model says it is faster for the job, else the CPU.
-    Auto,
-    /// The f64 CPU backend.
-    Cpu,
-    /// The WGSL backend on any adapter, software ones (Mesa lavapipe) included.
-    Gpu,
-}
-
-/// `--gpu-precision` (the CLI's mirror of the config's `gpu_precision`).
-#[derive(Clone, Copy, clap::ValueEnum)]
-pub enum GpuPrecisionArg {
-    Auto,
-    F64,
-    F32,
+    /// What top.md ranks by: accumulated_reward | max_found | map_rmse | regret (lower is better).
+    #[arg(long, default_value = "accumulated_reward")]
+    pub metric: String,
 }

@@ -6,6 +6,7 @@ pub mod args;
 pub mod bench;
 pub mod experiment;
 pub mod fit;
+pub mod flags;
 pub mod plot;
 pub mod print;
 pub mod run;
@@ -15,10 +16,6 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use gpomcp::config::Config;
-use gpomcp::rollout::gpu::PrecisionChoice;
-use gpomcp::rollout::BackendKind;
-
-use args::{BackendArg, GpuPrecisionArg};
 
 /// The built-in default: the paper's baseline planner on the dynamic function.
 pub const DEFAULT_CONFIG: &str = include_str!("../../configs/dynamic-baseline.toml");
@@ -53,26 +50,4 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
         .parse()
         .with_context(|| format!("--seeds {s:?}: end {b:?} is not a non-negative integer"))?;
     Ok(gpomcp::limits::seed_range("--seeds", a, b)?.collect())
-}
-
-// The flag mirrors of `args` as the library's types (beside the helpers, so that `args`
-// holds the clap types alone).
-impl From<BackendArg> for BackendKind {
-    fn from(b: BackendArg) -> Self {
-        match b {
-            BackendArg::Auto => BackendKind::Auto,
-            BackendArg::Cpu => BackendKind::Cpu,
-            BackendArg::Gpu => BackendKind::Gpu,
-        }
-    }
-}
-
-impl From<GpuPrecisionArg> for PrecisionChoice {
-    fn from(p: GpuPrecisionArg) -> Self {
-        match p {
-            GpuPrecisionArg::Auto => PrecisionChoice::Auto,
-            GpuPrecisionArg::F64 => PrecisionChoice::F64,
-            GpuPrecisionArg::F32 => PrecisionChoice::F32,
-        }
-    }
 }

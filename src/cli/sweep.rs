@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Result};
 use gpomcp::episode_files::write_atomic;
 use gpomcp::experiment::grid::{top_table, GridSearch, Shard};
+use gpomcp::experiment::metric::Metric;
 use gpomcp::experiment::run::run_sweep;
 use gpomcp::runner::{Execution, Overrides};
 
@@ -20,7 +21,9 @@ pub fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()
         shard,
         backend,
         threads,
+        metric,
     } = run;
+    let metric: Metric = metric.parse().map_err(anyhow::Error::msg)?;
     // A grid search is a sweep over the allocation's alpha and beta.
     let search = if sweep_file {
         gpomcp::experiment::sweep::Sweep::from_path(config)?
@@ -55,7 +58,7 @@ pub fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()
     let outcome = run_sweep(&search, shard, &out, resume, exec, || pb.inc(1))?;
     pb.finish_and_clear();
     eprintln!("{}", outcome.backend);
-    let table = top_table(&outcome.episodes, 5);
+    let table = top_table(&outcome.episodes, 5, metric);
     write_atomic(&out.join("top.md"), table.as_bytes())?;
     println!(
         "{} episodes in {} ({} run now, shard {shard})",
@@ -67,7 +70,8 @@ pub fn grid_search(config: &Path, run: SweepArgs, sweep_file: bool) -> Result<()
     Ok(())
 }
 
-pub fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
+pub fn merge(out: &Path, inputs: &[PathBuf], partial: bool, metric: &str) -> Result<()> {
+    let metric: Metric = metric.parse().map_err(anyhow::Error::msg)?;
     if inputs.is_empty() {
         bail!("merge: give the shards' directories or results.jsonl files");
     }
@@ -90,7 +94,7 @@ pub fn merge(out: &Path, inputs: &[PathBuf], partial: bool) -> Result<()> {
         eprintln!("{note}");
     }
     let episodes = merged.episodes;
-    let table = top_table(&episodes, 5);
+    let table = top_table(&episodes, 5, metric);
     write_atomic(&out.join("top.md"), table.as_bytes())?;
     println!(
         "{} episodes merged into {}",

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use super::metric::Metric;
 use super::outcome::{paired, ConfigOutcome, SuiteError};
 use super::plot::PlotError;
 use super::seeds::seed_dir;
@@ -21,7 +22,8 @@ pub fn comparisons(outcomes: &[ConfigOutcome]) -> String {
     );
     for a in outcomes.iter().filter(|o| o.name.contains("adaptive")) {
         for o in outcomes.iter().filter(|o| !std::ptr::eq(*o, a)) {
-            let reward = paired(a, o).map_or("—".into(), |p| p.display());
+            let reward =
+                paired(a, o, Metric::AccumulatedReward).map_or("—".into(), |p| p.display());
             let rollouts = paired_rollouts(a, o).map_or("—".into(), |p| p.display());
             s.push_str(&format!(
                 "| `{}` | `{}` | {reward} | {rollouts} |\n",

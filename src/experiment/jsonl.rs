@@ -72,6 +72,11 @@ pub struct EpisodeLine {
     pub map_rmse: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_mae: Option<f64>,
+    /// The summary's `max_found` and `regret` (absent in files written before them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_found: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regret: Option<f64>,
     /// Accumulated reward after every step (for the reward-vs-step plots).
     pub reward_curve: Vec<f64>,
     /// Total simulations after every step.

@@ -6,6 +6,7 @@ pub mod figures;
 pub mod grid;
 pub mod jsonl;
 pub mod merge;
+pub mod metric;
 pub mod outcome;
 pub mod outdir;
 pub mod plot;

@@ -2,6 +2,7 @@
 //! adaptive-allocation report (`adaptive.rs`), below both, so that neither imports the
 //! other's types.
 
+use super::metric::Metric;
 use crate::config::ConfigError;
 use crate::episode::EpisodeSummary;
 use crate::episode_files::WriteError;
@@ -43,17 +44,19 @@ pub struct ConfigOutcome {
     pub kept: usize,
 }
 
-/// The paired difference of `o` to `reference` in accumulated reward over their common seeds.
-pub(crate) fn paired(o: &ConfigOutcome, reference: &ConfigOutcome) -> Option<PairedDiff> {
+/// The paired difference of `o` to `reference` in `metric` over their common seeds (those
+/// where both have it).
+pub(crate) fn paired(
+    o: &ConfigOutcome,
+    reference: &ConfigOutcome,
+    metric: Metric,
+) -> Option<PairedDiff> {
     let pairs: Vec<(f64, f64)> = o
         .summaries
         .iter()
         .filter_map(|s| {
-            reference
-                .summaries
-                .iter()
-                .find(|r| r.seed == s.seed)
-                .map(|r| (s.accumulated_reward, r.accumulated_reward))
+            let r = reference.summaries.iter().find(|r| r.seed == s.seed)?;
+            Some((metric.of_summary(s)?, metric.of_summary(r)?))
         })
         .collect();
     PairedDiff::of(&pairs)

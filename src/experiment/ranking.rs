@@ -3,6 +3,7 @@
 //! summaries and figures.
 
 use super::jsonl::EpisodeLine;
+use super::metric::Metric;
 
 /// Mean ± std of the final accumulated reward of one curve.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,8 +17,14 @@ pub struct CurveResult {
     pub mean_simulations: f64,
 }
 
-/// Results per curve, best mean first.
+/// Results per curve, best mean accumulated reward first.
 pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
+    rank_curves_by(episodes, Metric::AccumulatedReward)
+}
+
+/// Results per curve, best mean `metric` first (`mean` and `std` are then the metric's,
+/// over the episodes that have it).
+pub fn rank_curves_by(episodes: &[EpisodeLine], metric: Metric) -> Vec<CurveResult> {
     let mut groups: Vec<((f64, f64), Vec<&EpisodeLine>)> = Vec::new();
     for e in episodes {
         let curve = (e.alpha.unwrap_or(f64::NAN), e.beta.unwrap_or(f64::NAN));
@@ -30,7 +37,7 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
         .into_iter()
         .map(|((alpha, beta), v)| {
             let n = v.len() as f64;
-            let (mean, std) = crate::stats::mean_std(v.iter().map(|e| e.accumulated_reward));
+            let (mean, std) = crate::stats::mean_std(v.iter().filter_map(|e| metric.of_line(e)));
             CurveResult {
                 alpha,
                 beta,
@@ -41,19 +48,21 @@ pub fn rank_curves(episodes: &[EpisodeLine]) -> Vec<CurveResult> {
             }
         })
         .collect();
-    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
+    out.sort_by(|a, b| metric.best_first(a.mean, b.mean));
     out
 }
 
 /// A markdown table of the `top` best curves, plus the linear curve (1, 1) if present;
 /// for a sweep's lines (with `params`), [`sweep_table`].
-pub fn top_table(episodes: &[EpisodeLine], top: usize) -> String {
+/// Ranked by `metric`.
+pub fn top_table(episodes: &[EpisodeLine], top: usize, metric: Metric) -> String {
     if episodes.iter().any(|e| e.params.is_some()) {
-        return sweep_table(episodes, top);
+        return sweep_table(episodes, top, metric);
     }
-    let ranked = rank_curves(episodes);
-    let mut s = String::from(
-        "| rank | alpha | beta | accumulated reward (mean ± std) | runs | mean simulations |\n|---|---|---|---|---|---|\n",
+    let ranked = rank_curves_by(episodes, metric);
+    let mut s = format!(
+        "| rank | alpha | beta | {} (mean ± std) | runs | mean simulations |\n|---|---|---|---|---|---|\n",
+        metric.label()
     );
     for (i, c) in ranked.iter().enumerate() {
         let linear = c.alpha == 1.0 && c.beta == 1.0;
@@ -86,10 +95,13 @@ pub struct ComboResult {
     pub mean_map_rmse: Option<f64>,
     /// (seed, accumulated reward), for paired comparisons.
     pub rewards: Vec<(u64, f64)>,
+    /// The ranking metric's mean and (seed, value) (the reward's where it is the metric).
+    pub metric_mean: f64,
+    pub metric_values: Vec<(u64, f64)>,
 }
 
-/// Results per combination of a sweep's lines, best mean reward first.
-pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
+/// Results per combination of a sweep's lines, best mean `metric` first.
+pub fn rank_combos(episodes: &[EpisodeLine], metric: Metric) -> Vec<ComboResult> {
     let mut groups: Vec<(
         serde_json::Map<String, serde_json::Value>,
         Vec<&EpisodeLine>,
@@ -116,10 +128,15 @@ pub fn rank_combos(episodes: &[EpisodeLine]) -> Vec<ComboResult> {
                 mean_map_rmse: (!maps.is_empty())
                     .then(|| maps.iter().sum::<f64>() / maps.len() as f64),
                 rewards: v.iter().map(|e| (e.seed, e.accumulated_reward)).collect(),
+                metric_mean: crate::stats::mean_std(v.iter().filter_map(|e| metric.of_line(e))).0,
+                metric_values: v
+                    .iter()
+                    .filter_map(|e| Some((e.seed, metric.of_line(e)?)))
+                    .collect(),
             }
         })
         .collect();
-    out.sort_by(|a, b| b.mean.total_cmp(&a.mean));
+    out.sort_by(|a, b| metric.best_first(a.metric_mean, b.metric_mean));
     out
 }
 
@@ -132,9 +149,11 @@ fn json_text(v: &serde_json::Value) -> String {
 }
 
 /// A markdown table of the `top` best combinations, each with its paired difference to
-/// the best over their common seeds.
-pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
-    let ranked = rank_combos(episodes);
+/// the best over their common seeds, ranked by `metric` (with its own column where it is
+/// not the accumulated reward).
+pub fn sweep_table(episodes: &[EpisodeLine], top: usize, metric: Metric) -> String {
+    let ranked = rank_combos(episodes, metric);
+    let by_reward = metric == Metric::AccumulatedReward;
     let keys: Vec<String> = ranked
         .first()
         .map(|c| c.params.keys().cloned().collect())
@@ -143,8 +162,14 @@ pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
     for k in &keys {
         s.push_str(&format!(" `{k}` |"));
     }
-    s.push_str(" accumulated reward (mean ± std) | Δ to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean simulations |\n|---|");
-    s.push_str(&"---|".repeat(keys.len() + 5));
+    if !by_reward {
+        s.push_str(&format!(" {} (mean) |", metric.label()));
+    }
+    s.push_str(&format!(
+        " accumulated reward (mean ± std) | Δ {} to rank 1 (paired 95 % CI) | map RMSE (mean) | runs | mean simulations |\n|---|",
+        if by_reward { "" } else { metric.label() }
+    ).replace("Δ  to", "Δ to"));
+    s.push_str(&"---|".repeat(keys.len() + 5 + usize::from(!by_reward)));
     s.push('\n');
     let best = ranked.first();
     for (i, c) in ranked.iter().enumerate().take(top) {
@@ -155,13 +180,19 @@ pub fn sweep_table(episodes: &[EpisodeLine], top: usize) -> String {
                 c.params.get(k).map_or("".into(), json_text)
             ));
         }
+        if !by_reward {
+            s.push_str(&format!(" {:.4} |", c.metric_mean));
+        }
         let delta = match best {
             Some(b) if i > 0 => {
                 let pairs: Vec<(f64, f64)> = c
-                    .rewards
+                    .metric_values
                     .iter()
                     .filter_map(|&(seed, r)| {
-                        b.rewards.iter().find(|x| x.0 == seed).map(|x| (r, x.1))
+                        b.metric_values
+                            .iter()
+                            .find(|x| x.0 == seed)
+                            .map(|x| (r, x.1))
                     })
                     .collect();
                 crate::stats::PairedDiff::of(&pairs).map_or("—".into(), |p| p.display())

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
+use super::metric::Metric;
 use super::outcome::paired;
 pub use super::outcome::{ConfigOutcome, SuiteError};
 use super::outdir::Existing;
@@ -141,6 +142,16 @@ impl From<SeedsError> for SuiteError {
     }
 }
 
+/// Where a suite's results go and what its table compares.
+#[derive(Debug, Clone, Copy)]
+pub struct SuiteOutput<'a> {
+    pub dir: &'a Path,
+    /// What to do with an earlier run's results in `dir`.
+    pub existing: Existing,
+    /// The metric of the table's paired differences.
+    pub metric: Metric,
+}
+
 /// Runs `suite` over `seeds` (episodes in parallel on the CPU, lockstep on the GPU —
 /// except the wallclock suite, which runs one episode after another on one CPU thread, as
 /// the paper timed them), writes `out/<config>/seed-N/`, `out/<config>/summary.json` and
@@ -156,9 +167,13 @@ pub fn run_suite(
     configs: &Path,
     seeds: &[u64],
     how: SuiteExecution,
-    out: &Path,
-    existing: Existing,
+    written: SuiteOutput<'_>,
 ) -> Result<Vec<ConfigOutcome>, SuiteError> {
+    let SuiteOutput {
+        dir: out,
+        existing,
+        metric,
+    } = written;
     let loaded: Vec<(String, crate::scenario::Scenario)> = suite_files(suite, env, configs)
         .into_iter()
         .map(|(name, path, kind)| {
@@ -208,7 +223,7 @@ pub fn run_suite(
             kept: kept_count,
         });
     }
-    let mut text = table(suite, seeds, &outcomes);
+    let mut text = table(suite, seeds, &outcomes, metric);
     if suite == Suite::Adaptive {
         text.push_str(&super::adaptive::comparisons(&outcomes));
         super::adaptive::allocation_figure(out, &outcomes)?;
@@ -217,31 +232,39 @@ pub fn run_suite(
     Ok(outcomes)
 }
 
-/// The suite's markdown table.
-pub fn table(suite: Suite, seeds: &[u64], outcomes: &[ConfigOutcome]) -> String {
+/// The suite's markdown table, its Δ column the paired difference in `metric`.
+pub fn table(suite: Suite, seeds: &[u64], outcomes: &[ConfigOutcome], metric: Metric) -> String {
     let wallclock = suite == Suite::Wallclock;
     let reference = outcomes.first();
     let mut s = format!(
-        "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in accumulated reward to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution).\n\n| config | accumulated reward (mean ± std) | Δ reward (paired 95 % CI) | map RMSE (mean ± std) | total simulations (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|---|{}\n",
+        "Experiment `{suite}`, seeds {seeds:?}. Δ: mean difference in {} to `{}` over the same seeds, with its paired 95 % confidence interval (t distribution){}.\n\n| config | accumulated reward (mean ± std) | Δ {} (paired 95 % CI) | map RMSE (mean ± std) | max found (mean ± std) | regret (mean ± std) | total simulations (mean) | planning calls (mean) | wall time per episode (s) |{}\n|---|---|---|---|---|---|---|---|---|{}\n",
+        metric.label(),
         reference.map_or("", |o| o.name.as_str()),
+        if metric.lower_is_better() { "; lower is better" } else { "" },
+        metric.label(),
         if wallclock { " all episodes, one thread (s) |" } else { "" },
         if wallclock { "---|" } else { "" },
     );
+    let spread = |m: Option<f64>, s: Option<f64>, digits: usize| match (m, s) {
+        (Some(m), Some(s)) => format!("{m:.digits$} ± {s:.digits$}"),
+        _ => "—".into(),
+    };
     for o in outcomes {
         let a = &o.aggregate;
         let delta = match reference {
-            Some(r) if !std::ptr::eq(r, o) => paired(o, r).map_or("—".into(), |p| p.display()),
+            Some(r) if !std::ptr::eq(r, o) => {
+                paired(o, r, metric).map_or("—".into(), |p| p.display())
+            }
             _ => "(reference)".into(),
         };
         s.push_str(&format!(
-            "| `{}` | {:.2} ± {:.2} | {delta} | {} | {:.0} | {:.0} | {:.2} |",
+            "| `{}` | {:.2} ± {:.2} | {delta} | {} | {} | {} | {:.0} | {:.0} | {:.2} |",
             o.name,
             a.mean_accumulated_reward,
             a.std_accumulated_reward,
-            match (a.mean_map_rmse, a.std_map_rmse) {
-                (Some(m), Some(s)) => format!("{m:.4} ± {s:.4}"),
-                _ => "—".into(),
-            },
+            spread(a.mean_map_rmse, a.std_map_rmse, 4),
+            spread(a.mean_max_found, a.std_max_found, 4),
+            spread(a.mean_regret, a.std_regret, 4),
             a.mean_total_simulations,
             o.mean_planning_calls,
             a.mean_wall_seconds

@@ -180,6 +180,8 @@ impl Sweep {
             wall_seconds: r.summary.wall_seconds,
             map_rmse: r.summary.map_rmse,
             map_mae: r.summary.map_mae,
+            max_found: r.summary.max_found,
+            regret: r.summary.regret,
             reward_curve: r.records.iter().map(|s| s.accumulated_reward).collect(),
             simulation_curve: r.records.iter().map(|s| s.total_simulations).collect(),
         }

@@ -348,6 +348,8 @@ fn line(key: &str, seed: u64, reward: f64) -> EpisodeLine {
         wall_seconds: 0.5,
         map_rmse: Some(0.1),
         map_mae: Some(0.05),
+        max_found: None,
+        regret: None,
         reward_curve: vec![1.0, 2.0, reward],
         simulation_curve: vec![0, 5, 10],
     }
