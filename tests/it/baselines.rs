@@ -122,3 +122,54 @@ fn greedy_runs_on_the_gpu_backend() {
         assert_greedy(&cfg, &on_gpu, c, 1e-4);
     }
 }
+
+/// E[max(d + sd·Z, 0)] by the trapezoid rule on Z ∈ [−12, 12] (independent of the engine's Φ).
+fn ei_quadrature(d: f64, sd: f64) -> f64 {
+    let n = 100_000;
+    let h = 24.0 / n as f64;
+    let f =
+        |z: f64| (d + sd * z).max(0.0) * (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let inner: f64 = (1..n).map(|i| f(-12.0 + i as f64 * h)).sum();
+    (inner + 0.5 * (f(-12.0) + f(12.0))) * h
+}
+
+#[test]
+fn greedy_takes_the_one_step_argmax_of_each_objective() {
+    for kind in ["information_gain", "expected_improvement"] {
+        let cfg = common::small_with(&format!(
+            "\"planner.kind\" = \"greedy\"\n\"reward.kind\" = \"{kind}\"\n\"gp.noise\" = 0.01"
+        ));
+        let r = run_episode(&cfg, 0);
+        let env = cfg.environment().unwrap();
+        let grid = env.grid();
+        let mut gp = Gp::new(cfg.hyperparams()).unwrap();
+        let mut best_seen = f64::MIN;
+        for w in r.records.windows(2) {
+            let (prev, next) = (&w[0], &w[1]);
+            let here = grid.cell([prev.ix, prev.iy, prev.iz]);
+            gp.push(grid.point(here), prev.value).unwrap();
+            best_seen = best_seen.max(prev.value);
+            // The objective of each neighbour, from this dense GP: the information gain
+            // grows with the predictive variance; EI by quadrature over the latent σ.
+            let scored: Vec<(usize, f64)> = in_workspace_actions(grid, here)
+                .into_iter()
+                .map(|a| {
+                    let p = grid.point(grid.transition(here, a));
+                    let v = match kind {
+                        "information_gain" => 0.5 * (gp.predictive_var(&p) / 0.01).ln(),
+                        _ => ei_quadrature(gp.mean(&p) - best_seen, gp.latent_var(&p).sqrt()),
+                    };
+                    (a, v)
+                })
+                .collect();
+            let best = scored.iter().map(|x| x.1).fold(f64::MIN, f64::max);
+            let chosen = next.action.unwrap() as usize;
+            let got = scored.iter().find(|x| x.0 == chosen).unwrap().1;
+            assert!(
+                got >= best - 1e-6 * best.abs().max(1e-9),
+                "{kind}, step {}: chose {chosen} ({got:e}) but best is {best:e} ({scored:?})",
+                next.step
+            );
+        }
+    }
+}
