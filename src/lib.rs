@@ -9,7 +9,8 @@
 //!   CPU, lockstep on the GPU, [`runner::lockstep`]).
 //! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief;
-//!   [`sensor`]: what the simulated sensor measures there (the truth, or truth + noise).
+//!   [`sensor`]: what the simulated sensor measures there (the truth, or truth + noise);
+//!   [`records`]: what an episode writes (steps and summary).
 //! - [`live`]: the same loop for live use (samples from the caller, [`live::planner`]);
 //!   [`live::serve`] puts it on JSON lines.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
@@ -37,6 +38,7 @@ pub mod limits;
 pub mod live;
 pub mod metrics;
 pub mod planner;
+pub mod records;
 pub mod rollout;
 pub mod runner;
 pub mod scenario;

@@ -119,6 +119,28 @@ pub fn map_errors(
     })
 }
 
+/// The highest ground-truth value at the sampled cells (−∞ for no samples). The truth,
+/// not the sampled value: what an objective that hunts the maximum found, whatever the
+/// sensor read.
+pub fn max_found(env: &dyn Environment, samples: &[(CellId, f64)]) -> f64 {
+    samples
+        .iter()
+        .map(|&(cell, _)| env.truth(cell))
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The field's maximum over every free cell of the grid (regret's reference: a blocked
+/// cell's value is never there to be found).
+pub fn field_maximum(env: &dyn Environment) -> f64 {
+    let grid = env.grid();
+    env.truth_all()
+        .iter()
+        .enumerate()
+        .filter(|&(c, _)| !grid.is_blocked(c as CellId))
+        .map(|(_, &v)| v)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,6 +22,7 @@ mod grid_search;
 mod lake;
 mod lockstep;
 mod netcdf;
+mod objectives;
 mod obstacles;
 mod online;
 mod raster;
