@@ -246,3 +246,30 @@ fn best_mean(gp: &Gp) -> f64 {
         })
         .fold(f64::NEG_INFINITY, f64::max)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn expected_improvement_at_its_limits_and_at_zero_margin() {
+        // No uncertainty: the improvement itself, or nothing.
+        assert_eq!(expected_improvement(0.25, 0.0), 0.25);
+        assert_eq!(expected_improvement(-0.25, 0.0), 0.0);
+        // A margin of 0: σ φ(0) = σ/√(2π) (σ = 0.2; 1/√(2π) = 0.3989422804014327).
+        let want = 0.2 * 0.3989422804014327;
+        assert!((expected_improvement(0.0, 0.04) - want).abs() < 1e-16);
+        // Far above or below the incumbent in units of σ (d/σ would overflow here).
+        assert_eq!(expected_improvement(1.0, 1e-300), 1.0);
+        assert_eq!(expected_improvement(-1.0, 1e-300), 0.0);
+    }
+
+    #[test]
+    fn max_value_entropy_of_maxima_at_the_mean_is_ln_2() {
+        // γ = 0 for every sample: 0·φ(0)/(2Φ(0)) − ln Φ(0) = ln 2.
+        let got = max_value_entropy(1.5, 0.09, &[1.5; 7]);
+        assert!((got - std::f64::consts::LN_2).abs() < 1e-15, "{got}");
+        // A known value teaches nothing.
+        assert_eq!(max_value_entropy(1.5, 0.0, &[3.0]), 0.0);
+    }
+}
