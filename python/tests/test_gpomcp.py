@@ -462,3 +462,38 @@ def test_an_array_field_with_raster_interpolation_is_the_array():
         gpomcp.Field.from_samples(np.array([[0.0, 0.0], [1.0, np.inf]]), np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match=r"samples: all samples are at one point"):
         gpomcp.Field.from_samples(np.array([[1.0, 1.0], [1.0, 1.0]]), np.array([1.0, 2.0]))
+
+
+LAKE = """{"type": "Polygon", "coordinates": [
+  [[4, 4], [26, 4], [26, 26], [4, 26], [4, 4]],
+  [[15.5, 15.5], [19, 15.5], [19, 19], [15.5, 19], [15.5, 15.5]]]}"""
+
+
+def test_obstacles_reach_the_planner_and_it_retraces_the_cli_around_them(tmp_path):
+    # A lake with an island beside the start: the Planner lists the blocked cells, never
+    # samples one, and fed the ground truth walks the CLI's trajectory.
+    (tmp_path / "lake.geojson").write_text(LAKE)
+    p = tmp_path / "lake.toml"
+    p.write_text(SHORT.replace('kind = "dynamic"', 'kind = "dynamic"\nobstacles = "lake.geojson"'))
+    _, steps = cli_run(p, 1, tmp_path / "cli")
+    planner = gpomcp.Planner(p, seed=1)
+    grid = planner.grid
+    nx, ny = grid["dims"][0], grid["dims"][1]
+    blocked = set(grid["blocked"])
+    # Inside [4, 26]^2 minus the island: 37^2 - 6^2 free x-y cells of 2500, at every t.
+    assert len(blocked) == (2500 - (37 * 37 - 36)) * grid["dims"][2]
+    start = planner.start_position
+    planner.observe(start, planner.truth(start))
+    while True:
+        try:
+            plan = planner.plan()
+        except ValueError as e:
+            assert "budget" in str(e)
+            break
+        planner.observe(plan["position"], planner.truth(plan["position"]))
+    records = planner.records()
+    assert [(r["ix"], r["iy"], r["iz"]) for r in records] == [
+        (int(s["ix"]), int(s["iy"]), int(s["iz"])) for s in steps
+    ]
+    for r in records:
+        assert r["ix"] + nx * (r["iy"] + ny * r["iz"]) not in blocked
