@@ -102,3 +102,42 @@ fn gpu_episode_in_a_batch_of_16_equals_the_episode_alone() {
         Box::new(GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24).unwrap())
     });
 }
+
+#[test]
+fn gpu_wave_buffers_are_reused_across_waves_and_episodes() {
+    // The same episode twice on one backend: the second run submits the same waves, so it
+    // finds every shape, request, output and staging buffer it needs in the pool and
+    // creates none, and its numbers are the first run's and a fresh backend's.
+    let make = || GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24);
+    let mut gpu = match make() {
+        Ok(g) => g,
+        Err(e) => {
+            if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
+            }
+            eprintln!(
+                "SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure"
+            );
+            return;
+        }
+    };
+    let s = config(&[], r#"{ kind = "fixed" }"#);
+    let first = run_episode_with(&s, 3, &mut gpu, |_| {}).unwrap();
+    let created = gpu.wave_buffers_created();
+    // 24 planning calls of 20 simulations, in waves each of which used to allocate its
+    // own shape, request, output and staging buffers (and two more with a table solve).
+    assert!(
+        created > 0 && created < 40,
+        "{created} wave buffers for the first episode"
+    );
+    eprintln!("{created} wave buffers created for the first episode");
+    let second = run_episode_with(&s, 3, &mut gpu, |_| {}).unwrap();
+    assert_eq!(
+        gpu.wave_buffers_created(),
+        created,
+        "the second episode reused every buffer"
+    );
+    assert_eq!(fingerprint(&first), fingerprint(&second));
+    let fresh = run_episode_with(&s, 3, &mut make().unwrap(), |_| {}).unwrap();
+    assert_eq!(fingerprint(&first), fingerprint(&fresh));
+}

@@ -20,6 +20,7 @@ pub mod device;
 pub mod layout;
 mod objective_wgsl;
 pub mod page;
+mod pool;
 pub mod table;
 mod wave;
 
@@ -101,6 +102,8 @@ pub struct GpuBackend {
     /// Rollout dispatches issued so far.
     dispatches: u64,
     timings: WaveTimings,
+    /// Wave buffers kept between waves ([`pool`]).
+    pool: pool::BufferPool,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
@@ -166,6 +169,7 @@ impl GpuBackend {
             binding_limit: None,
             dispatches: 0,
             timings: WaveTimings::default(),
+            pool: pool::BufferPool::default(),
         })
     }
 
@@ -186,6 +190,12 @@ impl GpuBackend {
     /// The precision the shaders run in.
     pub fn precision(&self) -> Precision {
         self.dev.precision
+    }
+
+    /// Wave buffers (shape, requests, outputs, staging) created so far: the rest of the
+    /// waves reused them ([`pool`]).
+    pub fn wave_buffers_created(&self) -> u64 {
+        self.pool.created()
     }
 
     /// Pages of beliefs allocated so far.

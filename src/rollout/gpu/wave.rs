@@ -6,7 +6,9 @@
 use std::time::Instant;
 
 use super::layout::{self, MAX_STEPS, WORKGROUP};
-use super::{entry, storage, GpuBackend};
+use super::page::PageDims;
+use super::pool::Kind;
+use super::{entry, GpuBackend};
 use crate::env::CellId;
 use crate::rollout::{BackendError, SimRequest};
 
@@ -31,6 +33,31 @@ fn device_error(what: &str, e: impl std::fmt::Display) -> BackendError {
 }
 
 impl GpuBackend {
+    /// A wave's shape uniform (page capacities and this dispatch's count), from the pool.
+    fn wave_uniform(&mut self, d: &PageDims, count: u32) -> wgpu::Buffer {
+        let shape = [d.n_cap, d.cell_cap, d.hash_cap, count];
+        let b = self
+            .pool
+            .take(&self.dev.device, Kind::Uniform, 16, u64::MAX);
+        self.dev
+            .queue
+            .write_buffer(&b, 0, bytemuck::cast_slice(&shape));
+        b
+    }
+
+    /// A storage buffer holding `words`, from the pool.
+    fn wave_words(&mut self, words: &[u32]) -> wgpu::Buffer {
+        let bytes = (words.len() as u64 * 4).max(16);
+        let max = self.max_binding().max(bytes);
+        let b = self.pool.take(&self.dev.device, Kind::Storage, bytes, max);
+        if !words.is_empty() {
+            self.dev
+                .queue
+                .write_buffer(&b, 0, bytemuck::cast_slice(words));
+        }
+        b
+    }
+
     /// Waits for the device and reads `buffers` (each fully mapped) back.
     pub(super) fn read_back(
         &mut self,
@@ -82,9 +109,10 @@ impl GpuBackend {
         if jobs.is_empty() {
             return Vec::new();
         }
+        let dims = self.pages[page].dims;
+        let uniform = self.wave_uniform(&dims, jobs.len() as u32);
+        let jobs_buf = self.wave_words(&jobs);
         let p = &self.pages[page];
-        let uniform = self.uniform(&p.dims, jobs.len() as u32);
-        let jobs_buf = self.init("solve jobs", bytemuck::cast_slice(&jobs));
         let bind = self
             .dev
             .device
@@ -140,11 +168,14 @@ impl GpuBackend {
                 words.extend_from_slice(&[b.local, r.path.len() as u32, r.rollout_depth, r.key]);
                 words.extend_from_slice(&r.path);
             }
-            let uniform = self.uniform(&dims, part.len() as u32);
-            let jobs = self.init("requests", bytemuck::cast_slice(&words));
+            let uniform = self.wave_uniform(&dims, part.len() as u32);
+            let jobs = self.wave_words(&words);
             let size = part.len() as u64 * out_bytes;
-            let outs = storage(&self.dev.device, "outs", size);
-            let staging = self.staging(size);
+            let max = self.max_binding();
+            let outs = self.pool.take(&self.dev.device, Kind::Storage, size, max);
+            let staging = self
+                .pool
+                .take(&self.dev.device, Kind::Staging, size, u64::MAX);
             let p = &self.pages[page];
             let bind = self
                 .dev
@@ -233,7 +264,9 @@ impl GpuBackend {
     /// Waits for one submission (not for later ones) and decodes its outputs.
     pub(super) fn collect(&mut self, f: InFlight) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
         let bytes = self.read_back(&f.readbacks, Some(f.index))?;
-        drop(f.keep);
+        // The submission is done: its buffers go back to the pool for the next waves.
+        self.pool.give(f.keep);
+        self.pool.give(f.readbacks.into_iter().map(|(b, _)| b));
         let t = Instant::now();
         let prec = self.dev.precision;
         let mut out = vec![Vec::new(); f.steps.len()];
