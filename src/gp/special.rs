@@ -141,7 +141,13 @@ fn ln_series(s: f64) -> f64 {
     for &c in &LN_SERIES[1..] {
         p = p * s2 + c;
     }
-    2.0 * s + s * (s2 * p)
+    // 2s + s³P, not 2s + s·(s²P): Mesa's NIR (lavapipe) factors a·b + a·c into a·(b + c)
+    // (SPIR-V allows that for operations not marked exact), so the shader computed
+    // s·(2 + s²P), an ulp off in 35 % of the values and up to 3 ulp from ln. WGSL's fma
+    // does not help: lavapipe then gave the factored value as well. With s³ the two
+    // products share no factor.
+    let s3 = s * s2;
+    2.0 * s + s3 * p
 }
 
 /// ln(1 − u) for 0 ≤ u ≤ 1/4, without the rounding of 1 − u.
@@ -277,7 +283,9 @@ pub fn mes_term(g: f64) -> f64 {
     }
     if g >= 0.0 {
         let u = upper_tail(g);
-        return g * (pdf_times(g, 1.0) / (1.0 - u)) * 0.5 - ln_norm_cdf(g);
+        // The constant ½ is applied to γ first: NIR reassociates (γ·x)·½ into (γ·½)·x,
+        // which differs where γφ/(2Φ) is subnormal (γ > 37.7), so both backends write it so.
+        return (g * 0.5) * (pdf_times(g, 1.0) / (1.0 - u)) - ln_norm_cdf(g);
     }
     let t = -g;
     if t <= MILLS_SPLIT {

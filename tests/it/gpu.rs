@@ -50,9 +50,10 @@ fn gpu_with(
 /// Documented parity tolerance of f32 device rewards vs f64 CPU rewards (relative), for
 /// well-conditioned kernels (noise/outputscale ≥ 0.05 here).
 const F32_REL_TOL: f64 = 1e-4;
-/// f64 device rewards vs the CPU's: the same operations in the same order, so only the
-/// driver's fused multiply-adds and the exp's last bit differ.
-const F64_REL_TOL: f64 = 1e-9;
+/// f64 device rewards vs the CPU's: the same operations in the same order, written so
+/// that the driver's compiler has nothing to contract, factor or reassociate (see
+/// `gp::special::ln_series`), so `parity_of` holds them to the bit (0: bit for bit).
+const F64_REL_TOL: f64 = 0.0;
 
 struct Case {
     hyp: Hyperparams,
@@ -128,11 +129,11 @@ fn f64_rewards_and_walks_match_the_cpu_backend() {
 }
 
 /// The objectives in f64: the shader's `ln`, ln Φ, EI and MES terms are the CPU's
-/// operations on the CPU's constants (tails and the method boundaries included). As for
-/// the kernel's exp, a driver may still fuse a multiply and an add (SPIR-V allows it;
-/// lavapipe does, e.g. in `ln`'s k·ln2_hi + …), so the bound is a few units in the last
-/// place rather than the bits, and the count of bit-identical values is printed; the
-/// rewards of whole simulations are then held to the other kinds' tolerance.
+/// operations on the CPU's constants (tails, subnormal results and the method boundaries
+/// included), so they must give the CPU's bits, and so must the rewards of whole
+/// simulations. (Before `ln_series` took an explicit fma and `mes_term` applied its ½ to
+/// γ first, lavapipe's NIR rewrote both: 4 + 92 + 54 of these 12,021 values and 1,521 of
+/// 16,152 rewards were an ulp or a few off.)
 #[test]
 fn f64_objectives_match_the_cpus_to_the_last_bits() {
     use gpomcp::gp::special;
@@ -170,11 +171,11 @@ fn f64_objectives_match_the_cpus_to_the_last_bits() {
         for (x, g) in args.iter().zip(&got) {
             let want = cpu(*x);
             identical += usize::from(g.to_bits() == want.to_bits());
-            // ulps where both are normal; a relative bound where a subtraction amplifies a
-            // last-bit difference (mes_term's, ei_unit's near their method boundaries).
-            let ok = (g - want).abs() <= 1e-13 * want.abs().max(1e-300)
-                || g.to_bits().abs_diff(want.to_bits()) <= 2;
-            assert!(ok, "{f:?}({x:e}): gpu {g:e}, cpu {want:e}");
+            assert_eq!(
+                g.to_bits(),
+                want.to_bits(),
+                "{f:?}({x:e}): gpu {g:e}, cpu {want:e}"
+            );
         }
         eprintln!(
             "{f:?}: {identical} of {} bit-identical to the CPU's",
@@ -296,7 +297,7 @@ fn objective_cases() -> Vec<Case> {
 }
 
 /// The CPU's and the GPU's rewards of the same requests over `cases`' beliefs: within
-/// `tol` (relative).
+/// `tol` (relative), or bit for bit where `tol` is 0.
 fn parity_of(
     mut gpu: GpuBackend,
     cases: &[Case],
@@ -342,10 +343,12 @@ fn parity_of(
             worst = worst.max(rel);
             identical += usize::from(a.to_bits() == b.to_bits());
             steps += 1;
-            assert!(
-                rel < tol,
-                "request {i} step {j}: cpu {a} gpu {b} (rel {rel:e})"
-            );
+            let ok = if tol == 0.0 {
+                a.to_bits() == b.to_bits()
+            } else {
+                rel < tol
+            };
+            assert!(ok, "request {i} step {j}: cpu {a} gpu {b} (rel {rel:e})");
         }
     }
     eprintln!(

@@ -94,7 +94,9 @@ pub(super) fn special() -> String {
     format!(
         "fn sp_ln_series(s: real) -> real {{
     let s2 = s * s;
-{ln_series}    return 2.0 * s + s * (s2 * p);
+{ln_series}    // s^3 p, not s (s2 p): NIR would factor 2s + s (s2 p) (special::ln_series).
+    let s3 = s * s2;
+    return 2.0 * s + s3 * p;
 }}
 
 fn sp_ln_one_minus(u: real) -> real {{
@@ -175,7 +177,7 @@ fn sp_mes_term(g: real) -> real {{
     }}
     if (g >= 0.0) {{
         let u = sp_upper_tail(g);
-        return g * (sp_pdf_times(g, 1.0) / (1.0 - u)) * 0.5 - sp_ln_norm_cdf(g);
+        return (g * 0.5) * (sp_pdf_times(g, 1.0) / (1.0 - u)) - sp_ln_norm_cdf(g);
     }}
     let t = -g;
     if (t <= {split}) {{
