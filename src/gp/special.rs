@@ -143,9 +143,9 @@ fn ln_series(s: f64) -> f64 {
     }
     // 2s + s³P, not 2s + s·(s²P): Mesa's NIR (lavapipe) factors a·b + a·c into a·(b + c)
     // (SPIR-V allows that for operations not marked exact), so the shader computed
-    // s·(2 + s²P), an ulp off in 35 % of the values and up to 3 ulp from ln. WGSL's fma
-    // does not help: lavapipe then gave the factored value as well. With s³ the two
-    // products share no factor.
+    // s·(2 + s²P), an ulp off the CPU in 35 % of the series' values. Writing it as WGSL's
+    // fma did not help (lavapipe still gave the factored value, at ln(2.3e-51)). s³ and s
+    // share no factor, so there is nothing to factor.
     let s3 = s * s2;
     2.0 * s + s3 * p
 }
