@@ -497,3 +497,27 @@ def test_obstacles_reach_the_planner_and_it_retraces_the_cli_around_them(tmp_pat
     ]
     for r in records:
         assert r["ix"] + nx * (r["iy"] + ny * r["iz"]) not in blocked
+
+
+@pytest.mark.parametrize(
+    "reward",
+    [
+        'kind = "information_gain"',
+        'kind = "expected_improvement"\nincumbent = "best_mean"\nxi = 0.01',
+        'kind = "max_value_entropy"\nsamples = 4',
+    ],
+)
+def test_each_objective_runs_as_on_the_command_line(reward, tmp_path):
+    # The objectives reach Python through the engine's own config types: run's summary
+    # and the Planner's first plan are the CLI's.
+    p = tmp_path / "objective.toml"
+    p.write_text(SHORT.replace("[planner]", f"[reward]\n{reward}\n[planner]"))
+    expected, steps = cli_run(p, 1, tmp_path / "cli")
+    [got] = gpomcp.run(str(p), seeds=[1], backend="cpu")
+    assert without_time(got) == without_time(expected)
+    assert got["max_found"] == max(float(s["value"]) for s in steps)
+    planner = gpomcp.Planner(p, seed=1)
+    start = planner.start_position
+    planner.observe(start, planner.truth(start))
+    plan = planner.plan()
+    assert (plan["cell"][0], plan["cell"][1]) == (int(steps[1]["ix"]), int(steps[1]["iy"]))
