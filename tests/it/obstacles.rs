@@ -26,19 +26,6 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     p
 }
 
-fn npy(shape: &str, v: &[f64]) -> Vec<u8> {
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({shape}), }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend((header.len() as u16).to_le_bytes());
-    out.extend(header.as_bytes());
-    out.extend(v.iter().flat_map(|x| x.to_le_bytes()));
-    out
-}
-
 /// A 50 × 50 mask (y, x): a wall at x = 27 from y = 10 to 40, right of the start, and a
 /// blocked block [20, 24] × [26, 30] above it.
 fn wall_mask() -> Vec<f64> {
@@ -75,7 +62,11 @@ fn lake_field(dir: &Path, extra: &str) -> Config {
             });
         }
     }
-    write(dir, "lake.npy", &npy(&format!("{ny}, {nx}"), &v));
+    write(
+        dir,
+        "lake.npy",
+        &super::common::npy_f64(&format!("{ny}, {nx}"), &v),
+    );
     let text = format!(
         r#"
 [environment]
@@ -117,7 +108,11 @@ fn assert_never_blocked(cfg: &Config, r: &EpisodeResult, what: &str) {
 /// The configs of every obstacle source, with every planner kind.
 fn configs(dir: &Path) -> Vec<(String, Config)> {
     let lake = write(dir, "lake.geojson", LAKE.as_bytes());
-    let mask = write(dir, "mask.npy", &npy("50, 50", &wall_mask()));
+    let mask = write(
+        dir,
+        "mask.npy",
+        &super::common::npy_f64("50, 50", &wall_mask()),
+    );
     let mut out = Vec::new();
     for kind in ["pomcp", "random_walk", "greedy", "lawnmower"] {
         let k = format!("\"planner.kind\" = \"{kind}\"\n");
@@ -272,7 +267,11 @@ fn bad_obstacle_files_are_errors_naming_the_file() {
         "{e}"
     );
     // A 10 × 10 mask, neither the grid's 50 × 50 nor covering its 0..29.4 extent.
-    write(dir, "small.npy", &npy("10, 10", &[0.0; 100]));
+    write(
+        dir,
+        "small.npy",
+        &super::common::npy_f64("10, 10", &[0.0; 100]),
+    );
     let e = load_err(dir, "obstacles = \"small.npy\"");
     assert!(
         e.contains("small.npy") && e.contains("10 × 10 cells") && e.contains("50 × 50"),
@@ -283,20 +282,24 @@ fn bad_obstacle_files_are_errors_naming_the_file() {
     for (x, y) in [(24, 25), (26, 25), (25, 24), (25, 26)] {
         m[y * 50 + x] = 1.0;
     }
-    write(dir, "walled.npy", &npy("50, 50", &m));
+    write(dir, "walled.npy", &super::common::npy_f64("50, 50", &m));
     let e = load_err(dir, "obstacles = \"walled.npy\"");
     assert!(
         e.contains("environment.obstacles") && e.contains("enclosed"),
         "{e}"
     );
     m[25 * 50 + 25] = 1.0;
-    write(dir, "onstart.npy", &npy("50, 50", &m));
+    write(dir, "onstart.npy", &super::common::npy_f64("50, 50", &m));
     let e = load_err(dir, "obstacles = \"onstart.npy\"");
     assert!(e.contains("[25, 25, 0]") && e.contains("blocked"), "{e}");
     // `blocked` without polygons, and with a mask raster.
     let e = load_err(dir, "blocked = \"inside\"");
     assert!(e.contains("environment.blocked"), "{e}");
-    write(dir, "ok.npy", &npy("50, 50", &wall_mask()));
+    write(
+        dir,
+        "ok.npy",
+        &super::common::npy_f64("50, 50", &wall_mask()),
+    );
     let e = load_err(dir, "obstacles = \"ok.npy\"\nblocked = \"inside\"");
     assert!(
         e.contains("environment.blocked") && e.contains("mask raster"),

@@ -76,19 +76,6 @@ impl Case {
     }
 }
 
-fn npy_bytes(shape: &str, v: &[f64]) -> Vec<u8> {
-    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({shape}), }}");
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend((header.len() as u16).to_le_bytes());
-    out.extend(header.as_bytes());
-    out.extend(v.iter().flat_map(|x| x.to_le_bytes()));
-    out
-}
-
 fn flat() -> Vec<f64> {
     V.iter().flatten().copied().collect()
 }
@@ -122,13 +109,13 @@ fn cases(dir: &Path) -> Vec<Case> {
     let mut out = Vec::new();
     std::fs::write(dir.join("r.csv"), text("nan").replace(' ', ",")).unwrap();
     out.push(plain("r.csv", "raster_cell_size = 1.0\n"));
-    std::fs::write(dir.join("r.npy"), npy_bytes("4, 5", &flat())).unwrap();
+    std::fs::write(dir.join("r.npy"), super::common::npy_f64("4, 5", &flat())).unwrap();
     out.push(plain("r.npy", "raster_cell_size = 1.0\n"));
     {
         let mut z = zip::ZipWriter::new(std::fs::File::create(dir.join("r.npz")).unwrap());
         let opts = zip::write::SimpleFileOptions::default();
         z.start_file("chl.npy", opts).unwrap();
-        std::io::Write::write_all(&mut z, &npy_bytes("4, 5", &flat())).unwrap();
+        std::io::Write::write_all(&mut z, &super::common::npy_f64("4, 5", &flat())).unwrap();
         z.finish().unwrap();
     }
     out.push(plain(
@@ -361,7 +348,11 @@ fn knn_and_gp_stay_available_by_name() {
 
     // A time-varying field: its frames' own cells, linear in time, and nothing else.
     let frames: Vec<f64> = (0..2 * 3 * 4).map(|i| (i * 7 % 11) as f64 - 3.0).collect();
-    std::fs::write(dir.path().join("tv.npy"), npy_bytes("2, 3, 4", &frames)).unwrap();
+    std::fs::write(
+        dir.path().join("tv.npy"),
+        super::common::npy_f64("2, 3, 4", &frames),
+    )
+    .unwrap();
     let tv = "raster_cell_size = 2.0\ntime_step = 0.5\n";
     let cfg = config(dir.path(), "tv.npy", tv).unwrap();
     assert!(cfg.to_toml().contains("interpolation = \"raster\""));

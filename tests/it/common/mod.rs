@@ -31,3 +31,18 @@ pub fn small_with(overrides: &str) -> Config {
 pub fn gpomcp() -> Command {
     Command::new(env!("CARGO_BIN_EXE_gpomcp"))
 }
+
+/// A little-endian f64 `.npy` file (C order) of `shape` (as NumPy writes it, e.g. "4, 5")
+/// holding `v`.
+pub fn npy_f64(shape: &str, v: &[f64]) -> Vec<u8> {
+    let mut header = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({shape}), }}");
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((header.len() as u16).to_le_bytes());
+    out.extend(header.as_bytes());
+    out.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+    out
+}
