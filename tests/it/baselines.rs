@@ -98,18 +98,8 @@ fn random_walk_and_lawnmower_follow_their_rules() {
 fn greedy_runs_on_the_gpu_backend() {
     // Greedy reads the belief only through one-step simulation requests, so any backend
     // runs it.
-    use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, PrecisionChoice};
-    let mut gpu = match GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 64, 1) {
-        Ok(g) => g,
-        Err(e) => {
-            if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
-            }
-            eprintln!(
-                "SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure"
-            );
-            return;
-        }
+    let Some(mut gpu) = super::common::gpu_or_skip(64, 1) else {
+        return;
     };
     // The paths need not equal the CPU's: mirror-image neighbours tie up to rounding (±x
     // around x = 15 differ by ~1e-15 in f64), and the GPU (f32, or f64 with the driver's fused

@@ -108,18 +108,8 @@ fn gpu_wave_buffers_are_reused_across_waves_and_episodes() {
     // The same episode twice on one backend: the second run submits the same waves, so it
     // finds every shape, request, output and staging buffer it needs in the pool and
     // creates none, and its numbers are the first run's and a fresh backend's.
-    let make = || GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24);
-    let mut gpu = match make() {
-        Ok(g) => g,
-        Err(e) => {
-            if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
-            }
-            eprintln!(
-                "SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure"
-            );
-            return;
-        }
+    let Some(mut gpu) = common::gpu_or_skip(25, 24) else {
+        return;
     };
     let s = config(&[], r#"{ kind = "fixed" }"#);
     let first = run_episode_with(&s, 3, &mut gpu, |_| {}).unwrap();
@@ -138,6 +128,6 @@ fn gpu_wave_buffers_are_reused_across_waves_and_episodes() {
         "the second episode reused every buffer"
     );
     assert_eq!(fingerprint(&first), fingerprint(&second));
-    let fresh = run_episode_with(&s, 3, &mut make().unwrap(), |_| {}).unwrap();
+    let fresh = run_episode_with(&s, 3, &mut common::gpu_or_skip(25, 24).unwrap(), |_| {}).unwrap();
     assert_eq!(fingerprint(&first), fingerprint(&fresh));
 }

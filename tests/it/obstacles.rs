@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use gpomcp::config::Config;
 use gpomcp::episode::EpisodeResult;
-use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, PrecisionChoice};
 use gpomcp::runner::{run_episode, run_episode_with};
 
 use super::common::{gpomcp, small_with};
@@ -189,15 +188,8 @@ fn gpu_and_cpu_give_the_same_trajectory_around_obstacles() {
             continue;
         }
         let s = cfg.build().unwrap();
-        let mut gpu = match GpuBackend::new(AdapterChoice::Any, PrecisionChoice::Auto, 25, 24) {
-            Ok(g) => g,
-            Err(e) => {
-                if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                    panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
-                }
-                eprintln!("SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure");
-                return;
-            }
+        let Some(mut gpu) = super::common::gpu_or_skip(25, 24) else {
+            return;
         };
         if gpu.precision() != gpomcp::rollout::gpu::Precision::F64 {
             eprintln!("SKIPPED: the adapter has no f64");

@@ -46,3 +46,26 @@ pub fn npy_f64(shape: &str, v: &[f64]) -> Vec<u8> {
     out.extend(v.iter().flat_map(|x| x.to_le_bytes()));
     out
 }
+
+/// A GPU backend on any adapter (f64 where it has it), or `None` with a SKIPPED message
+/// when there is none — a failure instead under `GPOMCP_REQUIRE_GPU=1` (CI sets it).
+pub fn gpu_or_skip(max_samples: u32, max_depth: u32) -> Option<gpomcp::rollout::gpu::GpuBackend> {
+    use gpomcp::rollout::gpu::{AdapterChoice, GpuBackend, PrecisionChoice};
+    match GpuBackend::new(
+        AdapterChoice::Any,
+        PrecisionChoice::Auto,
+        max_samples,
+        max_depth,
+    ) {
+        Ok(g) => Some(g),
+        Err(e) => {
+            if std::env::var("GPOMCP_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("GPOMCP_REQUIRE_GPU=1 but no GPU backend: {e}");
+            }
+            eprintln!(
+                "SKIPPED: no GPU adapter ({e}); set GPOMCP_REQUIRE_GPU=1 to make this a failure"
+            );
+            None
+        }
+    }
+}
