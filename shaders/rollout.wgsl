@@ -3,8 +3,9 @@
 // constants MAX_STEPS, MAX_ACTIONS, PATH_TRI, EMPTY, WORKGROUP, MAX_MES_SAMPLES, `kexp`,
 // the objectives' `step_reward` (objective_wgsl.rs) and the dot products dot_* (the CPU's
 // gp::dot, operation for operation). Entry points:
-//   solve_cells: per planning call, for every cell within reach of the root:
-//                v = L^-1 k(X, x), mu = m + v.beta, var = s - v.v            (O(n^2) each)
+//   solve_cells: per wave, for each cell its simulations touch that is not current: v =
+//                L^-1 k(X, x) from scratch (O(n^2)) or extended by the samples since its
+//                last solve (O(n) each), then mu = m + v.beta, var = s - v.v (O(n)).
 //   rollout:     per simulation request: walk the tree path and the keyed random rollout,
 //                condition the variance on the fantasised path, write every step's reward.
 //   probe_exp:   kexp of every element of table_v (pins the kernel's exp to the CPU's).
@@ -21,7 +22,7 @@ struct BeliefMeta {
     reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2, 2: information gain,
                                 // 3: expected improvement, 4: max-value entropy
     hash_mask: u32,             // hash slots - 1 (a power of two minus one)
-    num_cells: u32,             // cells in this call's table
+    num_cells: u32,             // slots of the belief's table (host-managed, cells.rs)
     origin: array<real, 4>,
     step: array<real, 4>,
     neg_half_inv_l2: array<real, 4>, // -1 / (2 l_i^2)
@@ -141,30 +142,34 @@ fn kernel(m: BeliefMeta, a: vec3<real>, b: vec3<real>) -> real {
     return m.outputscale * kexp(e);
 }
 
+// Job layout in `jobs`: four words per job: belief (page-local), table slot, the first
+// entry of v to compute (0: from scratch; else the samples since the slot's last solve),
+// and the cell. Entry i is computed by the same operations either way.
 @compute @workgroup_size(WORKGROUP)
-fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.y >= shape.count) {
+fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let job = gid.x + gid.y * nwg.x * WORKGROUP;
+    if (job >= shape.count) {
         return;
     }
-    let b = jobs[gid.y];
+    let b = jobs[4u * job];
+    let slot = jobs[4u * job + 1u];
+    let first = jobs[4u * job + 2u];
+    let cell = jobs[4u * job + 3u];
     let m = beliefs[b];
-    let slot = gid.x;
-    if (slot >= m.num_cells) {
-        return;
-    }
     let entry = b * shape.cell_cap + slot;
-    let x = point(m, table_c[entry].cell);
+    table_c[entry].cell = cell;
+    let x = point(m, cell);
     let vbase = entry * shape.n_cap;
     let sbase = b * shape.n_cap;
     let lbase = b * (shape.n_cap * (shape.n_cap + 1u) / 2u);
     // Gp::extend_v: v_i = (k(x_i, x) - L_i[..i] . v[..i]) / L_ii.
-    for (var i = 0u; i < m.n; i++) {
+    for (var i = first; i < m.n; i++) {
         let row = lbase + i * (i + 1u) / 2u;
         let s = samples[sbase + i];
         let r = kernel(m, s.xyz, x) - dot_lv(row, vbase, i);
         table_v[vbase + i] = r / factor[row + i];
     }
-    // PosteriorCache::slot: mu = m + v . beta, var = s - v . v.
+    // PosteriorCache::update: mu = m + v . beta, var = s - v . v over all n.
     table_c[entry].mean = m.mean + dot_vbeta(vbase, sbase, m.n);
     table_c[entry].variance = m.outputscale - dot_vv(vbase, vbase, m.n);
 }

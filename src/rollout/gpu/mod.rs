@@ -16,6 +16,8 @@
 //! In f32 the uploads are rounded once and variances are clamped at 0; how closely that
 //! matches the CPU depends on the conditioning of K (see the README).
 
+pub mod accounting;
+mod cells;
 pub mod device;
 pub mod layout;
 mod objective_wgsl;
@@ -70,9 +72,26 @@ struct GpuBelief {
     gp: Gp,
     objective: Objective,
     meta: BeliefMeta,
-    /// The table was refilled for a new call and must be solved before simulating.
-    dirty: bool,
+    /// Which cell each slot of its device table holds, kept across calls ([`cells`]).
+    slots: cells::CellSlots,
 }
+
+/// Each belief's table, for [`cells::plan_rounds`].
+struct BeliefTables<'a>(&'a mut [Option<GpuBelief>]);
+
+impl cells::Tables for BeliefTables<'_> {
+    fn table(&mut self, belief: u32) -> Option<(&Grid, &mut cells::CellSlots, u32)> {
+        let b = self.0.get_mut(belief as usize)?.as_mut()?;
+        Some((&b.grid, &mut b.slots, b.gp.len() as u32))
+    }
+}
+
+/// Cells a belief's device table holds by default (`gpu.table_cells`): at 200 samples in
+/// f64, 2,048 × 200 × 8 B = 3.3 MB of v, so a belief stays under 4 MB.
+pub const DEFAULT_TABLE_CELLS: u32 = 2048;
+
+/// The fewest table cells allowed: one simulation's (its root and 32 steps).
+pub const MIN_TABLE_CELLS: u32 = MAX_STEPS + 1;
 
 /// Where a wave's wall time went, summed over waves (see `gpomcp bench`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -104,6 +123,11 @@ pub struct GpuBackend {
     timings: WaveTimings,
     /// Wave buffers kept between waves ([`pool`]).
     pool: pool::BufferPool,
+    /// Cells per belief table (at most; fewer when a call's whole reach is smaller).
+    table_cells: u32,
+    /// Rounds numbered so far (the tables' recency stamps).
+    stamp: u64,
+    counts: accounting::TableCounts,
 }
 
 fn storage(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
@@ -170,7 +194,32 @@ impl GpuBackend {
             dispatches: 0,
             timings: WaveTimings::default(),
             pool: pool::BufferPool::default(),
+            table_cells: DEFAULT_TABLE_CELLS,
+            stamp: 0,
+            counts: accounting::TableCounts::default(),
         })
+    }
+
+    /// Holds at most `cells` (≥ [`MIN_TABLE_CELLS`]) cells per belief table, for beliefs
+    /// opened afterwards: fewer cells, less memory, more solves when simulations roam.
+    /// The numbers never change.
+    pub fn with_table_cells(mut self, cells: u32) -> Self {
+        self.table_cells = cells.max(MIN_TABLE_CELLS);
+        self
+    }
+
+    /// What the backend issued so far: table solves and simulations, and their FLOPs.
+    pub fn table_counts(&self) -> accounting::TableCounts {
+        self.counts
+    }
+
+    /// The device bytes of each open belief's buffers.
+    pub fn belief_bytes(&self) -> Vec<accounting::BeliefBytes> {
+        self.beliefs
+            .iter()
+            .flatten()
+            .map(|b| accounting::belief_bytes(&self.pages[b.page].dims, self.dev.precision))
+            .collect()
     }
 
     /// Pretends the adapter allows at most `bytes` per storage binding, so beliefs spread
@@ -393,7 +442,8 @@ impl RolloutBackend for GpuBackend {
             ..grid.clone()
         };
         let centre = grid.cell(grid.dims.map(|d| d / 2));
-        let cell_cap = reachable_cells(&open, centre, self.max_depth).len() as u32;
+        let reach = reachable_cells(&open, centre, self.max_depth).len() as u32;
+        let cell_cap = reach.min(self.table_cells);
         let page = match self
             .pages
             .iter()
@@ -441,7 +491,7 @@ impl RolloutBackend for GpuBackend {
                 RewardKind::MaxValueEntropy => 4,
             },
             hash_mask: self.pages[page].dims.hash_cap - 1,
-            num_cells: 0,
+            num_cells: cell_cap,
             origin: grid.origin,
             step: grid.step,
             neg_half_inv_l2: hyp.lengthscales.map(|l| -0.5 / (l * l)),
@@ -461,7 +511,7 @@ impl RolloutBackend for GpuBackend {
             gp,
             objective: Objective::new(reward),
             meta,
-            dirty: false,
+            slots: cells::CellSlots::new(cell_cap),
         };
         self.write_meta(&belief);
         let id = super::insert_slot(&mut self.beliefs, belief);
@@ -515,47 +565,19 @@ impl RolloutBackend for GpuBackend {
     }
 
     fn begin_call(&mut self, id: BeliefId, root: CellId, max_depth: u32) {
-        let prec = self.dev.precision;
-        let Some(b) = self.beliefs.get(id.0 as usize).and_then(Option::as_ref) else {
+        let Some(b) = self.beliefs.get_mut(id.0 as usize).and_then(Option::as_mut) else {
             return;
         };
-        let page = &self.pages[b.page];
-        let reach = table::reach(&b.grid, root, max_depth.min(self.max_depth));
-        let cells = &reach.cells[..reach.cells.len().min(page.dims.cell_cap as usize)];
-        let walls = &reach.walls[..reach
-            .walls
-            .len()
-            .min(page.dims.cell_cap as usize - cells.len())];
-        let hash = table::build_hash(cells, walls, page.dims.hash_cap);
-        let mut entries = Bytes::new(prec);
-        for &cell in cells {
-            entries.reals(&[0.0, 0.0]);
-            entries.u32s(&[cell, 0]);
-        }
-        self.dev.queue.write_buffer(
-            &page.hash,
-            page.dims.hash_offset(b.local),
-            bytemuck::cast_slice(&hash),
-        );
-        if !entries.0.is_empty() {
-            self.dev.queue.write_buffer(
-                &page.table_c,
-                page.dims.table_offset(b.local, prec),
-                &entries.0,
-            );
-        }
-        let num_cells = cells.len() as u32;
-        let b = self.beliefs[id.0 as usize].as_mut().expect("checked above");
-        b.meta.num_cells = num_cells;
-        // The objective's per-call values, from the same host computation as the CPU's
-        // (over the same cells: `max_depth` as given, not the table's cap).
+        self.counts.calls += 1;
+        // No table work here: the waves solve the cells their simulations touch
+        // (`cells::plan_rounds`). The objective's per-call values come from the same host
+        // computation as the CPU's (over the cells within `max_depth` as given).
         let grid = &b.grid;
         b.objective
             .begin_call(&b.gp, grid, root, || reachable_cells(grid, root, max_depth));
         let call = b.objective.call();
         b.meta.objective.incumbent = call.incumbent;
         b.meta.objective.maxima.clone_from(&call.maxima);
-        b.dirty = true;
         let b = self.beliefs[id.0 as usize].as_ref().expect("checked above");
         self.write_meta(b);
     }

@@ -64,15 +64,25 @@ fn hash_slot(cell: CellId, mask: u32) -> u32 {
 /// [`BLOCKED`]) with `capacity` entries, a power of two larger than both together;
 /// entries are [cell, slot], EMPTY when free.
 pub fn build_hash(cells: &[CellId], walls: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
-    debug_assert!(capacity.is_power_of_two() && cells.len() + walls.len() < capacity as usize);
-    let mask = capacity - 1;
-    let mut hash = vec![[EMPTY, EMPTY]; capacity as usize];
-    let entries = cells
+    let entries: Vec<(CellId, u32)> = cells
         .iter()
         .enumerate()
         .map(|(slot, &c)| (c, slot as u32))
+        .collect();
+    hash_entries(&entries, walls, capacity)
+}
+
+/// [`build_hash`] of cells in the given slots (a persistent table's, see
+/// [`super::cells`]).
+pub fn hash_entries(entries: &[(CellId, u32)], walls: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
+    debug_assert!(capacity.is_power_of_two() && entries.len() + walls.len() < capacity as usize);
+    let mask = capacity - 1;
+    let mut hash = vec![[EMPTY, EMPTY]; capacity as usize];
+    let all = entries
+        .iter()
+        .copied()
         .chain(walls.iter().map(|&w| (w, BLOCKED)));
-    for (c, slot) in entries {
+    for (c, slot) in all {
         let mut h = hash_slot(c, mask);
         while hash[h as usize][0] != EMPTY {
             h = (h + 1) & mask;

@@ -1,14 +1,16 @@
 //! A wave on the device: the requests of every page encoded into one submission (each
-//! page's pending table solve, then its rollout dispatches, split at the output binding's
-//! limit), submitted, and later waited for and decoded. Submitting and collecting are
+//! page's table solves for the cells the wave touches, then its rollout dispatches, split
+//! at the output binding's limit; more submissions only when the wave's cells overflow a
+//! belief's table), submitted, and later waited for and decoded. Submitting and collecting are
 //! apart so the caller can plan the next wave while the device runs this one.
 
 use std::time::Instant;
 
+use super::cells::{self, PlanError, Round};
 use super::layout::{self, MAX_STEPS, WORKGROUP};
 use super::page::PageDims;
 use super::pool::Kind;
-use super::{entry, GpuBackend};
+use super::{accounting, entry, table, BeliefTables, GpuBackend};
 use crate::env::CellId;
 use crate::rollout::{BackendError, SimRequest};
 
@@ -17,13 +19,15 @@ pub(super) type Staged = (wgpu::Buffer, u64);
 
 /// A submitted wave: what [`GpuBackend::collect`] needs to wait for and decode it.
 pub(super) struct InFlight {
-    index: wgpu::SubmissionIndex,
+    /// The last round's submission (`None` for an empty wave): submissions complete in
+    /// order, so waiting for it waits for the earlier rounds too.
+    index: Option<wgpu::SubmissionIndex>,
     readbacks: Vec<Staged>,
     /// Buffers the submission reads, alive until it is done.
     keep: Vec<wgpu::Buffer>,
-    /// (page, staging buffers of that page), in submission order.
-    staged: Vec<(usize, usize)>,
-    by_page: Vec<Vec<usize>>,
+    /// (the requests of one page in one round, their staging buffers), in submission
+    /// order.
+    staged: Vec<(Vec<usize>, usize)>,
     /// Steps of each request.
     steps: Vec<usize>,
 }
@@ -90,28 +94,21 @@ impl GpuBackend {
         Ok(out)
     }
 
-    /// Solves the tables of every dirty belief of `page` (one dispatch).
-    fn solve_dirty(
+    /// Encodes the solves `jobs` of `page` (words [belief, slot, from, cell] each: v's
+    /// entries from..n, then μ and σ²) as one dispatch.
+    fn solve_jobs(
         &mut self,
         page: usize,
+        jobs: &[u32],
         encoder: &mut wgpu::CommandEncoder,
     ) -> Vec<wgpu::Buffer> {
-        let jobs: Vec<u32> = self
-            .beliefs
-            .iter_mut()
-            .flatten()
-            .filter(|b| b.page == page && b.dirty)
-            .map(|b| {
-                b.dirty = false;
-                b.local
-            })
-            .collect();
-        if jobs.is_empty() {
+        let count = jobs.len() as u32 / 4;
+        if count == 0 {
             return Vec::new();
         }
         let dims = self.pages[page].dims;
-        let uniform = self.wave_uniform(&dims, jobs.len() as u32);
-        let jobs_buf = self.wave_words(&jobs);
+        let uniform = self.wave_uniform(&dims, count);
+        let jobs_buf = self.wave_words(jobs);
         let p = &self.pages[page];
         let bind = self
             .dev
@@ -135,15 +132,22 @@ impl GpuBackend {
         });
         pass.set_pipeline(&self.dev.solve);
         pass.set_bind_group(0, &bind, &[]);
-        // One y row per belief; jobs.len() ≤ page capacity ≤ 256 < the 65,535 limit.
-        pass.dispatch_workgroups(p.dims.cell_cap.div_ceil(WORKGROUP), jobs.len() as u32, 1);
+        let (gx, gy) = self.groups(count);
+        pass.dispatch_workgroups(gx, gy, 1);
         drop(pass);
         vec![uniform, jobs_buf]
     }
 
-    /// Encodes the requests `idx` (all on `page`): the page's pending table solve, then
-    /// the rollout dispatches (split at the output binding's limit) and the copies of their
-    /// outputs to staging buffers, returned with the buffers the submission must keep.
+    /// Workgroups for `count` threads, folded into y past the per-dimension limit.
+    fn groups(&self, count: u32) -> (u32, u32) {
+        let groups = count.div_ceil(WORKGROUP);
+        let gx = groups.min(self.dev.limits.max_compute_workgroups_per_dimension.max(1));
+        (gx, groups.div_ceil(gx))
+    }
+
+    /// Encodes the requests `idx` (all on `page`): the rollout dispatches (split at the
+    /// output binding's limit) and the copies of their outputs to staging buffers,
+    /// returned with the buffers the submission must keep.
     fn encode_page(
         &mut self,
         page: usize,
@@ -152,7 +156,7 @@ impl GpuBackend {
         encoder: &mut wgpu::CommandEncoder,
     ) -> Result<(Vec<Staged>, Vec<wgpu::Buffer>), BackendError> {
         let prec = self.dev.precision;
-        let mut keep = self.solve_dirty(page, encoder);
+        let mut keep = Vec::new();
         // Requests per dispatch: bounded by the output binding and by 65,535 × 65,535
         // workgroups (never reached before the binding limit).
         let out_bytes = MAX_STEPS as u64 * prec.step_out_bytes();
@@ -167,6 +171,9 @@ impl GpuBackend {
                 let b = self.belief(r.belief)?;
                 words.extend_from_slice(&[b.local, r.path.len() as u32, r.rollout_depth, r.key]);
                 words.extend_from_slice(&r.path);
+                let flops = accounting::simulation_flops(b.gp.len() as u64, r.num_steps() as u64);
+                self.counts.simulations += 1;
+                self.counts.simulation_flops += flops;
             }
             let uniform = self.wave_uniform(&dims, part.len() as u32);
             let jobs = self.wave_words(&words);
@@ -193,9 +200,7 @@ impl GpuBackend {
                         entry(8, &outs),
                     ],
                 });
-            let groups = (part.len() as u32).div_ceil(WORKGROUP);
-            let gx = groups.min(self.dev.limits.max_compute_workgroups_per_dimension.max(1));
-            let gy = groups.div_ceil(gx);
+            let (gx, gy) = self.groups(part.len() as u32);
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("rollout"),
                 timestamp_writes: None,
@@ -221,11 +226,13 @@ impl GpuBackend {
         self.collect(pending)
     }
 
-    /// Encodes every page's work for `requests` into one submission and submits it.
+    /// Plans `requests` into rounds ([`cells::plan_rounds`]: a wave is one unless its
+    /// cells overflow a belief's table) and submits each: its beliefs' hashes written,
+    /// then per page the solves its cells need and its rollouts. Submissions run in
+    /// order, so a round's solves never overwrite a slot an earlier round still reads.
     pub(super) fn submit(&mut self, requests: &[SimRequest]) -> Result<InFlight, BackendError> {
         self.timings.waves += 1;
-        let mut by_page: Vec<Vec<usize>> = vec![Vec::new(); self.pages.len()];
-        for (i, r) in requests.iter().enumerate() {
+        for r in requests {
             if r.num_steps() > self.max_depth as usize {
                 return Err(BackendError::Capacity(format!(
                     "a simulation of {} steps; the GPU backend was sized for {}",
@@ -233,37 +240,85 @@ impl GpuBackend {
                     self.max_depth
                 )));
             }
-            by_page[self.belief(r.belief)?.page].push(i);
         }
         let t = Instant::now();
-        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
+        let rounds = cells::plan_rounds(
+            &mut BeliefTables(&mut self.beliefs),
+            requests,
+            MAX_STEPS as usize,
+            &mut self.stamp,
+        )
+        .map_err(|e| match e {
+            PlanError::UnknownBelief(b) => BackendError::UnknownBelief(b),
+            PlanError::TooFewSlots { cells, walls, cap } => BackendError::Capacity(format!(
+                "a simulation touches {cells} cells and {walls} walls; the belief's table holds {cap} (gpu.table_cells)"
+            )),
+        })?;
         let mut staged = Vec::new();
         let mut keep = Vec::new();
         let mut readbacks = Vec::new();
-        for (page, idx) in by_page.iter().enumerate() {
-            if idx.is_empty() {
-                continue;
-            }
-            let (r, k) = self.encode_page(page, requests, idx, &mut encoder)?;
-            staged.push((page, r.len()));
-            keep.extend(k);
-            readbacks.extend(r);
+        let mut index = None;
+        for round in &rounds {
+            index =
+                Some(self.submit_round(requests, round, &mut staged, &mut keep, &mut readbacks)?);
         }
-        let index = self.dev.queue.submit([encoder.finish()]);
         self.timings.upload += t.elapsed();
         Ok(InFlight {
             index,
             readbacks,
             keep,
             staged,
-            by_page,
             steps: requests.iter().map(SimRequest::num_steps).collect(),
         })
     }
 
+    /// Writes one round's hashes and encodes and submits its solves and rollouts.
+    fn submit_round(
+        &mut self,
+        requests: &[SimRequest],
+        round: &Round,
+        staged: &mut Vec<(Vec<usize>, usize)>,
+        keep: &mut Vec<wgpu::Buffer>,
+        readbacks: &mut Vec<Staged>,
+    ) -> Result<wgpu::SubmissionIndex, BackendError> {
+        self.counts.rounds += 1;
+        let mut jobs: Vec<Vec<u32>> = vec![Vec::new(); self.pages.len()];
+        for part in &round.beliefs {
+            let b = self.belief(part.belief)?;
+            let (page, local, n) = (b.page, b.local, b.gp.len() as u32);
+            let dims = self.pages[page].dims;
+            let hash = table::hash_entries(&part.entries, &part.walls, dims.hash_cap);
+            self.dev.queue.write_buffer(
+                &self.pages[page].hash,
+                dims.hash_offset(local),
+                bytemuck::cast_slice(&hash),
+            );
+            for j in &part.jobs {
+                jobs[page].extend_from_slice(&[local, j.slot, j.from, j.cell]);
+                self.counts.add_job(j.from, n);
+            }
+        }
+        let mut by_page: Vec<Vec<usize>> = vec![Vec::new(); self.pages.len()];
+        for &i in &round.requests {
+            by_page[self.belief(requests[i].belief)?.page].push(i);
+        }
+        let mut encoder = self.dev.device.create_command_encoder(&Default::default());
+        for (page, idx) in by_page.into_iter().enumerate() {
+            keep.extend(self.solve_jobs(page, &jobs[page], &mut encoder));
+            if idx.is_empty() {
+                continue;
+            }
+            let (r, k) = self.encode_page(page, requests, &idx, &mut encoder)?;
+            staged.push((idx, r.len()));
+            keep.extend(k);
+            readbacks.extend(r);
+        }
+        Ok(self.dev.queue.submit([encoder.finish()]))
+    }
+
     /// Waits for one submission (not for later ones) and decodes its outputs.
     pub(super) fn collect(&mut self, f: InFlight) -> Result<Vec<Vec<(f64, CellId)>>, BackendError> {
-        let bytes = self.read_back(&f.readbacks, Some(f.index))?;
+        let bytes = self.read_back(&f.readbacks, f.index)?;
         // The submission is done: its buffers go back to the pool for the next waves.
         self.pool.give(f.keep);
         self.pool.give(f.readbacks.into_iter().map(|(b, _)| b));
@@ -271,12 +326,12 @@ impl GpuBackend {
         let prec = self.dev.precision;
         let mut out = vec![Vec::new(); f.steps.len()];
         let mut chunks = bytes.iter();
-        for (page, parts) in f.staged {
-            let mut steps = Vec::with_capacity(f.by_page[page].len() * MAX_STEPS as usize);
+        for (idx, parts) in f.staged {
+            let mut steps = Vec::with_capacity(idx.len() * MAX_STEPS as usize);
             for b in chunks.by_ref().take(parts) {
                 steps.extend(layout::decode_step_outs(prec, b));
             }
-            for (k, &i) in f.by_page[page].iter().enumerate() {
+            for (k, &i) in idx.iter().enumerate() {
                 let n = f.steps[i];
                 let row = &steps[k * MAX_STEPS as usize..k * MAX_STEPS as usize + n];
                 if let Some(s) = row.iter().find(|s| !s.0.is_finite()) {
