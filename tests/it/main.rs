@@ -18,6 +18,7 @@ mod formats;
 mod fuzz;
 mod gp;
 mod gpu;
+mod gpu_tables;
 mod grid_search;
 mod lake;
 mod lockstep;
