@@ -60,8 +60,11 @@ pub fn bench_backend(name: &str, max_samples: u32) -> Result<MadeBackend, BenchB
     Ok(make_backend(
         kind,
         threads,
-        max_samples,
-        BENCH_DEPTH,
+        crate::rollout::GpuSizes {
+            max_samples,
+            max_depth: BENCH_DEPTH,
+            table_cells: crate::rollout::gpu::DEFAULT_TABLE_CELLS,
+        },
         precision,
         &work,
     )?)

@@ -44,6 +44,8 @@ pub struct Scenario {
     /// The config's backend choice and GPU precision (a command line may override them).
     pub backend: BackendKind,
     pub gpu_precision: PrecisionChoice,
+    /// `gpu.table_cells`: cells per belief table on the GPU backend.
+    pub gpu_table_cells: u32,
     /// The simulated sensor's noise σ (`environment.sensor_noise`; 0 = the ground truth),
     /// applied to the samples an episode executes ([`crate::sensor`]), never to a live
     /// caller's own measurements.

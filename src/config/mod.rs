@@ -67,6 +67,9 @@ pub struct Config {
     /// the adapter has it.
     #[serde(default, skip_serializing_if = "is_default_precision")]
     pub gpu_precision: crate::rollout::gpu::PrecisionChoice,
+    /// The GPU backend's memory: `[gpu] table_cells` (results never depend on it).
+    #[serde(default, skip_serializing_if = "GpuConfig::is_default")]
+    pub gpu: GpuConfig,
     pub environment: EnvironmentConfig,
     pub gp: GpConfig,
     #[serde(default)]
@@ -236,6 +239,34 @@ fn default_k() -> usize {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+/// `[gpu]`: how the GPU backend holds a belief (never what it computes).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct GpuConfig {
+    /// Cells a belief's device table keeps across planning calls (the least recently
+    /// used make room): 2,048 keeps a 200-sample f64 belief under 4 MB.
+    #[serde(default = "default_table_cells")]
+    pub table_cells: u32,
+}
+
+fn default_table_cells() -> u32 {
+    crate::rollout::gpu::DEFAULT_TABLE_CELLS
+}
+
+impl Default for GpuConfig {
+    fn default() -> Self {
+        Self {
+            table_cells: default_table_cells(),
+        }
+    }
+}
+
+impl GpuConfig {
+    fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
 }
 
 fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {

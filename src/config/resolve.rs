@@ -325,6 +325,7 @@ impl Config {
             seed: self.seed,
             backend: self.backend,
             gpu_precision: self.gpu_precision,
+            gpu_table_cells: self.gpu.table_cells,
             sensor_noise: self.environment.sensor_noise(),
             config_toml: self.to_toml().into(),
         })

@@ -23,10 +23,27 @@ impl Config {
         reward(&self.reward).map_err(&keyed)?;
         sensor_noise(self.environment.sensor_noise()).map_err(&keyed)?;
         self.planner.validate().map_err(&keyed)?;
+        table_cells(self.gpu.table_cells).map_err(&keyed)?;
         allocation(&self.episode.allocation, path)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
         budget(&self.episode, &self.limits).map_err(keyed)
     }
+}
+
+/// `gpu.table_cells`: at least one simulation's cells, at most a million (8 GB of v per
+/// 1,000-sample belief).
+fn table_cells(cells: u32) -> Result<(), LimitError> {
+    use crate::rollout::gpu::MIN_TABLE_CELLS;
+    if !(MIN_TABLE_CELLS..=1 << 20).contains(&cells) {
+        return Err(LimitError::new(
+            "gpu.table_cells",
+            format!(
+                "must be between {MIN_TABLE_CELLS} (one simulation's root and 32 steps) and {}, got {cells}",
+                1 << 20
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// `[reward]`: c finite and ≥ 0; each kind's own keys only with that kind, ξ finite and

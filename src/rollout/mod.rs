@@ -192,23 +192,36 @@ pub struct MadeBackend {
     pub precision: gpu::Precision,
 }
 
-/// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
-/// `max_samples` and `max_depth` size the GPU backend's buffers; `precision` picks the
-/// GPU's arithmetic; `workload` is what `auto` decides for ([`select`]).
 /// What a run on the CPU backend is: the runner gives every episode its own one-thread
 /// backend (what `summary.json` records as `cpu (1 thread)`) and spreads episodes over
 /// its pool, so a CPU message never names the pool's size as the backend's.
 const CPU_EPISODES: &str = "cpu, one thread per episode";
 
+/// What sizes the GPU backend's buffers: samples per belief, steps per simulation, and
+/// cells per belief table (`gpu.table_cells`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GpuSizes {
+    pub max_samples: u32,
+    pub max_depth: u32,
+    pub table_cells: u32,
+}
+
+/// Creates the backend `kind` names. `threads` sizes the CPU backend (0 = all cores);
+/// `sizes` size the GPU backend's buffers; `precision` picks the GPU's arithmetic;
+/// `workload` is what `auto` decides for ([`select`]).
 pub fn make_backend(
     kind: BackendKind,
     threads: usize,
-    max_samples: u32,
-    max_depth: u32,
+    sizes: GpuSizes,
     precision: gpu::PrecisionChoice,
     workload: &select::Workload,
 ) -> Result<MadeBackend, gpu::GpuError> {
     use gpu::{AdapterChoice, GpuBackend, Precision};
+    let GpuSizes {
+        max_samples,
+        max_depth,
+        ..
+    } = sizes;
     let cores = cpu::resolve_threads(threads);
     match kind {
         BackendKind::Cpu => {
@@ -222,7 +235,8 @@ pub fn make_backend(
             })
         }
         BackendKind::Gpu => {
-            let b = GpuBackend::new(AdapterChoice::Any, precision, max_samples, max_depth)?;
+            let b = GpuBackend::new(AdapterChoice::Any, precision, max_samples, max_depth)?
+                .with_table_cells(sizes.table_cells);
             let mut message = format!("backend: {}", b.name());
             if b.precision() == Precision::F32 {
                 if let Some(w) = select::f32_warning(workload) {
@@ -244,6 +258,7 @@ pub fn make_backend(
                     max_samples,
                     max_depth,
                 )
+                .map(|b| b.with_table_cells(sizes.table_cells))
             });
             match probe {
                 Ok(b) => {

@@ -133,11 +133,20 @@ impl Runner {
                 noise_ratio: 1.0,
             },
         };
+        // The largest table any scenario asks for (a sweep may vary the key).
+        let table_cells = scenarios
+            .iter()
+            .map(|s| s.gpu_table_cells)
+            .max()
+            .unwrap_or(crate::rollout::gpu::DEFAULT_TABLE_CELLS);
         let made = make_backend(
             exec.backend,
             exec.threads,
-            max_steps,
-            max_depth,
+            crate::rollout::GpuSizes {
+                max_samples: max_steps,
+                max_depth,
+                table_cells,
+            },
             exec.precision,
             &workload,
         )?;

@@ -188,3 +188,29 @@ allocation = { kind = "fixed" }
         );
     }
 }
+
+/// `[gpu] table_cells` is checked (an error naming the key, or the unknown one), and a
+/// config that leaves it out writes no `[gpu]` section (written configs stay as they were).
+#[test]
+fn the_table_size_key_is_checked_and_left_out_when_default() {
+    let base = "[environment]\nkind = \"dynamic\"\n[gp]\nmean = 0.0\noutputscale = 1.0\nlengthscale = 1.0\nnoise = 0.1\n";
+    let cfg = Config::from_toml(base, Path::new("x.toml")).unwrap();
+    assert!(!cfg.to_toml().contains("[gpu]"), "{}", cfg.to_toml());
+    let ok = Config::from_toml(
+        &format!("{base}[gpu]\ntable_cells = 512\n"),
+        Path::new("x.toml"),
+    )
+    .unwrap();
+    assert_eq!(ok.gpu.table_cells, 512);
+    assert!(ok.to_toml().contains("table_cells = 512"));
+    for (text, want) in [
+        ("table_cells = 10", "gpu.table_cells"),
+        ("table_cells = 2000000", "gpu.table_cells"),
+        ("cells = 64", "cells"),
+    ] {
+        let e = Config::from_toml(&format!("{base}[gpu]\n{text}\n"), Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want) && e.contains("x.toml"), "{text}: {e}");
+    }
+}
