@@ -13,8 +13,8 @@ use gpomcp::env::dynamic::DynamicFunction;
 use gpomcp::env::Environment;
 use gpomcp::gp::Hyperparams;
 use gpomcp::rollout::cpu::CpuBackend;
-use gpomcp::rollout::gpu::accounting::{job_flops, simulation_flops};
-use gpomcp::rollout::gpu::{GpuBackend, MIN_TABLE_CELLS};
+use gpomcp::rollout::gpu::accounting::{job_flops, simulation_flops, Counting};
+use gpomcp::rollout::gpu::{GpuBackend, DEFAULT_TABLE_CELLS, MIN_TABLE_CELLS};
 use gpomcp::rollout::{walk_cells, RewardKind, RewardSpec, RolloutBackend, SimRequest};
 use gpomcp::runner::lockstep::run_lockstep;
 use gpomcp::runner::{run_episode_with, Job};
@@ -124,15 +124,8 @@ fn a_wave_solves_the_cells_it_touches_and_later_calls_extend_them() {
     assert_eq!(second.table_flops, d * job_flops(n as u64, n as u64 + 1));
 }
 
-/// The smallest table (one simulation's cells) under waves of 32 requests per belief:
-/// every wave overflows it, so cells are evicted and solved again and waves split into
-/// rounds — and 4 lockstep episodes still walk the CPU's trajectories bit for bit.
-#[test]
-fn a_table_too_small_for_its_waves_changes_no_trajectory() {
-    let Some(gpu) = gpu_or_skip(12, 24) else {
-        return;
-    };
-    let mut gpu = gpu.with_table_cells(MIN_TABLE_CELLS);
+/// 12 steps of the published GP's baseline with 4 simulations × 8 rollouts per wave.
+fn small_waves() -> gpomcp::scenario::Scenario {
     let text = r#"
 [environment]
 kind = "dynamic"
@@ -154,10 +147,49 @@ steps = 12
 total_simulations = 1800
 allocation = { kind = "fixed" }
 "#;
-    let scenario = Config::from_toml(text, Path::new("<test>"))
+    Config::from_toml(text, Path::new("<test>"))
         .unwrap()
         .build()
-        .unwrap();
+        .unwrap()
+}
+
+/// What `bench --memory` counts without a device (the same table planning run beside the
+/// CPU backend) is what the GPU backend issues, call for call, with the default table and
+/// with the smallest.
+#[test]
+fn the_host_model_counts_what_the_gpu_issues() {
+    let Some(gpu) = gpu_or_skip(12, 24) else {
+        return;
+    };
+    let scenario = small_waves();
+    let mut gpu = gpu;
+    for cells in [DEFAULT_TABLE_CELLS, MIN_TABLE_CELLS] {
+        gpu = gpu.with_table_cells(cells);
+        let before = gpu.table_counts();
+        let on_gpu = run_episode_with(&scenario, 5, &mut gpu, |_| {}).unwrap();
+        let issued = gpu.table_counts().since(&before);
+        let mut model = Counting::new(CpuBackend::new(1), 24, cells);
+        let on_cpu = run_episode_with(&scenario, 5, &mut model, |_| {}).unwrap();
+        assert_eq!(on_gpu.records.len(), on_cpu.records.len());
+        assert_eq!(model.counts(), issued, "table_cells = {cells}");
+        // 11 planning calls, each recorded with its n (1 to 11 samples).
+        let calls = model.calls();
+        assert_eq!(calls.len(), 11);
+        assert!(calls.iter().enumerate().all(|(i, c)| c.n == i as u32 + 1));
+        assert!(issued.cold > 0 && issued.extended > 0, "{issued:?}");
+    }
+}
+
+/// The smallest table (one simulation's cells) under waves of 32 requests per belief:
+/// every wave overflows it, so cells are evicted and solved again and waves split into
+/// rounds — and 4 lockstep episodes still walk the CPU's trajectories bit for bit.
+#[test]
+fn a_table_too_small_for_its_waves_changes_no_trajectory() {
+    let Some(gpu) = gpu_or_skip(12, 24) else {
+        return;
+    };
+    let mut gpu = gpu.with_table_cells(MIN_TABLE_CELLS);
+    let scenario = small_waves();
     let jobs: Vec<Job> = (0..4u64)
         .map(|seed| Job {
             scenario: &scenario,

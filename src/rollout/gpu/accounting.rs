@@ -7,8 +7,13 @@
 //! a dot product; a kernel value as its 3 differences, 6 products, 3 sums and the exp's
 //! [`EXP_FLOPS`]); they are counts of what is issued, not of what a device sustains.
 
-use super::layout::Precision;
+use super::cells::{plan_rounds, CellSlots, Tables};
+use super::layout::{Precision, MAX_STEPS};
 use super::page::PageDims;
+use super::reachable_cells;
+use crate::env::{CellId, Grid};
+use crate::gp::Hyperparams;
+use crate::rollout::{BackendError, BeliefId, RewardSpec, RolloutBackend, SimRequest};
 
 /// Operations of the f64 shader's exp (`layout::EXP_F64`): range reduction (6), the
 /// degree-13 polynomial by Horner (26) and 2^k by squaring (about 8 for the kernel's
@@ -109,6 +114,182 @@ impl TableCounts {
         }
         self.entries += (n - from) as u64;
         self.table_flops += job_flops(from as u64, n as u64);
+    }
+}
+
+/// One planning call's counts, as [`Counting`] records them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CallCount {
+    /// Real samples of the belief during the call.
+    pub n: u32,
+    /// Cells within reach of the call's root: what a table solved from scratch for every
+    /// reachable cell at each call (the GPU backend before its tables were lazy) held.
+    pub reach: u32,
+    /// What the GPU backend issues for the call.
+    pub counts: TableCounts,
+}
+
+impl CallCount {
+    /// FLOPs the from-scratch table would have issued for the call.
+    pub fn full_table_flops(&self) -> u64 {
+        self.reach as u64 * job_flops(0, self.n as u64)
+    }
+}
+
+/// A model belief of [`Counting`].
+struct ModelBelief {
+    grid: Grid,
+    slots: CellSlots,
+    n: u32,
+}
+
+impl Tables for Vec<Option<ModelBelief>> {
+    fn table(&mut self, belief: u32) -> Option<(&Grid, &mut CellSlots, u32)> {
+        let b = self.get_mut(belief as usize)?.as_mut()?;
+        Some((&b.grid, &mut b.slots, b.n))
+    }
+}
+
+/// A backend that computes with `inner` and counts what the GPU backend (with the same
+/// depth and table size) would issue for the same calls: the same table planning
+/// ([`super::cells::plan_rounds`]) on the host, no device needed. Used by
+/// `gpomcp bench --memory`; a test holds its counts to the GPU backend's.
+pub struct Counting<B> {
+    inner: B,
+    beliefs: Vec<Option<ModelBelief>>,
+    max_depth: u32,
+    table_cells: u32,
+    stamp: u64,
+    counts: TableCounts,
+    calls: Vec<CallCount>,
+    open_call: Option<(TableCounts, u32, u32)>,
+}
+
+impl<B: RolloutBackend> Counting<B> {
+    pub fn new(inner: B, max_depth: u32, table_cells: u32) -> Self {
+        Self {
+            inner,
+            beliefs: Vec::new(),
+            max_depth: max_depth.min(MAX_STEPS),
+            table_cells: table_cells.max(super::MIN_TABLE_CELLS),
+            stamp: 0,
+            counts: TableCounts::default(),
+            calls: Vec::new(),
+            open_call: None,
+        }
+    }
+
+    /// Everything counted so far.
+    pub fn counts(&self) -> TableCounts {
+        self.counts
+    }
+
+    /// Each finished planning call's counts, in order.
+    pub fn calls(&mut self) -> &[CallCount] {
+        self.close_call();
+        &self.calls
+    }
+
+    fn close_call(&mut self) {
+        if let Some((start, n, reach)) = self.open_call.take() {
+            self.calls.push(CallCount {
+                n,
+                reach,
+                counts: self.counts.since(&start),
+            });
+        }
+    }
+}
+
+impl<B: RolloutBackend> RolloutBackend for Counting<B> {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+
+    fn open_belief(
+        &mut self,
+        grid: &Grid,
+        hyp: Hyperparams,
+        reward: RewardSpec,
+    ) -> Result<BeliefId, BackendError> {
+        let id = self.inner.open_belief(grid, hyp, reward)?;
+        // The GPU backend's table size: its cap, or the largest reach if smaller.
+        let open = Grid {
+            blocked: None,
+            ..grid.clone()
+        };
+        let centre = grid.cell(grid.dims.map(|d| d / 2));
+        let reach = reachable_cells(&open, centre, self.max_depth).len() as u32;
+        let b = ModelBelief {
+            grid: grid.clone(),
+            slots: CellSlots::new(reach.min(self.table_cells)),
+            n: 0,
+        };
+        let i = id.0 as usize;
+        if self.beliefs.len() <= i {
+            self.beliefs.resize_with(i + 1, || None);
+        }
+        self.beliefs[i] = Some(b);
+        Ok(id)
+    }
+
+    fn observe(&mut self, belief: BeliefId, cell: CellId, value: f64) -> Result<(), BackendError> {
+        self.inner.observe(belief, cell, value)?;
+        if let Some(Some(b)) = self.beliefs.get_mut(belief.0 as usize) {
+            b.n += 1;
+        }
+        Ok(())
+    }
+
+    fn close_belief(&mut self, belief: BeliefId) {
+        self.inner.close_belief(belief);
+        if let Some(b) = self.beliefs.get_mut(belief.0 as usize) {
+            *b = None;
+        }
+    }
+
+    fn begin_call(&mut self, belief: BeliefId, root: CellId, max_depth: u32) {
+        self.inner.begin_call(belief, root, max_depth);
+        self.close_call();
+        self.counts.calls += 1;
+        if let Some(Some(b)) = self.beliefs.get(belief.0 as usize) {
+            let reach = reachable_cells(&b.grid, root, max_depth.min(self.max_depth)).len();
+            let mut start = self.counts;
+            start.calls -= 1;
+            self.open_call = Some((start, b.n, reach as u32));
+        }
+    }
+
+    fn simulate(
+        &mut self,
+        requests: &[SimRequest],
+        out: &mut [Vec<f64>],
+    ) -> Result<(), BackendError> {
+        self.inner.simulate(requests, out)?;
+        let rounds = plan_rounds(
+            &mut self.beliefs,
+            requests,
+            MAX_STEPS as usize,
+            &mut self.stamp,
+        )
+        .map_err(|e| BackendError::Capacity(format!("{e:?}")))?;
+        for round in &rounds {
+            self.counts.rounds += 1;
+            for part in &round.beliefs {
+                let n = self.beliefs[part.belief as usize]
+                    .as_ref()
+                    .map_or(0, |b| b.n);
+                for j in &part.jobs {
+                    self.counts.add_job(j.from, n);
+                }
+            }
+        }
+        for r in requests {
+            let n = self.beliefs[r.belief as usize].as_ref().map_or(0, |b| b.n);
+            self.counts.simulations += 1;
+            self.counts.simulation_flops += simulation_flops(n as u64, r.num_steps() as u64);
+        }
+        Ok(())
     }
 }
 
