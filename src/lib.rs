@@ -28,6 +28,7 @@
 //! ```
 
 pub mod bench;
+pub mod bench_memory;
 pub mod config;
 pub mod env;
 pub mod episode;

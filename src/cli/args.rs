@@ -215,6 +215,15 @@ pub struct BenchArgs {
     pub breakdown_episodes: usize,
     #[arg(long, default_value_t = 20)]
     pub breakdown_steps: u32,
+    /// Instead of timing: the GPU backend's device bytes per episode (n = 50, 200,
+    /// 1000), the lockstep batch that fits --device-memory, and the FLOPs per planning
+    /// call of its table work and its simulations, counted on the host for one built-in
+    /// baseline episode (no device needed).
+    #[arg(long)]
+    pub memory: bool,
+    /// The device memory --memory fits batches into (e.g. 80GB, 141GB, 24GiB).
+    #[arg(long, default_value = "80GB")]
+    pub device_memory: String,
 }
 
 #[derive(clap::Args)]

@@ -19,7 +19,12 @@ pub fn bench(args: BenchArgs) -> Result<()> {
         wave,
         breakdown_episodes,
         breakdown_steps,
+        memory: memory_only,
+        device_memory,
     } = args;
+    if memory_only {
+        return memory(&device_memory);
+    }
     // Every size is checked before the first measurement (each error names its flag).
     gpomcp::bench::check_sizes(&gpomcp::bench::BenchSizes {
         batches: &batches,
@@ -98,6 +103,57 @@ fn print_breakdowns(breakdowns: &[(String, WaveBreakdown)], breakdown_steps: u32
             b.tree * 1e6
         );
     }
+}
+
+/// `bench --memory`: the tables of [`gpomcp::bench_memory::memory_report`].
+fn memory(device_memory: &str) -> Result<()> {
+    let bytes = gpomcp::bench_memory::parse_size(device_memory)
+        .map_err(|e| anyhow::anyhow!("--device-memory: {e}"))?;
+    let scenario = Config::from_toml(DEFAULT_CONFIG, Path::new("<built-in>"))?.build()?;
+    let cells = gpomcp::rollout::gpu::DEFAULT_TABLE_CELLS;
+    let r = gpomcp::bench_memory::memory_report(&scenario, &[50, 200, 1000], cells, bytes)?;
+    let mb = |b: u64| b as f64 / 1e6;
+    println!(
+        "GPU belief of the built-in baseline (f64): table of {} cells before (every cell within reach, solved each call), {} after (gpu.table_cells)",
+        r.reach, r.table_cells
+    );
+    println!();
+    println!("| n | factor MB | table MB before | table MB after | episode MB before | episode MB after | 245 episodes GB after | 4,900 episodes GB after | batch in {device_memory} before | after |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for m in &r.memory {
+        let (b, a) = (m.before.total(), m.after.total());
+        println!(
+            "| {} | {:.3} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} |",
+            m.n,
+            mb(m.after.factor),
+            mb(m.before.table),
+            mb(m.after.table),
+            mb(b),
+            mb(a),
+            245.0 * a as f64 / 1e9,
+            4900.0 * a as f64 / 1e9,
+            m.fit_before,
+            m.fit_after
+        );
+    }
+    println!();
+    println!("| n | per call: cold solves | extended cells | table MFLOP before | table MFLOP after | after / before | simulations | simulation MFLOP |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for f in &r.flops {
+        let mark = if f.measured { "" } else { " (extrapolated)" };
+        println!(
+            "| {}{mark} | {} | {} | {:.1} | {:.2} | {:.2} % | {} | {:.2} |",
+            f.n,
+            f.cold,
+            f.extended,
+            f.table_before as f64 / 1e6,
+            f.table_after as f64 / 1e6,
+            100.0 * f.table_after as f64 / f.table_before.max(1) as f64,
+            f.simulations,
+            f.simulation_flops as f64 / 1e6
+        );
+    }
+    Ok(())
 }
 
 pub fn adapters() -> Result<()> {

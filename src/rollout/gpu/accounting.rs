@@ -88,6 +88,9 @@ pub struct TableCounts {
     pub table_flops: u64,
     pub simulations: u64,
     pub simulation_flops: u64,
+    /// Σ over simulations of steps·(steps − 1)/2: the terms that condition a step on
+    /// the ones before it (each a dot product over n).
+    pub conditioning_terms: u64,
 }
 
 impl TableCounts {
@@ -102,7 +105,16 @@ impl TableCounts {
             table_flops: self.table_flops - earlier.table_flops,
             simulations: self.simulations - earlier.simulations,
             simulation_flops: self.simulation_flops - earlier.simulation_flops,
+            conditioning_terms: self.conditioning_terms - earlier.conditioning_terms,
         }
+    }
+
+    /// Adds one simulation of `steps` steps on `n` samples.
+    pub fn add_simulation(&mut self, n: u32, steps: usize) {
+        let s = steps as u64;
+        self.simulations += 1;
+        self.simulation_flops += simulation_flops(n as u64, s);
+        self.conditioning_terms += s * s.saturating_sub(1) / 2;
     }
 
     /// Adds one job of entries `from..n`.
@@ -125,6 +137,8 @@ pub struct CallCount {
     /// Cells within reach of the call's root: what a table solved from scratch for every
     /// reachable cell at each call (the GPU backend before its tables were lazy) held.
     pub reach: u32,
+    /// The call's depth (`begin_call`'s `max_depth`: shorter near an episode's end).
+    pub max_depth: u32,
     /// What the GPU backend issues for the call.
     pub counts: TableCounts,
 }
@@ -162,7 +176,8 @@ pub struct Counting<B> {
     stamp: u64,
     counts: TableCounts,
     calls: Vec<CallCount>,
-    open_call: Option<(TableCounts, u32, u32)>,
+    /// The call in progress: counts at its start, n, reach and depth.
+    open_call: Option<(TableCounts, u32, u32, u32)>,
 }
 
 impl<B: RolloutBackend> Counting<B> {
@@ -191,10 +206,11 @@ impl<B: RolloutBackend> Counting<B> {
     }
 
     fn close_call(&mut self) {
-        if let Some((start, n, reach)) = self.open_call.take() {
+        if let Some((start, n, reach, max_depth)) = self.open_call.take() {
             self.calls.push(CallCount {
                 n,
                 reach,
+                max_depth,
                 counts: self.counts.since(&start),
             });
         }
@@ -256,7 +272,7 @@ impl<B: RolloutBackend> RolloutBackend for Counting<B> {
             let reach = reachable_cells(&b.grid, root, max_depth.min(self.max_depth)).len();
             let mut start = self.counts;
             start.calls -= 1;
-            self.open_call = Some((start, b.n, reach as u32));
+            self.open_call = Some((start, b.n, reach as u32, max_depth));
         }
     }
 
@@ -286,8 +302,7 @@ impl<B: RolloutBackend> RolloutBackend for Counting<B> {
         }
         for r in requests {
             let n = self.beliefs[r.belief as usize].as_ref().map_or(0, |b| b.n);
-            self.counts.simulations += 1;
-            self.counts.simulation_flops += simulation_flops(n as u64, r.num_steps() as u64);
+            self.counts.add_simulation(n, r.num_steps());
         }
         Ok(())
     }

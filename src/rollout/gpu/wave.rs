@@ -10,7 +10,7 @@ use super::cells::{self, PlanError, Round};
 use super::layout::{self, MAX_STEPS, WORKGROUP};
 use super::page::PageDims;
 use super::pool::Kind;
-use super::{accounting, entry, table, BeliefTables, GpuBackend};
+use super::{entry, table, BeliefTables, GpuBackend};
 use crate::env::CellId;
 use crate::rollout::{BackendError, SimRequest};
 
@@ -171,9 +171,8 @@ impl GpuBackend {
                 let b = self.belief(r.belief)?;
                 words.extend_from_slice(&[b.local, r.path.len() as u32, r.rollout_depth, r.key]);
                 words.extend_from_slice(&r.path);
-                let flops = accounting::simulation_flops(b.gp.len() as u64, r.num_steps() as u64);
-                self.counts.simulations += 1;
-                self.counts.simulation_flops += flops;
+                let n = b.gp.len() as u32;
+                self.counts.add_simulation(n, r.num_steps());
             }
             let uniform = self.wave_uniform(&dims, part.len() as u32);
             let jobs = self.wave_words(&words);
