@@ -55,6 +55,7 @@ pub fn bench_backend(name: &str, max_samples: u32) -> Result<MadeBackend, BenchB
         planning_calls: 1,
         simulations_per_wave: 1,
         rollouts_per_leaf: 1,
+        depth: BENCH_DEPTH,
         noise_ratio: bench_hyperparams().noise / bench_hyperparams().outputscale,
     };
     Ok(make_backend(

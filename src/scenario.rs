@@ -74,6 +74,7 @@ impl Scenario {
             planning_calls: u64::from(self.steps.max(2) - 1),
             simulations_per_wave: self.settings.simulations_per_wave.max(1),
             rollouts_per_leaf: self.settings.rollouts_per_leaf.max(1),
+            depth: self.settings.horizon,
             noise_ratio: self.hyperparams.noise / self.hyperparams.outputscale,
         }
     }

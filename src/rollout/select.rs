@@ -16,6 +16,17 @@ pub const CPU_SECONDS_PER_SIMULATION: f64 = 0.5 / 29_850.0;
 /// prints the measured value for the card at hand.
 pub const GPU_SECONDS_PER_WAVE: f64 = 2e-4;
 
+/// The assumed sustained f64 rate of a data-centre GPU on the rollout shader (an H100's
+/// peak without tensor cores is ≈ 34e12 FLOP/s; a third of it, for a kernel of dot
+/// products that also waits on memory). Not a measurement, like the round trip.
+pub const GPU_F64_FLOPS_PER_SECOND: f64 = 1e13;
+
+/// A planning call's table work in the paper's setting, counted by `gpomcp bench
+/// --memory` (BENCHMARKS.md): cells solved from scratch and cells extended per call late
+/// in a baseline episode (the most of any part of it).
+pub const COLD_CELLS_PER_CALL: u64 = 200;
+pub const EXTENDED_CELLS_PER_CALL: u64 = 830;
+
 /// Below this noise/outputscale ratio, f32 variances lose their leading digits to
 /// cancellation (the relative error of var − w·w is about 6e-8 / ratio: 6e-6 at 1e-2) and
 /// near-ties of the tree flip; `auto` does not run such a belief in f32, and an explicit
@@ -34,6 +45,8 @@ pub struct Workload {
     /// W and K of the planner.
     pub simulations_per_wave: u32,
     pub rollouts_per_leaf: u32,
+    /// Steps per simulation (the planner's horizon).
+    pub depth: u32,
     /// The smallest noise / outputscale over the beliefs.
     pub noise_ratio: f64,
 }
@@ -52,9 +65,27 @@ impl Workload {
         calls * per_call.div_ceil(self.simulations_per_wave.max(1) as u64)
     }
 
-    /// Estimated seconds on a GPU bound by the wave round trip.
+    /// FLOPs one episode's share of a wave issues on the GPU, at the episode's middle
+    /// sample count: its W × K simulations, and its planning call's table work spread
+    /// over the call's waves (`gpu::accounting`'s counts).
+    pub fn gpu_flops_per_episode_wave(&self) -> f64 {
+        use super::gpu::accounting::{job_flops, simulation_flops};
+        let calls = self.planning_calls.max(1);
+        let n = calls / 2 + 1;
+        let sims = (self.simulations_per_wave.max(1) * self.rollouts_per_leaf.max(1)) as u64;
+        let table = COLD_CELLS_PER_CALL * job_flops(0, n)
+            + EXTENDED_CELLS_PER_CALL * job_flops(n.saturating_sub(1), n);
+        let waves_per_call = (self.waves() / calls).max(1);
+        sims as f64 * simulation_flops(n, self.depth as u64) as f64
+            + table as f64 / waves_per_call as f64
+    }
+
+    /// Estimated seconds on a GPU: each wave costs its round trip, or its FLOPs at
+    /// [`GPU_F64_FLOPS_PER_SECOND`] where a batch is large enough to fill the device.
     pub fn gpu_seconds(&self) -> f64 {
-        self.waves() as f64 * GPU_SECONDS_PER_WAVE
+        let device =
+            self.episodes as f64 * self.gpu_flops_per_episode_wave() / GPU_F64_FLOPS_PER_SECOND;
+        self.waves() as f64 * device.max(GPU_SECONDS_PER_WAVE)
     }
 }
 
@@ -99,6 +130,7 @@ mod tests {
             planning_calls: 199,
             simulations_per_wave: w,
             rollouts_per_leaf: k,
+            depth: 24,
             noise_ratio: ratio,
         }
     }
@@ -113,6 +145,26 @@ mod tests {
         // (0.4 s): 16 episodes on 16 cores (0.5 s) go to the GPU.
         assert_eq!(work(1, 16, 1, 1.0).waves(), 1990);
         assert!(prefer_cpu(&work(16, 16, 1, 24.0), true, 16).is_none());
+    }
+
+    #[test]
+    fn very_large_batches_are_bound_by_the_devices_flops() {
+        // The baseline at n = 100 (the middle of 199 calls): a 24-step simulation is
+        // Σ_j [Σ_{a<j} (52 + 200 + 2a + 3) + 2j + 11] = 75,244 FLOPs, and a call's table
+        // 200 cold solves of 15,702 + 830 extensions of 654 = 3,683,220, over 150 waves:
+        // 99,798.8 per episode per wave (summed by hand in Python).
+        let w = work(4900, 1, 1, 24.0);
+        assert!((w.gpu_flops_per_episode_wave() - 99_798.8).abs() < 1.0);
+        // 4,900 episodes: 0.49 GFLOP per wave, 49 µs at 1e13 FLOP/s: the round trip rules.
+        assert!((w.gpu_seconds() - 29_850.0 * GPU_SECONDS_PER_WAVE).abs() < 1e-9);
+        // 100,000 episodes: 10 GFLOP per wave, 1.0 ms, five round trips.
+        let big = work(100_000, 1, 1, 24.0);
+        let want = 29_850.0 * 100_000.0 * 99_798.8 / GPU_F64_FLOPS_PER_SECOND;
+        assert!(
+            (big.gpu_seconds() / want - 1.0).abs() < 1e-4,
+            "{}",
+            big.gpu_seconds()
+        );
     }
 
     #[test]

@@ -130,6 +130,7 @@ impl Runner {
                 planning_calls: 1,
                 simulations_per_wave: 1,
                 rollouts_per_leaf: 1,
+                depth: 1,
                 noise_ratio: 1.0,
             },
         };
