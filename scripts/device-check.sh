@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # One check of the GPU backend on whatever machine runs it (an H100/H200, or Mesa lavapipe
 # here), unchanged: Vulkan setup, adapter and f64, the GPU parity and lockstep tests, the
-# rollout benchmark (CPU on all cores vs GPU), a wave's latency breakdown, and the grid
-# search timed on the GPU and on all CPU cores; ends with one markdown table.
+# rollout benchmark (CPU on all cores vs GPU), a wave's latency breakdown, the belief
+# tables' bytes and FLOPs with one 4,900-episode lockstep batch against the CPU, and the
+# grid search timed on the GPU and on all CPU cores; ends with one markdown table.
 #
 #   scripts/device-check.sh           # the full check (a few minutes on an H100)
 #   scripts/device-check.sh --quick   # reduced sizes: under 10 minutes on lavapipe
@@ -109,6 +110,26 @@ done
 bd=$(grep '^| gpu' "$out/bench.md" | grep 'lockstep\| × ' | tail -1)
 [ -n "$bd" ] && add "wave breakdown (16 × 20 steps): upload / device / readback / CPU tree, µs" \
   "$(echo "$bd" | awk -F'|' '{gsub(/ /, ""); print $6 " / " $7 " / " $8 " / " $9}')"
+
+# --- the belief tables: bytes and FLOPs (counted), and one large lockstep batch ---------
+log "gpomcp bench --memory"
+"$bin" bench --memory --device-memory "${DEVICE_MEMORY:-80GB}" | tee "$out/memory.md" >&2
+mem200=$(awk -F'|' '$2+0 == 200 && NF > 10 { gsub(/ /, "", $7); print $7; exit }' "$out/memory.md")
+add "device MB per baseline episode at n = 200 (bench --memory)" "${mem200:-?}"
+fl200=$(awk -F'|' '$2 ~ /^ 200/ && NF == 10 { gsub(/ /, "", $7); gsub(/ /, "", $3); print $3 " cold solves, table FLOPs " $7 " of before"; exit }' "$out/memory.md")
+add "per call at n = 200: cold solves, table FLOPs after / before" "${fl200:-?}"
+# The paper's 4,900-episode grid size (245 in --quick), 20 steps each, as one lockstep
+# batch on the GPU and on all CPU cores, trajectories compared.
+eps=4900
+[ $quick = 1 ] && eps=245
+log "batch parity: $eps episodes × 20 steps"
+if bash scripts/batch-parity.sh "$bin" "$out/batch" "$eps" >"$out/batch.txt" 2>&1; then
+  add "$eps × 20-step episodes, one lockstep batch: GPU / CPU (s, peak RSS)" \
+    "$(grep '^gpu:' "$out/batch.txt" | sed 's/^gpu: [0-9]* episodes in //; s/ (backend.*//') / $(grep '^cpu:' "$out/batch.txt" | sed 's/^cpu: [0-9]* episodes in //; s/ (backend.*//')"
+  add "$eps-episode batch, GPU vs CPU trajectories" "$(tail -1 "$out/batch.txt")"
+else
+  add "$eps-episode batch" "FAILED (see $out/batch.txt)"
+fi
 
 # --- grid search: GPU vs all CPU cores ------------------------------------------------
 grid=configs/grid-search-dynamic.toml

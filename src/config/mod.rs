@@ -12,6 +12,7 @@
 pub mod adaptive;
 pub mod file;
 mod gp;
+mod gpu;
 mod overrides;
 mod planner;
 mod resolve;
@@ -29,6 +30,7 @@ use crate::rollout::{Incumbent, RewardKind};
 mod environment;
 pub use environment::{LoadedField, LoadedObstacles};
 pub use gp::GpConfig;
+pub use gpu::GpuConfig;
 pub use overrides::overlapping_keys;
 pub use planner::{ExplorationSpec, PlannerConfig};
 // Loading a field's data belongs to the loaders (one options type for a config, `gpomcp
@@ -239,34 +241,6 @@ fn default_k() -> usize {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
-}
-
-/// `[gpu]`: how the GPU backend holds a belief (never what it computes).
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(deny_unknown_fields)]
-pub struct GpuConfig {
-    /// Cells a belief's device table keeps across planning calls (the least recently
-    /// used make room): 2,048 keeps a 200-sample f64 belief under 4 MB.
-    #[serde(default = "default_table_cells")]
-    pub table_cells: u32,
-}
-
-fn default_table_cells() -> u32 {
-    crate::rollout::gpu::DEFAULT_TABLE_CELLS
-}
-
-impl Default for GpuConfig {
-    fn default() -> Self {
-        Self {
-            table_cells: default_table_cells(),
-        }
-    }
-}
-
-impl GpuConfig {
-    fn is_default(&self) -> bool {
-        *self == Self::default()
-    }
 }
 
 fn is_default_precision(p: &crate::rollout::gpu::PrecisionChoice) -> bool {
