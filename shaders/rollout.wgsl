@@ -21,7 +21,8 @@ struct BeliefMeta {
     n: u32,                     // real samples
     reward_kind: u32,           // 0: mu + c sigma, 1: mu + c sigma^2, 2: information gain,
                                 // 3: expected improvement, 4: max-value entropy
-    hash_mask: u32,             // hash slots - 1 (a power of two minus one)
+    hash_mask: u32,             // the largest hash's slots - 1 (each round's own mask
+                                // is its hash's first entry, see lookup)
     num_cells: u32,             // slots of the belief's table (host-managed, cells.rs)
     origin: array<real, 4>,
     step: array<real, 4>,
@@ -117,12 +118,12 @@ fn step_to(m: BeliefMeta, b: u32, cell: u32, slot: u32, action: u32) -> vec2<u32
     var next = offset(m, cell, m.actions[action]);
     var s = EMPTY;
     if (next != EMPTY) {
-        s = lookup(b, m.hash_mask, next);
+        s = lookup(b, next);
     }
     if (next == EMPTY || s == BLOCKED) {
         next = offset(m, cell, m.actions[0]);
         if (next != EMPTY) {
-            s = lookup(b, m.hash_mask, next);
+            s = lookup(b, next);
         }
         if (next == EMPTY || s == BLOCKED) {
             next = cell;
@@ -174,11 +175,15 @@ fn solve_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     table_c[entry].variance = m.outputscale - dot_vv(vbase, vbase, m.n);
 }
 
-// The table slot of `cell` in belief b's hash (linear probing), or EMPTY.
-fn lookup(b: u32, mask: u32, cell: u32) -> u32 {
+// The table slot of `cell` in belief b's hash (linear probing), or EMPTY. The hash is
+// the current round's, sized to its cells: its first entry holds its mask (slots - 1),
+// its slots follow.
+fn lookup(b: u32, cell: u32) -> u32 {
+    let base = b * shape.hash_cap;
+    let mask = hash[base].x;
     var h = pcg_hash(cell) & mask;
     for (var probe = 0u; probe <= mask; probe++) {
-        let e = hash[b * shape.hash_cap + h];
+        let e = hash[base + 1u + h];
         if (e.x == cell) {
             return e.y;
         }
@@ -216,13 +221,13 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 
     var cell = jobs[off + 4u + plen - 1u];
     // The walk's cell's slot (the path's last cell's, until the walk moves).
-    var cell_slot = lookup(b, m.hash_mask, cell);
+    var cell_slot = lookup(b, cell);
     for (var j = 0u; j < steps; j++) {
         var c: u32;
         var slot: u32;
         if (j + 1u < plen) {
             c = jobs[off + 4u + 1u + j];
-            slot = lookup(b, m.hash_mask, c);
+            slot = lookup(b, c);
         } else {
             let next = step_to(m, b, cell, cell_slot, rollout_action(key, j + 1u - plen, k));
             cell = next.x;

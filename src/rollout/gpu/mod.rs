@@ -490,7 +490,7 @@ impl RolloutBackend for GpuBackend {
                 RewardKind::ExpectedImprovement => 3,
                 RewardKind::MaxValueEntropy => 4,
             },
-            hash_mask: self.pages[page].dims.hash_cap - 1,
+            hash_mask: self.pages[page].dims.hash_cap - 2,
             num_cells: cell_cap,
             origin: grid.origin,
             step: grid.step,

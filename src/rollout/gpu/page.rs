@@ -11,8 +11,9 @@ pub struct PageDims {
     pub n_cap: u32,
     /// Table cells per belief.
     pub cell_cap: u32,
-    /// Hash slots per belief: a power of two at least twice the most entries a round
-    /// puts in it (its cells and walls, see [`super::cells::plan_rounds`]).
+    /// Hash entries per belief: a header (the round's mask) and up to a power of two
+    /// of slots, at least twice the most entries a round puts in it (its cells and
+    /// walls, see [`super::cells::plan_rounds`]).
     pub hash_cap: u32,
     /// Beliefs per page.
     pub beliefs: u32,
@@ -23,7 +24,7 @@ impl PageDims {
     /// `max_binding` bytes each (at least one, at most 256), or `None` when not even one
     /// belief's cell table fits (the caller reports it).
     pub fn fit(n_cap: u32, cell_cap: u32, max_binding: u64, p: Precision) -> Option<Self> {
-        let hash_cap = (2 * (cell_cap.max(1) + super::cells::WALL_ROOM)).next_power_of_two();
+        let hash_cap = (2 * (cell_cap.max(1) + super::cells::WALL_ROOM)).next_power_of_two() + 1;
         let probe = Self {
             n_cap,
             cell_cap,
@@ -125,8 +126,8 @@ mod tests {
         // holds two.
         let d = PageDims::fit(256, 231, 1_000_000, Precision::F64).unwrap();
         assert_eq!(d.beliefs, 2);
-        // 2 × (231 cells + 64 walls) = 590 entries, rounded up.
-        assert_eq!(d.hash_cap, 1024);
+        // 2 × (231 cells + 64 walls) = 590 slots, rounded up, and the header.
+        assert_eq!(d.hash_cap, 1025);
         assert!(PageDims::fit(256, 231, 400_000, Precision::F64).is_none());
         let d = PageDims::fit(256, 231, 1_000_000, Precision::F32).unwrap();
         assert_eq!(d.beliefs, 4);

@@ -286,7 +286,13 @@ impl GpuBackend {
             let b = self.belief(part.belief)?;
             let (page, local, n) = (b.page, b.local, b.gp.len() as u32);
             let dims = self.pages[page].dims;
-            let hash = table::hash_entries(&part.entries, &part.walls, dims.hash_cap);
+            // Sized to the round (what is uploaded per round), behind its mask.
+            let entries = part.entries.len() + part.walls.len();
+            let slots = (2 * entries as u32)
+                .next_power_of_two()
+                .clamp(2, dims.hash_cap - 1);
+            let mut hash = vec![[slots - 1, 0]];
+            hash.extend(table::hash_entries(&part.entries, &part.walls, slots));
             self.dev.queue.write_buffer(
                 &self.pages[page].hash,
                 dims.hash_offset(local),
