@@ -15,6 +15,7 @@ use crate::rollout::{BackendError, BeliefId, RolloutBackend, SimRequest};
 use crate::scenario::Scenario;
 
 // The records' types live in their own file (what results files and suites read).
+pub(crate) use crate::records::MemberTotals;
 pub use crate::records::{EpisodeResult, EpisodeSummary, StepRecord};
 
 /// Errors of an episode.
@@ -95,6 +96,9 @@ pub struct Episode {
     records: Vec<StepRecord>,
     call: Option<Call>,
     started: Instant,
+    /// `None`: a single robot, owning its belief. `Some(r)`: robot r of a fleet
+    /// ([`crate::fleet`]), whose belief the fleet owns, observes and may swap per call.
+    robot: Option<u32>,
 }
 
 impl Episode {
@@ -104,7 +108,8 @@ impl Episode {
         seed: u64,
         backend: &mut dyn RolloutBackend,
     ) -> Result<Self, EpisodeError> {
-        let cell = scenario.env.start();
+        // A named start of a single robot (`fleet.starts`), else the environment's.
+        let cell = scenario.fleet.starts[0];
         let truth = scenario.env.truth(cell);
         let value = crate::sensor::measure(truth, scenario.sensor_noise, seed, 0);
         Self::start_at(scenario, seed, backend, cell, Some(truth), value)
@@ -121,10 +126,6 @@ impl Episode {
         truth: Option<f64>,
         value: f64,
     ) -> Result<Self, EpisodeError> {
-        let started = Instant::now();
-        let env = scenario.env.clone();
-        let grid = env.grid().clone();
-        let settings = scenario.settings;
         if !value.is_finite() {
             return Err(EpisodeError::NonFiniteReward {
                 step: 0,
@@ -132,11 +133,50 @@ impl Episode {
                 accumulated: value,
             });
         }
-        let belief = backend.open_belief(&grid, scenario.hyperparams, scenario.reward)?;
+        let belief =
+            backend.open_belief(scenario.env.grid(), scenario.hyperparams, scenario.reward)?;
         backend.observe(belief, cell, value)?;
+        Ok(Self::assemble(
+            scenario, seed, belief, cell, truth, value, None, None,
+        ))
+    }
+
+    /// Robot `robot` of a fleet, whose first sample (`value` at `cell`) the fleet's belief
+    /// `belief` has taken; `lawnmower` is its share of the field's sweep.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn member(
+        scenario: &Scenario,
+        seed: u64,
+        robot: u32,
+        belief: BeliefId,
+        cell: CellId,
+        truth: f64,
+        value: f64,
+        lawnmower: Vec<usize>,
+    ) -> Self {
+        let (t, l) = (Some(truth), Some(lawnmower));
+        Self::assemble(scenario, seed, belief, cell, t, value, l, Some(robot))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn assemble(
+        scenario: &Scenario,
+        seed: u64,
+        belief: BeliefId,
+        cell: CellId,
+        truth: Option<f64>,
+        value: f64,
+        lawnmower: Option<Vec<usize>>,
+        robot: Option<u32>,
+    ) -> Self {
+        let started = Instant::now();
+        let env = scenario.env.clone();
+        let grid = env.grid().clone();
+        let settings = scenario.settings;
         let planner = scenario.planner;
-        let lawnmower_plan = match planner {
-            PlannerKind::Lawnmower => {
+        let lawnmower_plan = match (planner, lawnmower) {
+            (PlannerKind::Lawnmower, Some(plan)) => plan,
+            (PlannerKind::Lawnmower, None) => {
                 baselines::lawnmower_actions(&grid, cell, scenario.steps as usize - 1)
             }
             _ => Vec::new(),
@@ -157,8 +197,9 @@ impl Episode {
             committed_steps: None,
             commit_tests: String::new(),
             planning_seconds: 0.0,
+            robot,
         }];
-        Ok(Self {
+        Self {
             seed,
             settings,
             allocation: scenario.allocation,
@@ -181,7 +222,8 @@ impl Episode {
             records,
             call: None,
             started,
-        })
+            robot,
+        }
     }
 
     /// Appends the next wave of simulation requests to `out` (W simulations × K rollouts
@@ -264,7 +306,9 @@ impl Episode {
         }
     }
 
-    fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
+    /// Starts a planning call from the current cell (a fleet starts its members' calls one
+    /// robot at a time, [`crate::fleet`]).
+    pub(crate) fn start_call(&mut self, backend: &mut dyn RolloutBackend) {
         let started = Instant::now();
         let planning = match self.planner {
             PlannerKind::Pomcp => None,
@@ -350,6 +394,19 @@ impl Episode {
             on_step(&rec);
         }
         Ok(())
+    }
+
+    /// Ends the planning call in progress (its waves done or stopped): its committed
+    /// actions, counted but not executed yet.
+    pub(crate) fn end_call(&mut self) -> CallPlan {
+        let call = self.call.take().expect("a planning call is in progress");
+        self.conclude_call(call)
+    }
+
+    /// The belief the next planning call searches (a fleet member's: the shared belief,
+    /// or this call's fantasy belief).
+    pub(crate) fn set_belief(&mut self, belief: BeliefId) {
+        self.belief = belief;
     }
 
     /// Ends a planning call: its committed actions, counted but not executed yet.
@@ -445,8 +502,7 @@ impl Episode {
             backend.simulate(&reqs, &mut out[..reqs.len()])?;
             self.backup_wave(&out[..reqs.len()]);
         }
-        let call = self.call.take().expect("just started");
-        Ok(Some(self.conclude_call(call)))
+        Ok(Some(self.end_call()))
     }
 
     /// Takes a real sample: the robot is at `cell` and measured `value` there, where the
@@ -472,8 +528,10 @@ impl Episode {
             });
         }
         // The episode moves only once the belief has taken the sample: a refused sample
-        // leaves the episode where it was.
-        backend.observe(self.belief, cell, value)?;
+        // leaves the episode where it was. A fleet observes its members' samples itself.
+        if self.robot.is_none() {
+            backend.observe(self.belief, cell, value)?;
+        }
         self.cell = cell;
         self.accumulated = accumulated;
         self.measured = measured;
@@ -512,6 +570,7 @@ impl Episode {
                 Some((p, 0)) => p.planning_seconds,
                 _ => 0.0,
             },
+            robot: self.robot,
         };
         self.records.push(rec.clone());
         Ok(rec)
@@ -535,6 +594,19 @@ impl Episode {
     /// Records of every sample so far, the first included.
     pub fn records(&self) -> &[StepRecord] {
         &self.records
+    }
+
+    /// A fleet member's records and totals (its belief is the fleet's to close).
+    pub(crate) fn into_totals(self) -> MemberTotals {
+        MemberTotals {
+            records: self.records,
+            steps: self.step,
+            calls: self.calls,
+            total: self.total,
+            commitment_counts: self.commitment_counts,
+            accumulated: self.accumulated,
+            measured: self.measured,
+        }
     }
 
     /// Closes the belief and returns the records and summary.
@@ -570,44 +642,11 @@ impl Episode {
             backend: backend.label(),
             time_budget_ms: self.settings.time_budget_ms,
             config: self.scenario.config_toml.to_string(),
+            fleet: None,
         };
         EpisodeResult {
             records: self.records,
             summary,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::EpisodeSummary;
-
-    /// A summary.json as written before `total_rollouts` became `total_simulations`
-    /// (results directories being resumed or merged) still reads, into the new field; the
-    /// new spelling reads too, and is what is written.
-    #[test]
-    fn summaries_read_the_old_and_the_new_spelling() {
-        let text = |key: &str| {
-            format!(
-                r#"{{"environment":"dynamic","seed":3,"steps":9,"planning_calls":9,"{key}":1234,
-                "leaf_rollouts":1234,"commitment_counts":{{"1":9}},"accumulated_reward":1.5,
-                "map_rmse":null,"map_mae":null,"wall_seconds":0.1,"backend":"cpu","config":""}}"#
-            )
-        };
-        for key in ["total_rollouts", "total_simulations"] {
-            let s: EpisodeSummary = serde_json::from_str(&text(key)).unwrap();
-            assert_eq!(s.total_simulations, 1234, "{key}");
-            let written = serde_json::to_string(&s).unwrap();
-            assert!(written.contains("\"total_simulations\":1234"), "{written}");
-            assert!(!written.contains("total_rollouts"), "{written}");
-        }
-        let both = text("total_rollouts").replace(
-            "\"leaf_rollouts\"",
-            "\"total_simulations\":1,\"leaf_rollouts\"",
-        );
-        assert!(
-            serde_json::from_str::<EpisodeSummary>(&both).is_err(),
-            "a duplicate field is an error"
-        );
     }
 }

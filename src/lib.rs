@@ -10,7 +10,8 @@
 //! - [`scenario`]: the world an episode runs in, built once from a [`config::Config`].
 //! - [`episode`]: plan → commit → execute → sample the ground truth → update the belief;
 //!   [`sensor`]: what the simulated sensor measures there (the truth, or truth + noise);
-//!   [`records`]: what an episode writes (steps and summary).
+//!   [`records`]: what an episode writes (steps and summary); [`fleet`]: several robots
+//!   on one shared belief.
 //! - [`live`]: the same loop for live use (samples from the caller, [`live::planner`]);
 //!   [`live::serve`] puts it on JSON lines.
 //! - [`planner`]: the POMCP tree (flat arrays), UCB1, root bandits, allocation, commitment.
@@ -33,6 +34,7 @@ pub mod env;
 pub mod episode;
 pub mod episode_files;
 pub mod experiment;
+pub mod fleet;
 pub mod gp;
 pub mod limits;
 pub mod live;

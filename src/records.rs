@@ -38,6 +38,10 @@ pub struct StepRecord {
     /// The ground truth there; empty for a live caller's measurement. Last, so that the
     /// columns scripts read by position before it existed keep their places.
     pub truth: Option<f64>,
+    /// The robot of a fleet that took the sample (`[fleet] robots` > 1); no column at all
+    /// for a single robot, so its files stay as they were.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot: Option<u32>,
 }
 
 /// The outcome of an episode.
@@ -86,6 +90,33 @@ pub struct EpisodeSummary {
     pub time_budget_ms: Option<f64>,
     /// The full configuration, as TOML.
     pub config: String,
+    /// A fleet's robots one by one (`[fleet] robots` > 1; absent for one robot). The
+    /// fields above are the fleet's totals then: `accumulated_reward` is the fleet's sum,
+    /// `steps` each robot's, the map metrics over every robot's samples.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fleet: Option<FleetSummary>,
+}
+
+/// A fleet's part of `summary.json`.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct FleetSummary {
+    pub robots: u32,
+    /// "sequential" or "independent".
+    pub coordination: String,
+    pub per_robot: Vec<RobotSummary>,
+}
+
+/// One robot's totals in a fleet.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct RobotSummary {
+    pub robot: u32,
+    pub start: [u32; 3],
+    pub planning_calls: u32,
+    pub total_simulations: u64,
+    pub accumulated_reward: f64,
+    pub accumulated_measured: f64,
+    /// Moves that became "stay" because a teammate had the cell ([`crate::fleet`]).
+    pub yielded_moves: u32,
 }
 
 /// Records and summary of one episode.
@@ -93,4 +124,50 @@ pub struct EpisodeSummary {
 pub struct EpisodeResult {
     pub records: Vec<StepRecord>,
     pub summary: EpisodeSummary,
+}
+
+/// What a fleet member hands its fleet when the episode ends (the fleet sums the totals
+/// into its summary; the map metrics are the fleet's, over every robot's samples).
+pub(crate) struct MemberTotals {
+    pub records: Vec<StepRecord>,
+    pub steps: u32,
+    pub calls: u32,
+    pub total: u64,
+    pub commitment_counts: BTreeMap<u32, u32>,
+    pub accumulated: f64,
+    pub measured: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EpisodeSummary;
+
+    /// A summary.json as written before `total_rollouts` became `total_simulations`
+    /// (results directories being resumed or merged) still reads, into the new field; the
+    /// new spelling reads too, and is what is written.
+    #[test]
+    fn summaries_read_the_old_and_the_new_spelling() {
+        let text = |key: &str| {
+            format!(
+                r#"{{"environment":"dynamic","seed":3,"steps":9,"planning_calls":9,"{key}":1234,
+                "leaf_rollouts":1234,"commitment_counts":{{"1":9}},"accumulated_reward":1.5,
+                "map_rmse":null,"map_mae":null,"wall_seconds":0.1,"backend":"cpu","config":""}}"#
+            )
+        };
+        for key in ["total_rollouts", "total_simulations"] {
+            let s: EpisodeSummary = serde_json::from_str(&text(key)).unwrap();
+            assert_eq!(s.total_simulations, 1234, "{key}");
+            let written = serde_json::to_string(&s).unwrap();
+            assert!(written.contains("\"total_simulations\":1234"), "{written}");
+            assert!(!written.contains("total_rollouts"), "{written}");
+        }
+        let both = text("total_rollouts").replace(
+            "\"leaf_rollouts\"",
+            "\"total_simulations\":1,\"leaf_rollouts\"",
+        );
+        assert!(
+            serde_json::from_str::<EpisodeSummary>(&both).is_err(),
+            "a duplicate field is an error"
+        );
+    }
 }

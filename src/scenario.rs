@@ -11,6 +11,7 @@
 use std::sync::Arc;
 
 use crate::env::Environment;
+use crate::fleet::spec::FleetSpec;
 use crate::gp::Hyperparams;
 use crate::planner::allocation::RolloutAllocation;
 use crate::planner::baselines::PlannerKind;
@@ -48,6 +49,8 @@ pub struct Scenario {
     /// applied to the samples an episode executes ([`crate::sensor`]), never to a live
     /// caller's own measurements.
     pub sensor_noise: f64,
+    /// The robots, their starts and their coordination (one robot by default).
+    pub fleet: FleetSpec,
     /// The config as TOML, recorded in every summary.
     pub config_toml: Arc<str>,
 }
@@ -64,6 +67,17 @@ impl std::fmt::Debug for Scenario {
 }
 
 impl Scenario {
+    /// The most samples one belief of an episode holds: `steps`, or for a fleet every
+    /// robot's samples plus a fantasy belief's fantasies (at most each robot's committed
+    /// cells, ≤ the horizon, or one cell) — what a device backend sizes its buffers for.
+    pub fn max_belief_samples(&self) -> u32 {
+        if !self.fleet.is_fleet() {
+            return self.steps;
+        }
+        let per_robot = self.steps + self.settings.horizon.max(1);
+        self.fleet.robots.saturating_mul(per_robot)
+    }
+
     /// What `episodes` episodes of this scenario ask of a backend (what `auto` decides on).
     pub fn workload(&self, episodes: usize) -> Workload {
         Workload {

@@ -11,6 +11,7 @@
 
 pub mod adaptive;
 pub mod file;
+mod fleet;
 mod gp;
 mod overrides;
 mod planner;
@@ -28,6 +29,7 @@ use crate::rollout::{Incumbent, RewardKind};
 
 mod environment;
 pub use environment::{LoadedField, LoadedObstacles};
+pub use fleet::FleetConfig;
 pub use gp::GpConfig;
 pub use overrides::overlapping_keys;
 pub use planner::{ExplorationSpec, PlannerConfig};
@@ -75,6 +77,9 @@ pub struct Config {
     pub planner: PlannerConfig,
     #[serde(default)]
     pub episode: EpisodeConfig,
+    /// Several robots on one shared belief ([`crate::fleet`]); left out, one robot.
+    #[serde(default, skip_serializing_if = "FleetConfig::is_default")]
+    pub fleet: FleetConfig,
     /// Cost limits raised above their defaults ([`crate::limits`]).
     #[serde(
         default,

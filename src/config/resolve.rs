@@ -312,7 +312,13 @@ impl Config {
             key: "environment.data".into(),
             message: "the field's data is not loaded (build the config with Config::from_toml or Config::from_path)".into(),
         })?;
+        let path = self.source.clone().unwrap_or_else(|| "<config>".into());
+        let fleet = self
+            .fleet
+            .spec(&*env)
+            .map_err(super::file::limit_error(&path))?;
         Ok(Scenario {
+            fleet,
             env,
             hyperparams: self.hyperparams(),
             reward: self.reward_spec(),

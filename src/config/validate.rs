@@ -24,6 +24,7 @@ impl Config {
         sensor_noise(self.environment.sensor_noise()).map_err(&keyed)?;
         self.planner.validate().map_err(&keyed)?;
         allocation(&self.episode.allocation, path)?;
+        self.fleet.validate().map_err(&keyed)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
         budget(&self.episode, &self.limits).map_err(keyed)
     }

@@ -15,7 +15,9 @@
 use rayon::prelude::*;
 
 use super::Job;
-use crate::episode::{Episode, EpisodeError, EpisodeResult, StepRecord};
+use crate::episode::{EpisodeError, EpisodeResult, StepRecord};
+// A job is one robot's episode or a fleet's (`[fleet] robots`), batched alike.
+use crate::fleet::Batched;
 use crate::rollout::{RolloutBackend, SimRequest, WaveTicket};
 
 /// From this many episodes on, a lockstep batch walks its trees on all cores (below it,
@@ -35,7 +37,7 @@ pub fn run_lockstep(
 /// A group of episodes that waves together: `episodes[k]` is job `first + k`.
 struct Group {
     first: usize,
-    episodes: Vec<Option<Episode>>,
+    episodes: Vec<Option<Batched>>,
     /// Each episode's requests of the wave being built, then moved into `requests`.
     own: Vec<Vec<SimRequest>>,
     /// Each episode's range in `requests` for the wave in flight.
@@ -95,7 +97,7 @@ impl Group {
 
     /// Backs up the wave's rewards (`out[j]` for `self.requests[j]`).
     fn backup(&mut self, out: &[Vec<f64>]) {
-        let back = |(slot, span): (&mut Option<Episode>, &Option<(usize, usize)>)| {
+        let back = |(slot, span): (&mut Option<Batched>, &Option<(usize, usize)>)| {
             if let (Some(ep), Some((start, end))) = (slot.as_mut(), span) {
                 ep.backup_wave(&out[*start..*end]);
             }
@@ -124,14 +126,14 @@ pub fn run_lockstep_with(
 ) -> Result<Vec<EpisodeResult>, EpisodeError> {
     let mut episodes = Vec::with_capacity(jobs.len());
     for job in jobs {
-        episodes.push(Some(Episode::start(job.scenario, job.seed, backend)?));
+        episodes.push(Some(Batched::start(job.scenario, job.seed, backend)?));
     }
     let mut results: Vec<Option<EpisodeResult>> = (0..jobs.len()).map(|_| None).collect();
     // Two halves take turns on an asynchronous backend; otherwise one group.
     let halves = backend.overlaps_waves() && jobs.len() >= 2;
     let split = if halves { jobs.len() / 2 } else { jobs.len() };
     let mut rest = episodes;
-    let second: Vec<Option<Episode>> = rest.split_off(split);
+    let second: Vec<Option<Batched>> = rest.split_off(split);
     let mut groups = Vec::new();
     for (first, eps) in [(0, rest), (split, second)] {
         if eps.is_empty() {

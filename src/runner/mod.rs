@@ -116,7 +116,11 @@ impl Runner {
         scenarios: &[&Scenario],
         episodes: usize,
     ) -> Result<Self, RunnerError> {
-        let max_steps = scenarios.iter().map(|s| s.steps).max().unwrap_or(2);
+        let max_steps = scenarios
+            .iter()
+            .map(|s| s.max_belief_samples())
+            .max()
+            .unwrap_or(2);
         let max_depth = scenarios
             .iter()
             .map(|s| s.settings.horizon)
