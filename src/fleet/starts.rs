@@ -167,3 +167,95 @@ pub fn strip_lawnmower(
     out.extend(baselines::lawnmower_around(&strip, order[entry].0, rest));
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A static nx × ny grid with 4-neighbour moves (stay, +x, −x, +y, −y) and these
+    /// blocked x-y cells.
+    fn grid(nx: u32, ny: u32, blocked: &[[u32; 2]]) -> Grid {
+        let mut g = Grid {
+            dims: [nx, ny, 1],
+            origin: [0.0; 3],
+            step: [1.0; 3],
+            actions: vec![[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0]],
+            blocked: None,
+        };
+        if !blocked.is_empty() {
+            let set: Vec<CellId> = blocked.iter().map(|&[x, y]| g.cell([x, y, 0])).collect();
+            g.blocked = Some(Arc::new(CellMask::from_fn(g.num_cells(), |c| {
+                set.contains(&c)
+            })));
+        }
+        g
+    }
+
+    /// By hand on a 5 × 5 grid from (2, 2): breadth-first order visits (3,2) (1,2) (2,3)
+    /// (2,1) (one move from the start: skipped), then (4,2), two moves away: robot 1; the
+    /// next in the order, (3,3), is two moves from both (2,2) and (4,2): robot 2.
+    #[test]
+    fn default_starts_keep_a_free_cell_between_robots() {
+        let g = grid(5, 5, &[]);
+        let s = default_starts(&g, g.cell([2, 2, 0]), 3).unwrap();
+        let c: Vec<[u32; 3]> = s.iter().map(|&c| g.coords(c)).collect();
+        assert_eq!(c, [[2, 2, 0], [4, 2, 0], [3, 3, 0]]);
+        // A 1 × 3 corridor holds two robots (its ends) and no third.
+        let g = grid(3, 1, &[]);
+        let e = default_starts(&g, g.cell([0, 0, 0]), 3).unwrap_err();
+        assert!(e.contains("only 2 robots fit"), "{e}");
+    }
+
+    /// A wall leaves the cells behind it unreachable: no robot starts there.
+    #[test]
+    fn default_starts_stay_on_the_reachable_side_of_a_wall() {
+        let g = grid(4, 3, &[[1, 0], [1, 1], [1, 2]]);
+        // Free and reachable: (0,0), (0,1), (0,2); (0,2) is two moves from (0,0), so two
+        // robots fit; the six free cells behind the wall would hold more.
+        let e = default_starts(&g, g.cell([0, 0, 0]), 3).unwrap_err();
+        assert!(e.contains("only 2"), "{e}");
+        let g = grid(4, 4, &[[1, 0], [1, 1], [1, 2]]);
+        let s = default_starts(&g, g.cell([0, 0, 0]), 2).unwrap();
+        assert_eq!(g.coords(s[1]), [0, 2, 0]);
+    }
+
+    #[test]
+    fn named_starts_are_checked() {
+        let g = grid(4, 4, &[[3, 3]]);
+        let start = g.cell([0, 0, 0]);
+        let ok = check_starts(&g, start, &[vec![0, 0, 0], vec![2, 1, 0]]).unwrap();
+        assert_eq!(ok, vec![0, g.cell([2, 1, 0])]);
+        let bad = |s: &[Vec<u32>]| check_starts(&g, start, s).unwrap_err();
+        assert_eq!(bad(&[vec![0, 0, 0], vec![3, 3, 0]]).0, 1);
+        assert!(bad(&[vec![4, 0, 0]]).1.contains("off the grid"));
+        assert!(bad(&[vec![1, 0, 0], vec![1, 0, 0]]).1.contains("robot 0"));
+    }
+
+    #[test]
+    fn strips_split_the_rows_into_bands() {
+        let bands: Vec<_> = (0..3).map(|r| strip_rows(16, r, 3)).collect();
+        assert_eq!(bands, [(0, 5), (5, 10), (10, 16)]);
+        assert_eq!(strip_rows(2, 1, 4), (0, 1));
+        assert_eq!(strip_rows(2, 0, 4), (0, 0));
+    }
+
+    /// From (0, 0) robot 1 of 2 on a 3 × 4 grid walks up to row 2 (two +y moves), then
+    /// sweeps its strip's six cells without leaving rows 2..4.
+    #[test]
+    fn a_strip_lawnmower_enters_its_strip_and_stays() {
+        let g = grid(3, 4, &[]);
+        let a = strip_lawnmower(&g, g.cell([0, 0, 0]), 1, 2, 12);
+        assert_eq!(&a[..2], &[3, 3]);
+        let mut c = g.cell([0, 0, 0]);
+        let mut seen = HashSet::new();
+        for (i, &act) in a.iter().enumerate() {
+            c = g.transition(c, act);
+            if i >= 1 {
+                assert!(g.coords(c)[1] >= 2, "step {i}: {:?}", g.coords(c));
+                seen.insert(c);
+            }
+        }
+        assert_eq!(seen.len(), 6);
+    }
+    use std::collections::HashSet;
+}

@@ -14,6 +14,7 @@ mod descending;
 mod env_planner;
 mod faults;
 mod field;
+mod fleet;
 mod formats;
 mod fuzz;
 mod gp;

@@ -47,7 +47,7 @@ fn dynamic(lines: &str) -> Config {
 
 /// A raster field whose no-data cells (NaN) are land: 20 × 16 cells, 1 m apart, a NaN
 /// border two cells wide and a NaN island at x 12..=14, y 6..=9.
-fn lake_field(dir: &Path, extra: &str) -> Config {
+pub(super) fn lake_field(dir: &Path, extra: &str) -> Config {
     let (nx, ny) = (20, 16);
     let mut v = Vec::new();
     for y in 0..ny {
