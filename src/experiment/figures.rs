@@ -147,8 +147,8 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             .collect();
         seeds.sort();
         for s in seeds {
-            rs.push(csv_column(&s, "accumulated_reward")?);
-            ro.push(csv_column(&s, "total_simulations")?);
+            rs.push(fleet_total(&s, csv_column(&s, "accumulated_reward")?)?);
+            ro.push(fleet_total(&s, csv_column(&s, "total_simulations")?)?);
         }
         reward.push((name.clone(), rs));
         rollouts.push((name.clone(), ro));
@@ -189,19 +189,44 @@ fn plot_experiment(dir: &Path) -> Result<Vec<PathBuf>, FigureError> {
             let steps = seed_dir(p, 0).join("steps.csv");
             let xs = csv_column(&steps, "ix")?;
             let ys = csv_column(&steps, "iy")?;
-            panels.push((
-                format!("{name}, seed 0"),
-                xs.iter()
-                    .zip(&ys)
-                    .map(|(&x, &y)| (x as u32, y as u32))
-                    .collect(),
-            ));
+            // A fleet's rows (a `robot` column): one path per robot.
+            let robots = robot_column(&steps)?.unwrap_or_else(|| vec![0.0; xs.len()]);
+            let mut paths: Vec<Vec<(u32, u32)>> = Vec::new();
+            for ((&x, &y), &r) in xs.iter().zip(&ys).zip(&robots) {
+                let r = r as usize;
+                if paths.len() <= r {
+                    paths.resize_with(r + 1, Vec::new);
+                }
+                paths[r].push((x as u32, y as u32));
+            }
+            panels.push((format!("{name}, seed 0"), paths));
         }
         let p = dir.join("trajectories.svg");
         super::plot::trajectories(&p, &field, &blocked, &panels)?;
         made.push(p);
     }
     Ok(made)
+}
+
+/// A steps.csv's `robot` column, if it has one (a fleet's).
+fn robot_column(path: &Path) -> Result<Option<Vec<f64>>, FigureError> {
+    let mut rdr = csv::Reader::from_path(path).map_err(|e| read_error(path, e))?;
+    let has = rdr
+        .headers()
+        .map_err(|e| read_error(path, e))?
+        .iter()
+        .any(|h| h == "robot");
+    has.then(|| csv_column(path, "robot")).transpose()
+}
+
+/// A per-row column of `path` as one value per step: as it is for one robot; for a fleet
+/// (one row per robot per step, robot order) the sum over the robots of each step.
+fn fleet_total(path: &Path, values: Vec<f64>) -> Result<Vec<f64>, FigureError> {
+    let Some(robots) = robot_column(path)? else {
+        return Ok(values);
+    };
+    let n = robots.iter().fold(0.0f64, |a, &b| a.max(b)) as usize + 1;
+    Ok(values.chunks(n).map(|c| c.iter().sum()).collect())
 }
 
 /// The dynamic function as the episode of `summary` (a summary.json) ran it: with the

@@ -294,14 +294,18 @@ pub fn band(
     finish_with_legend(&mut chart, &root, path)
 }
 
-/// Figs. 1a/5: trajectories (grid x, y) over a background field, one panel per method.
-/// `field[iy][ix]` is drawn as a heat map, and the cells where `blocked[iy][ix]` (empty:
-/// none) in dark grey.
+/// A trajectories panel: its title and each robot's path of grid (x, y) cells.
+pub type Panel = (String, Vec<Vec<(u32, u32)>>);
+
+/// Figs. 1a/5: trajectories (grid x, y) over a background field, one panel per method,
+/// each panel one path per robot (one robot's in black, a fleet's each in its own
+/// colour). `field[iy][ix]` is drawn as a heat map, and the cells where `blocked[iy][ix]`
+/// (empty: none) in dark grey.
 pub fn trajectories(
     path: &Path,
     field: &[Vec<f64>],
     blocked: &[Vec<bool>],
-    panels: &[(String, Vec<(u32, u32)>)],
+    panels: &[Panel],
 ) -> Result<(), PlotError> {
     let e = err(path);
     let ny = field.len();
@@ -319,7 +323,7 @@ pub fn trajectories(
     let root = SVGBackend::new(path, (460 * panels.len().max(1) as u32, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let areas = root.split_evenly((1, panels.len().max(1)));
-    for (area, (name, cells)) in areas.iter().zip(panels) {
+    for (area, (name, paths)) in areas.iter().zip(panels) {
         let mut chart = ChartBuilder::on(area)
             .caption(name, ("sans-serif", 18))
             .margin(10)
@@ -349,20 +353,26 @@ pub fn trajectories(
                 })
             }))
             .map_err(|x| e(&x))?;
-        chart
-            .draw_series(LineSeries::new(
-                cells.iter().map(|&(x, y)| (x as f64 + 0.5, y as f64 + 0.5)),
-                BLACK.stroke_width(2),
-            ))
-            .map_err(|x| e(&x))?;
-        if let Some(&(x, y)) = cells.first() {
+        for (r, cells) in paths.iter().enumerate() {
+            let colour = match paths.len() {
+                1 => BLACK.to_rgba(),
+                _ => Palette99::pick(r).to_rgba(),
+            };
             chart
-                .draw_series(std::iter::once(Circle::new(
-                    (x as f64 + 0.5, y as f64 + 0.5),
-                    5,
-                    BLACK.filled(),
-                )))
+                .draw_series(LineSeries::new(
+                    cells.iter().map(|&(x, y)| (x as f64 + 0.5, y as f64 + 0.5)),
+                    colour.stroke_width(2),
+                ))
                 .map_err(|x| e(&x))?;
+            if let Some(&(x, y)) = cells.first() {
+                chart
+                    .draw_series(std::iter::once(Circle::new(
+                        (x as f64 + 0.5, y as f64 + 0.5),
+                        5,
+                        colour.filled(),
+                    )))
+                    .map_err(|x| e(&x))?;
+            }
         }
     }
     root.present().map_err(|x| e(&x))
