@@ -141,8 +141,9 @@ impl Episode {
         ))
     }
 
-    /// Robot `robot` of a fleet, whose first sample (`value` at `cell`) the fleet's belief
-    /// `belief` has taken; `lawnmower` is its share of the field's sweep.
+    /// Robot `robot` of a fleet, whose first sample (`value` at `cell`, ground truth
+    /// `truth` where known) the fleet's belief `belief` has taken; `lawnmower` is its
+    /// share of the field's sweep.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn member(
         scenario: &Scenario,
@@ -150,12 +151,12 @@ impl Episode {
         robot: u32,
         belief: BeliefId,
         cell: CellId,
-        truth: f64,
+        truth: Option<f64>,
         value: f64,
         lawnmower: Vec<usize>,
     ) -> Self {
-        let (t, l) = (Some(truth), Some(lawnmower));
-        Self::assemble(scenario, seed, belief, cell, t, value, l, Some(robot))
+        let l = Some(lawnmower);
+        Self::assemble(scenario, seed, belief, cell, truth, value, l, Some(robot))
     }
 
     #[allow(clippy::too_many_arguments)]

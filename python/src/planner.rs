@@ -63,26 +63,63 @@ impl Planner {
     /// The action to take now (a dict: action, offset, cell, position, committed_steps,
     /// replanned, planning_call, simulations, planning_seconds, root, commit_tests, step).
     /// `time_budget_ms`: a new planning call's deadline (the engine checks it; `None`: the
-    /// config's `planner.time_budget_ms`, if any).
-    #[pyo3(signature = (time_budget_ms=None))]
-    fn plan(&self, py: Python<'_>, time_budget_ms: Option<f64>) -> PyResult<PyObject> {
-        let plan = self.with(py, |p| p.plan_within(time_budget_ms))?;
+    /// config's `planner.time_budget_ms`, if any). `robot`: a fleet's robot (required
+    /// there; its teammates' latest plans are its fantasies), 0 or `None` for one robot.
+    #[pyo3(signature = (time_budget_ms=None, robot=None))]
+    fn plan(
+        &self,
+        py: Python<'_>,
+        time_budget_ms: Option<f64>,
+        robot: Option<u32>,
+    ) -> PyResult<PyObject> {
+        let plan = self.with(py, |p| p.plan_robot(robot, time_budget_ms))?;
         to_py(py, &plan)
     }
 
-    /// Conditions the belief on `value` measured at `position` (snapped to its cell).
-    fn observe(&self, py: Python<'_>, position: Vec<f64>, value: f64) -> PyResult<PyObject> {
-        let o = self.with(py, |p| p.observe(&position, value))?;
+    /// Conditions the belief on `value` measured at `position` (snapped to its cell), by
+    /// `robot` of a fleet (required there).
+    #[pyo3(signature = (position, value, robot=None))]
+    fn observe(
+        &self,
+        py: Python<'_>,
+        position: Vec<f64>,
+        value: f64,
+        robot: Option<u32>,
+    ) -> PyResult<PyObject> {
+        let o = self.with(py, |p| p.observe_robot(robot, &position, value))?;
         to_py(py, &o)
     }
 
-    /// Conditions the belief on `value` measured at grid cell (ix, iy, iz).
-    fn observe_cell(&self, py: Python<'_>, cell: [u32; 3], value: f64) -> PyResult<PyObject> {
+    /// Conditions the belief on `value` measured at grid cell (ix, iy, iz), by `robot` of a
+    /// fleet (required there).
+    #[pyo3(signature = (cell, value, robot=None))]
+    fn observe_cell(
+        &self,
+        py: Python<'_>,
+        cell: [u32; 3],
+        value: f64,
+        robot: Option<u32>,
+    ) -> PyResult<PyObject> {
         let o = self.with(py, |p| {
             let c = p.cell_of(cell)?;
-            p.observe_cell(c, value)
+            p.observe_robot_cell(robot, c, value)
         })?;
         to_py(py, &o)
+    }
+
+    /// Robots the planner drives (`[fleet] robots`, 1 for a single robot).
+    #[getter]
+    fn robots(&self, py: Python<'_>) -> PyResult<u32> {
+        self.with(py, |p| Ok(p.robots()))
+    }
+
+    /// Each robot's start cell (ix, iy, iz).
+    #[getter]
+    fn start_cells(&self, py: Python<'_>) -> PyResult<Vec<[u32; 3]>> {
+        self.with(py, |p| {
+            let g = p.grid();
+            Ok(p.start_cells().iter().map(|&c| g.coords(c)).collect())
+        })
     }
 
     /// Posterior mean and predictive std at each position's cell: `positions` of shape

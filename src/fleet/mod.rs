@@ -126,7 +126,16 @@ impl Fleet {
                 _ => Vec::new(),
             };
             let (s, r32) = (seeds[r], r as u32);
-            let ep = Episode::member(scenario, s, r32, shared, cell, truth, value, lawnmower);
+            let ep = Episode::member(
+                scenario,
+                s,
+                r32,
+                shared,
+                cell,
+                Some(truth),
+                value,
+                lawnmower,
+            );
             robots.push(ep);
         }
         let mut fleet = Self {

@@ -29,113 +29,18 @@
 
 use std::sync::Arc;
 
-use serde::Serialize;
-
 use crate::config::Config;
 use crate::env::{CellId, Environment, Grid};
-use crate::episode::{CallPlan, Episode, EpisodeError, RootArm, StepRecord};
-use crate::gp::{Gp, GpError};
+use crate::episode::{Episode, StepRecord};
+// The answers' and errors' types live in their own file (the fleet planner uses them too).
+use super::answers::Committed;
+pub use super::answers::{check_plan, Observed, OnlineError, Plan};
+use super::fleet::FleetPlanner;
+use crate::gp::Gp;
 use crate::limits::MAX_OBSERVED_VALUE;
 use crate::rollout::cpu::CpuBackend;
 use crate::rollout::RolloutBackend;
 use crate::scenario::Scenario;
-
-/// Errors of the live planner. None of them changes the belief, the samples or the
-/// commitment ([`OnlineError::NonFinitePlan`] spends the planning call that found it).
-#[derive(Debug, thiserror::Error)]
-pub enum OnlineError {
-    #[error("position {position:?}: {message}")]
-    Position { position: Vec<f64>, message: String },
-    #[error("cell {cell:?} is outside the grid of {dims:?} cells")]
-    Cell { cell: [u32; 3], dims: [u32; 3] },
-    #[error("observed value {0} is not finite")]
-    NonFiniteValue(f64),
-    #[error(
-        "observed value {value:e} is beyond ±{limit:e}, the limit on a live observation's magnitude"
-    )]
-    ValueOutOfRange { value: f64, limit: f64 },
-    /// The sample would make the belief non-finite (extreme values for the GP's scale).
-    #[error(
-        "observed value {value:e} at cell {cell:?} would make the belief there not a finite number (posterior mean {mean:e}, std {std:e} before it)"
-    )]
-    Unrepresentable {
-        cell: [u32; 3],
-        value: f64,
-        mean: f64,
-        std: f64,
-    },
-    #[error("the belief at cell {cell:?} is not a finite number (mean {mean}, std {std})")]
-    NonFiniteBelief { cell: [u32; 3], mean: f64, std: f64 },
-    /// A planning call's statistics overflowed; the call is spent, nothing is handed out.
-    #[error("the planning call's {what} is not a finite number; no action is handed out")]
-    NonFinitePlan { what: String },
-    #[error("no observation yet: observe the robot's first sample before planning")]
-    NoObservation,
-    #[error("the budget of {0} steps (episode.steps) is spent; reset to start a new episode")]
-    BudgetSpent(u32),
-    #[error(transparent)]
-    Episode(#[from] EpisodeError),
-    #[error("belief: {0}")]
-    Gp(#[from] GpError),
-    #[error(transparent)]
-    Config(#[from] crate::config::ConfigError),
-    /// A request's argument out of its range (a deadline), named by its key.
-    #[error(transparent)]
-    Limit(#[from] crate::limits::LimitError),
-}
-
-/// The planner's answer: the action to take now and where it leads.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Plan {
-    /// Index into the environment's action list.
-    pub action: u32,
-    /// The action's cell offset (x, y, third axis).
-    pub offset: [i32; 3],
-    /// Grid coordinates of the target cell.
-    pub cell: [u32; 3],
-    /// Workspace coordinates of the target cell's centre.
-    pub position: [f64; 3],
-    /// Steps of this plan still to execute, this one included (1 = replan next time).
-    pub committed_steps: u32,
-    /// Whether this call ran a search (false: the next action of a committed plan).
-    pub replanned: bool,
-    /// The planning call that chose the action (0-based).
-    pub planning_call: u32,
-    /// Simulations of that call.
-    pub simulations: u32,
-    /// Wall time of that call, seconds.
-    pub planning_seconds: f64,
-    /// The call's root arms in action order (visits, mean discounted return).
-    pub root: Vec<RootArm>,
-    /// The commitment statistic at each level the call tested.
-    pub commit_tests: Vec<f64>,
-    /// The step the target sample will be (the start sample is step 0).
-    pub step: u32,
-}
-
-/// What [`Planner::observe`] did with a sample.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Observed {
-    /// The cell the sample was snapped to.
-    pub cell: [u32; 3],
-    /// That cell's centre.
-    pub position: [f64; 3],
-    /// The sample's step (0 = the start sample).
-    pub step: u32,
-    /// Whether it executed the last plan's action (false: an unplanned sample).
-    pub planned: bool,
-    /// Sum of all sample values so far.
-    pub accumulated_reward: f64,
-    /// Steps of budget left (1 = spent).
-    pub budget: u32,
-}
-
-/// A committed plan being handed out action by action.
-struct Committed {
-    plan: CallPlan,
-    /// Index of the next action to hand out.
-    next: usize,
-}
 
 /// A live POMCP planner over a GP belief (see the module docs for its rules).
 pub struct Planner {
@@ -151,6 +56,8 @@ pub struct Planner {
     committed: Option<Committed>,
     /// The plan handed out last and the index of its action, until its sample arrives.
     awaiting: Option<(Plan, usize)>,
+    /// A fleet's robots (`[fleet] robots` > 1), which then hold the episodes instead.
+    fleet: Option<FleetPlanner>,
 }
 
 impl Planner {
@@ -168,7 +75,12 @@ impl Planner {
     ) -> Result<Self, OnlineError> {
         let scenario = cfg.build()?;
         let env = scenario.env.clone();
+        let fleet = scenario
+            .fleet
+            .is_fleet()
+            .then(|| FleetPlanner::new(&scenario, seed));
         Ok(Self {
+            fleet,
             grid: env.grid().clone(),
             gp: Gp::new(scenario.hyperparams)?,
             cfg: cfg.clone(),
@@ -191,7 +103,42 @@ impl Planner {
         self.seed = seed;
         self.committed = None;
         self.awaiting = None;
+        if let Some(f) = self.fleet.as_mut() {
+            f.reset(seed, self.backend.as_mut());
+        }
         Ok(())
+    }
+
+    /// Each robot's start cell (`[fleet] starts` or the default spread; a single robot's
+    /// is [`Self::start_cell`]'s, or its named start).
+    pub fn start_cells(&self) -> &[CellId] {
+        &self.scenario.fleet.starts
+    }
+
+    /// Robots driven: `[fleet] robots` (1 for a single robot).
+    pub fn robots(&self) -> u32 {
+        self.scenario.fleet.robots
+    }
+
+    /// A request's `robot` checked: a fleet's requests name one of its robots; a single
+    /// robot's may name robot 0 or none.
+    fn robot_index(&self, robot: Option<u32>) -> Result<Option<usize>, OnlineError> {
+        let n = self.robots();
+        match (self.fleet.is_some(), robot) {
+            (false, None | Some(0)) => Ok(None),
+            (false, Some(r)) => Err(OnlineError::Robot(format!(
+                "robot {r}: this planner drives one robot (robot 0); [fleet] robots = N plans for N"
+            ))),
+            (true, Some(r)) if r < n => Ok(Some(r as usize)),
+            (true, Some(r)) => Err(OnlineError::Robot(format!(
+                "robot {r}: the fleet has robots 0 to {}",
+                n - 1
+            ))),
+            (true, None) => Err(OnlineError::Robot(format!(
+                "this planner drives a fleet of {n} robots: name the `robot` (0 to {})",
+                n - 1
+            ))),
+        }
     }
 
     /// The rollout seed.
@@ -220,15 +167,33 @@ impl Planner {
     }
 
     /// Steps of budget left: samples still to take, plus one (`episode.steps` before the
-    /// first sample).
+    /// first sample); a fleet's most of any robot ([`Self::robot_budget`]).
     pub fn budget(&self) -> u32 {
+        if let Some(f) = &self.fleet {
+            return (0..self.robots() as usize)
+                .map(|r| f.budget(r))
+                .max()
+                .unwrap_or(1);
+        }
         self.episode
             .as_ref()
             .map_or(self.cfg.episode.steps, |e| e.budget())
     }
 
-    /// Records of every sample so far (the same rows as `steps.csv`).
+    /// Robot `robot`'s budget left ([`Self::budget`] for a single robot).
+    pub fn robot_budget(&self, robot: Option<u32>) -> Result<u32, OnlineError> {
+        Ok(match (self.robot_index(robot)?, &self.fleet) {
+            (Some(r), Some(f)) => f.budget(r),
+            _ => self.budget(),
+        })
+    }
+
+    /// Records of every sample so far (the same rows as `steps.csv`; a fleet's in the
+    /// order they arrived).
     pub fn records(&self) -> &[StepRecord] {
+        if let Some(f) = &self.fleet {
+            return f.records();
+        }
         self.episode.as_ref().map_or(&[], |e| e.records())
     }
 
@@ -261,8 +226,22 @@ impl Planner {
     /// `None`: `planner.time_budget_ms`, if set). A plan still being executed is handed
     /// out without a call, whatever the deadline.
     pub fn plan_within(&mut self, time_budget_ms: Option<f64>) -> Result<Plan, OnlineError> {
+        self.plan_robot(None, time_budget_ms)
+    }
+
+    /// [`Self::plan_within`] for robot `robot` of a fleet (a fleet's teammates' latest
+    /// plans are its fantasies, `fleet.rs`); `None` or 0 for a single robot.
+    pub fn plan_robot(
+        &mut self,
+        robot: Option<u32>,
+        time_budget_ms: Option<f64>,
+    ) -> Result<Plan, OnlineError> {
         if let Some(ms) = time_budget_ms {
             crate::limits::time_budget_ms("time_budget_ms", ms)?;
+        }
+        if let Some(r) = self.robot_index(robot)? {
+            let f = self.fleet.as_mut().expect("a robot index is a fleet's");
+            return f.plan(r, &self.gp, time_budget_ms, self.backend.as_mut());
         }
         let Some(ep) = self.episode.as_mut() else {
             return Err(OnlineError::NoObservation);
@@ -315,11 +294,34 @@ impl Planner {
         self.observe_cell(cell, value)
     }
 
+    /// [`Self::observe`] for robot `robot` of a fleet (`None` or 0 for a single robot).
+    pub fn observe_robot(
+        &mut self,
+        robot: Option<u32>,
+        position: &[f64],
+        value: f64,
+    ) -> Result<Observed, OnlineError> {
+        let cell = self.cell_at(position)?;
+        self.observe_robot_cell(robot, cell, value)
+    }
+
     /// Conditions the belief on `value` measured at `cell`.
     ///
     /// Everything that can refuse the sample is checked first; an error leaves the belief,
     /// the samples and the commitment as they were.
     pub fn observe_cell(&mut self, cell: CellId, value: f64) -> Result<Observed, OnlineError> {
+        self.observe_robot_cell(None, cell, value)
+    }
+
+    /// [`Self::observe_cell`] for robot `robot` of a fleet (`None` or 0 for a single
+    /// robot): the same checks, the sample appended to the fleet's shared belief.
+    pub fn observe_robot_cell(
+        &mut self,
+        robot: Option<u32>,
+        cell: CellId,
+        value: f64,
+    ) -> Result<Observed, OnlineError> {
+        let robot = self.robot_index(robot)?;
         if !value.is_finite() {
             return Err(OnlineError::NonFiniteValue(value));
         }
@@ -335,7 +337,11 @@ impl Planner {
                 dims: self.grid.dims,
             });
         }
-        if self.episode.as_ref().is_some_and(|ep| ep.budget() <= 1) {
+        let spent = match (robot, &self.fleet) {
+            (Some(r), Some(f)) => f.budget(r) <= 1,
+            _ => self.episode.as_ref().is_some_and(|ep| ep.budget() <= 1),
+        };
+        if spent {
             return Err(OnlineError::BudgetSpent(self.cfg.episode.steps));
         }
         let x = self.grid.point(cell);
@@ -354,13 +360,31 @@ impl Planner {
         }
         // Whether this sample executes the plan handed out last (read, not taken: taken
         // only once the sample is in).
-        let index = match &self.awaiting {
-            Some((p, i)) if self.grid.cell(p.cell) == cell => Some(*i),
+        let index = match (&self.awaiting, robot, &self.fleet) {
+            (_, Some(r), Some(f)) => f.awaited(r, cell),
+            (Some((p, i)), ..) if self.grid.cell(p.cell) == cell => Some(*i),
             _ => None,
         };
         // The mirror first (its push checks before it changes anything); should the
         // episode then refuse the sample, the mirror is rebuilt from the samples it held.
         self.gp.push(x, value)?;
+        if let (Some(r), Some(f)) = (robot, self.fleet.as_mut()) {
+            let rec = match f.take_sample(r, index, cell, value, self.backend.as_mut()) {
+                Ok(rec) => rec,
+                Err(e) => {
+                    self.rebuild_mirror();
+                    return Err(e);
+                }
+            };
+            return Ok(Observed {
+                cell: self.grid.coords(cell),
+                position: self.grid.point(cell),
+                step: rec.step,
+                planned: index.is_some(),
+                accumulated_reward: rec.accumulated_reward,
+                budget: f.budget(r),
+            });
+        }
         if let Err(e) = self.take_sample(index, cell, value) {
             self.rebuild_mirror();
             return Err(e);
@@ -449,23 +473,6 @@ impl Planner {
         }
         Ok((mean, std))
     }
-}
-
-/// A planning call's numbers that must be finite: the root arms' mean returns and the
-/// wall time. The commitment tests are exempt: NaN (no second arm to test against) and +∞
-/// (UGapE's bound with an arm never pulled) are what those statistics say.
-fn check_plan(plan: &CallPlan) -> Result<(), OnlineError> {
-    if let Some(a) = plan.root.iter().find(|a| !a.mean.is_finite()) {
-        return Err(OnlineError::NonFinitePlan {
-            what: format!("mean return of action {} ({})", a.action, a.mean),
-        });
-    }
-    if !plan.planning_seconds.is_finite() {
-        return Err(OnlineError::NonFinitePlan {
-            what: format!("wall time ({})", plan.planning_seconds),
-        });
-    }
-    Ok(())
 }
 
 /// The cell whose centre is nearest to `position`; see [`Planner::cell_at`].

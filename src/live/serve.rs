@@ -53,6 +53,9 @@ struct Empty {}
 struct PlanRequest {
     #[serde(default)]
     time_budget_ms: Option<f64>,
+    /// A fleet's robot (required there; 0 or absent for a single robot).
+    #[serde(default)]
+    robot: Option<u32>,
 }
 
 #[derive(Deserialize)]
@@ -63,6 +66,9 @@ struct ObserveRequest {
     #[serde(default)]
     cell: Option<[u32; 3]>,
     value: f64,
+    /// A fleet's robot (required there; 0 or absent for a single robot).
+    #[serde(default)]
+    robot: Option<u32>,
 }
 
 #[derive(Deserialize)]
@@ -140,7 +146,7 @@ fn answer(planner: &mut Planner, line: &str) -> Result<Value, String> {
     let err = |e: OnlineError| e.to_string();
     match req {
         Request::Observe(o) => observe(planner, o),
-        Request::Plan(p) => plan(planner, p.time_budget_ms),
+        Request::Plan(p) => plan(planner, p.robot, p.time_budget_ms),
         Request::Belief(b) => {
             let (mean, std) = planner.belief(&b.positions).map_err(err)?;
             Ok(json!({ "belief": { "mean": mean, "std": std } }))
@@ -158,10 +164,10 @@ fn answer(planner: &mut Planner, line: &str) -> Result<Value, String> {
 fn observe(planner: &mut Planner, o: ObserveRequest) -> Result<Value, String> {
     let err = |e: OnlineError| e.to_string();
     let observed = match (o.position, o.cell) {
-        (Some(p), None) => planner.observe(&p, o.value).map_err(err)?,
+        (Some(p), None) => planner.observe_robot(o.robot, &p, o.value).map_err(err)?,
         (None, Some(c)) => {
             let cell = planner.cell_of(c).map_err(err)?;
-            planner.observe_cell(cell, o.value).map_err(err)?
+            (planner.observe_robot_cell(o.robot, cell, o.value)).map_err(err)?
         }
         _ => return Err("observe: give exactly one of `position` and `cell`".into()),
     };
@@ -169,9 +175,13 @@ fn observe(planner: &mut Planner, o: ObserveRequest) -> Result<Value, String> {
 }
 
 /// `plan`: the plan, its commitment tests written as [`test_value`]s.
-fn plan(planner: &mut Planner, time_budget_ms: Option<f64>) -> Result<Value, String> {
+fn plan(
+    planner: &mut Planner,
+    robot: Option<u32>,
+    time_budget_ms: Option<f64>,
+) -> Result<Value, String> {
     let plan = planner
-        .plan_within(time_budget_ms)
+        .plan_robot(robot, time_budget_ms)
         .map_err(|e| e.to_string())?;
     let tests: Vec<Value> = plan.commit_tests.iter().map(|&t| test_value(t)).collect();
     let mut v = json!(plan);
@@ -190,6 +200,16 @@ fn info(planner: &Planner) -> Value {
     info["seed"] = json!(planner.seed());
     info["samples"] = json!(planner.records().len());
     info["budget"] = json!(planner.budget());
+    if planner.robots() > 1 {
+        // A fleet: its robots, where each starts and each one's budget left.
+        let starts: Vec<[u32; 3]> = planner.start_cells().iter().map(|&c| g.coords(c)).collect();
+        let budgets: Vec<u32> = (0..planner.robots())
+            .map(|r| planner.robot_budget(Some(r)).unwrap_or(0))
+            .collect();
+        info["robots"] = json!(planner.robots());
+        info["start_cells"] = json!(starts);
+        info["budgets"] = json!(budgets);
+    }
     info
 }
 

@@ -390,3 +390,173 @@ fn a_fleet_run_writes_a_robot_column_and_fleet_totals() {
         serde_json::json!([27, 25, 0])
     );
 }
+
+/// A record without its wall-clock field and its ground truth (a live caller gives only
+/// its measurement; without sensor noise the episode's truth is its value).
+fn strip(r: &gpomcp::episode::StepRecord) -> gpomcp::episode::StepRecord {
+    assert!(r.truth.is_none() || r.truth == Some(r.value), "{r:?}");
+    gpomcp::episode::StepRecord {
+        planning_seconds: 0.0,
+        truth: None,
+        ..r.clone()
+    }
+}
+
+/// A fleet played through the live planner in a fleet episode's order — every robot's
+/// start sample, then each step every robot's `plan` in robot order and every robot's
+/// `observe` in robot order — sampling the ground truth.
+fn live_fleet(cfg: &Config, seed: u64) -> gpomcp::live::planner::Planner {
+    use gpomcp::live::planner::{OnlineError, Planner};
+    let mut p = Planner::new(cfg, seed).unwrap();
+    let n = p.robots();
+    let starts = p.start_cells().to_vec();
+    for (r, &c) in starts.iter().enumerate() {
+        p.observe_robot_cell(Some(r as u32), c, p.truth(c)).unwrap();
+    }
+    loop {
+        let mut plans = Vec::new();
+        for r in 0..n {
+            match p.plan_robot(Some(r), None) {
+                Ok(plan) => plans.push(plan),
+                Err(OnlineError::BudgetSpent(_)) => return p,
+                Err(e) => panic!("robot {r}: {e}"),
+            }
+        }
+        for (r, plan) in plans.iter().enumerate() {
+            let cell = p.cell_at(&plan.position).unwrap();
+            let o = p
+                .observe_robot_cell(Some(r as u32), cell, p.truth(cell))
+                .unwrap();
+            assert!(o.planned);
+        }
+    }
+}
+
+#[test]
+fn a_live_fleet_on_the_ground_truth_is_the_fleet_episode_bit_for_bit() {
+    let commit = "\"planner.commitment\" = { kind = \"ttest\", p = 0.1 }";
+    let fixed = "\"planner.commitment\" = { kind = \"fixed\", k = 3 }";
+    let tight = "[[25, 25, 0], [26, 25, 0], [25, 26, 0]]";
+    let (mut yields, mut multi) = (0, false);
+    for (lines, seed) in [
+        (format!("\"fleet.robots\" = 3\n{commit}"), 0),
+        (format!("\"fleet.robots\" = 3\n\"fleet.starts\" = {tight}\n{fixed}"), 1),
+        (format!("\"fleet.robots\" = 3\n\"fleet.starts\" = {tight}\n\"fleet.coordination\" = \"independent\""), 2),
+        ("\"fleet.robots\" = 2\n\"planner.kind\" = \"greedy\"".to_string(), 3),
+        ("\"fleet.robots\" = 2\n\"planner.kind\" = \"lawnmower\"".to_string(), 3),
+    ] {
+        let cfg = fleet(15, &lines);
+        let reference = run_episode(&cfg.build().unwrap(), seed).unwrap();
+        let live = live_fleet(&cfg, seed);
+        let a: Vec<_> = reference.records.iter().map(strip).collect();
+        let b: Vec<_> = live.records().iter().map(strip).collect();
+        assert_eq!(a.len(), b.len(), "{lines}");
+        assert_eq!(a, b, "{lines}");
+        let f = reference.summary.fleet.as_ref().unwrap();
+        yields += f.per_robot.iter().map(|p| p.yielded_moves).sum::<u32>();
+        multi |= reference.summary.commitment_counts.keys().any(|&k| k > 1);
+    }
+    // The cases exercise the yield rule and multi-step commitments.
+    assert!(
+        yields > 0 && multi,
+        "yields {yields}, multi-step commitment {multi}"
+    );
+}
+
+#[test]
+fn a_live_fleet_needs_the_robot_and_a_single_robot_is_robot_0() {
+    use gpomcp::live::planner::Planner;
+    let mut p = Planner::new(&fleet(10, "\"fleet.robots\" = 2"), 0).unwrap();
+    let c = p.start_cells()[0];
+    let e = p.observe_cell(c, 0.1).unwrap_err().to_string();
+    assert!(
+        e.contains("fleet of 2 robots") && e.contains("robot"),
+        "{e}"
+    );
+    let e = p
+        .observe_robot_cell(Some(2), c, 0.1)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("robots 0 to 1"), "{e}");
+    let e = p.plan_robot(Some(1), None).unwrap_err().to_string();
+    assert!(e.contains("no observation"), "{e}");
+    let mut one = Planner::new(&fleet(10, ""), 0).unwrap();
+    let e = one.plan_robot(Some(1), None).unwrap_err().to_string();
+    assert!(e.contains("drives one robot"), "{e}");
+    let c = one.start_cell();
+    one.observe_robot_cell(Some(0), c, 0.1).unwrap();
+    assert!(one.plan_robot(Some(0), None).is_ok());
+}
+
+#[test]
+fn a_served_fleet_on_the_ground_truth_retraces_the_episode() {
+    use std::io::{BufRead, BufReader, Write};
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("fleet.toml");
+    let text = std::fs::read_to_string(common::repo("configs/test-small.toml")).unwrap();
+    let text = text.replace(
+        "steps = 25\ntotal_simulations = 500",
+        "steps = 12\ntotal_simulations = 144",
+    );
+    std::fs::write(&path, format!("{text}\n[fleet]\nrobots = 3\n")).unwrap();
+    let cfg = Config::from_path(&path).unwrap();
+    let reference = run_episode(&cfg.build().unwrap(), 4).unwrap();
+    let mut child = common::gpomcp()
+        .args(["serve", "--stdio", "--seed", "4", "--config"])
+        .arg(&path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut stdin = child.stdin.take().unwrap();
+    let mut ask = |line: serde_json::Value| -> serde_json::Value {
+        writeln!(stdin, "{line}").unwrap();
+        let mut reply = String::new();
+        out.read_line(&mut reply).unwrap();
+        serde_json::from_str(&reply).unwrap()
+    };
+    let truth = |c: &serde_json::Value| {
+        let c: [u32; 3] = serde_json::from_value(c.clone()).unwrap();
+        cfg.build()
+            .unwrap()
+            .env
+            .truth(cfg.build().unwrap().env.grid().cell(c))
+    };
+    let info = ask(serde_json::json!({"info": {}}));
+    assert_eq!(info["info"]["robots"], 3, "{info}");
+    let starts = info["info"]["start_cells"].as_array().unwrap().clone();
+    let r = ask(serde_json::json!({"plan": {}}));
+    assert!(r["error"].as_str().unwrap().contains("robot"), "{r}");
+    let mut cells = Vec::new();
+    for (k, c) in starts.iter().enumerate() {
+        let o = ask(serde_json::json!({"observe": {"cell": c, "value": truth(c), "robot": k}}));
+        assert_eq!(o["ok"], true, "{o}");
+        cells.push(c.clone());
+    }
+    'episode: loop {
+        let mut targets = Vec::new();
+        for k in 0..3 {
+            let p = ask(serde_json::json!({"plan": {"robot": k}}));
+            if p["ok"] == false {
+                assert!(p["error"].as_str().unwrap().contains("budget"), "{p}");
+                break 'episode;
+            }
+            targets.push(p["plan"]["cell"].clone());
+        }
+        for (k, c) in targets.iter().enumerate() {
+            let o = ask(serde_json::json!({"observe": {"cell": c, "value": truth(c), "robot": k}}));
+            assert_eq!(o["observed"]["planned"], true, "{o}");
+            cells.push(c.clone());
+        }
+    }
+    let expected: Vec<serde_json::Value> = reference
+        .records
+        .iter()
+        .map(|r| serde_json::json!([r.ix, r.iy, r.iz]))
+        .collect();
+    assert_eq!(cells, expected);
+    drop(stdin);
+    assert!(child.wait().unwrap().success());
+}
