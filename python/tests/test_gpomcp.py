@@ -521,3 +521,37 @@ def test_each_objective_runs_as_on_the_command_line(reward, tmp_path):
     planner.observe(start, planner.truth(start))
     plan = planner.plan()
     assert (plan["cell"][0], plan["cell"][1]) == (int(steps[1]["ix"]), int(steps[1]["iy"]))
+
+
+def test_a_fleet_planner_loop_reproduces_the_cli_fleet(tmp_path):
+    # Three robots, sequential coordination, t-test commitment: every robot's start
+    # sample, then each step every robot's plan in robot order and every robot's sample in
+    # robot order — `gpomcp run`'s fleet episode row for row (steps.csv's `robot` column).
+    p = tmp_path / "fleet.toml"
+    p.write_text(SHORT.replace("steps = 30", "steps = 12") + "\n[fleet]\nrobots = 3\n")
+    expected, steps = cli_run(p, 2, tmp_path / "cli")
+    planner = gpomcp.Planner(p, seed=2)
+    assert planner.robots == 3
+    with pytest.raises(ValueError, match="robot"):
+        planner.plan()
+    g = planner.grid
+    for r, c in enumerate(planner.start_cells):
+        pos = [g["origin"][k] + g["step"][k] * c[k] for k in range(3)]
+        planner.observe(pos, planner.truth(pos), robot=r)
+    while True:
+        try:
+            plans = [planner.plan(robot=r) for r in range(3)]
+        except ValueError as e:
+            assert "budget" in str(e)
+            break
+        for r, plan in enumerate(plans):
+            o = planner.observe(plan["position"], planner.truth(plan["position"]), robot=r)
+            assert o["planned"]
+    records = planner.records()
+    assert len(records) == len(steps) == 3 * 12
+    for r, s in zip(records, steps):
+        for key in ("step", "robot", "ix", "iy", "iz", "simulations", "total_simulations"):
+            assert r[key] == int(s[key]), key
+        assert r["value"] == float(s["value"])
+        assert r["accumulated_reward"] == float(s["accumulated_reward"])
+    assert expected["fleet"]["robots"] == 3
