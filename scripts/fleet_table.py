@@ -74,6 +74,34 @@ def table(runs, env, digits):
 SCALES = {"dynamic": (0.6, 3.798703), "lake-1": (3.0, 7.600868), "lake-2": (3.0, 7.404569)}
 
 
+def pair_table(runs, prefix, title, rows):
+    """POMCP sequential vs independent under another budget or objective: per
+    environment and N, both rows' reward, RMSE and wall time, and the paired CI of
+    sequential − independent (`rows`: the N with both, plus N = 1 where it was run)."""
+    print(f"\n{title}\n")
+    print("| env | N | coordination | reward (mean ± std) | Δ reward seq − ind "
+          "| map RMSE (mean ± std) | Δ RMSE seq − ind | wall s/episode |")
+    print("|---|---|---|---|---|---|---|---|")
+    for env, digits in ENVS:
+        for n in rows:
+            for p in ("sequential", "independent") if n > 1 else ("sequential",):
+                d = load(runs, f"{env}-{prefix}" if prefix else env, n, p)
+                if not d:
+                    continue
+                other = load(runs, f"{env}-{prefix}" if prefix else env, n, "independent")
+                seeds = sorted(d)
+                cols = []
+                for k, dg in ((0, digits), (1, 4)):
+                    v = [d[s][k] for s in seeds]
+                    m, sd = mean_std(v)
+                    ci = (fmt_ci(*paired(v, [other[s][k] for s in seeds]), dg)
+                          if p == "sequential" and n > 1 else "")
+                    cols += [f"{m:.{dg}f} ± {sd:.{dg}f}", ci]
+                wall, _ = mean_std([d[s][2] for s in seeds])
+                name = "one robot" if n == 1 else p
+                print(f"| {env} | {n} | {name} | " + " | ".join(cols) + f" | {wall:.2f} |")
+
+
 def closeness(runs, env, n, planner, seeds):
     """Per seed: the moves that yielded, the mean distance from a robot to its nearest
     teammate (in lengthscales) and the share of robot-steps with a teammate within one
@@ -119,3 +147,7 @@ if __name__ == "__main__":
     for env, digits in ENVS:
         table(runs, env, digits)
     closeness_table(runs)
+    pair_table(runs, "each", "200 steps for every robot (N × 200 samples in all, 150 "
+               "simulations per call), POMCP only; N = 1 is the first table's.", (2, 4))
+    pair_table(runs, "information_gain", "`[reward] kind = \"information_gain\"`, "
+               "N × steps = 200, POMCP only.", (1, 2, 4))

@@ -26,8 +26,26 @@ impl Config {
         allocation(&self.episode.allocation, path)?;
         self.fleet.validate().map_err(&keyed)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
-        budget(&self.episode, &self.limits).map_err(keyed)
+        budget(&self.episode, &self.limits).map_err(&keyed)?;
+        fleet_budget(self.fleet.robots, &self.episode, &self.limits).map_err(keyed)
     }
+}
+
+/// A fleet's budget (every robot has the episode's) within the same limit as one robot's:
+/// robots × steps × total_simulations.
+fn fleet_budget(robots: u32, e: &EpisodeConfig, limits: &LimitsConfig) -> Result<(), LimitError> {
+    let one = e.steps as u64 * e.total_simulations as u64;
+    let all = one.saturating_mul(robots as u64);
+    let limit = limits.episode_budget();
+    if robots > 1 && all > limit {
+        return Err(LimitError::new(
+            "fleet.robots",
+            format!(
+                "robots × steps × total_simulations = {robots} × {one} = {all} exceeds the budget limit of {limit}; set limits.max_episode_budget to raise it"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// `[reward]`: c finite and ≥ 0; each kind's own keys only with that kind, ξ finite and

@@ -354,6 +354,12 @@ fn bad_fleet_values_are_errors_naming_the_key() {
         ),
         ("robots = 2\nrobot = 3", "robot", "unknown field"),
         ("robots = -1", "robots", "invalid value"),
+        // One robot's 10 × 100 = 1,000 is within a limit of 50,000; 64 robots' 64,000 are not.
+        (
+            "robots = 64\n[limits]\nmax_episode_budget = 50000",
+            "fleet.robots",
+            "64 × 1000 = 64000",
+        ),
     ] {
         let e = config_err(lines);
         assert!(e.contains(key) && e.contains(words), "{lines}: {e}");
