@@ -80,10 +80,12 @@ impl Scenario {
 
     /// What `episodes` episodes of this scenario ask of a backend (what `auto` decides on).
     pub fn workload(&self, episodes: usize) -> Workload {
+        let robots = u64::from(self.fleet.robots);
         Workload {
             episodes,
-            simulations_per_episode: u64::from(self.total_simulations),
-            planning_calls: u64::from(self.steps.max(2) - 1),
+            // A fleet's episode runs every robot's calls, one after another.
+            simulations_per_episode: u64::from(self.total_simulations) * robots,
+            planning_calls: u64::from(self.steps.max(2) - 1) * robots,
             simulations_per_wave: self.settings.simulations_per_wave.max(1),
             rollouts_per_leaf: self.settings.rollouts_per_leaf.max(1),
             noise_ratio: self.hyperparams.noise / self.hyperparams.outputscale,
