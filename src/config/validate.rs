@@ -25,8 +25,10 @@ impl Config {
         self.planner.validate().map_err(&keyed)?;
         table_cells(self.gpu.table_cells).map_err(&keyed)?;
         allocation(&self.episode.allocation, path)?;
+        self.fleet.validate().map_err(&keyed)?;
         steps(&self.episode, &self.environment).map_err(&keyed)?;
-        budget(&self.episode, &self.limits).map_err(keyed)
+        budget(&self.episode, &self.limits).map_err(&keyed)?;
+        fleet_budget(self.fleet.robots, &self.episode, &self.limits).map_err(keyed)
     }
 }
 
@@ -40,6 +42,23 @@ fn table_cells(cells: u32) -> Result<(), LimitError> {
             format!(
                 "must be between {MIN_TABLE_CELLS} (one simulation's root and 32 steps) and {}, got {cells}",
                 1 << 20
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A fleet's budget (every robot has the episode's) within the same limit as one robot's:
+/// robots × steps × total_simulations.
+fn fleet_budget(robots: u32, e: &EpisodeConfig, limits: &LimitsConfig) -> Result<(), LimitError> {
+    let one = e.steps as u64 * e.total_simulations as u64;
+    let all = one.saturating_mul(robots as u64);
+    let limit = limits.episode_budget();
+    if robots > 1 && all > limit {
+        return Err(LimitError::new(
+            "fleet.robots",
+            format!(
+                "robots × steps × total_simulations = {robots} × {one} = {all} exceeds the budget limit of {limit}; set limits.max_episode_budget to raise it"
             ),
         ));
     }
