@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use crate::env::{CellId, Grid};
 use crate::episode::{CallPlan, EpisodeError, RootArm};
 use crate::gp::GpError;
 
@@ -82,6 +83,28 @@ pub struct Plan {
     pub commit_tests: Vec<f64>,
     /// The step the target sample will be (the start sample is step 0).
     pub step: u32,
+}
+
+impl Plan {
+    /// The answer for the `i`-th committed action of `p`, which leads to `target`, asked
+    /// at step `step` (one robot's or a fleet robot's planner alike).
+    pub(super) fn of_call(grid: &Grid, p: &CallPlan, i: usize, target: CellId, step: u32) -> Self {
+        let action = p.actions[i];
+        Plan {
+            action: action as u32,
+            offset: grid.actions[action],
+            cell: grid.coords(target),
+            position: grid.point(target),
+            committed_steps: (p.actions.len() - i) as u32,
+            replanned: i == 0,
+            planning_call: p.call,
+            simulations: p.simulations,
+            planning_seconds: p.planning_seconds,
+            root: p.root.clone(),
+            commit_tests: p.tests.clone(),
+            step,
+        }
+    }
 }
 
 /// What [`Planner::observe`] did with a sample.

@@ -269,21 +269,7 @@ impl Planner {
         c.next += 1;
         let action = c.plan.actions[i];
         let target = self.grid.transition(ep.cell(), action);
-        let p = &c.plan;
-        let plan = Plan {
-            action: action as u32,
-            offset: self.grid.actions[action],
-            cell: self.grid.coords(target),
-            position: self.grid.point(target),
-            committed_steps: (p.actions.len() - i) as u32,
-            replanned: i == 0,
-            planning_call: p.call,
-            simulations: p.simulations,
-            planning_seconds: p.planning_seconds,
-            root: p.root.clone(),
-            commit_tests: p.tests.clone(),
-            step: ep.records().len() as u32,
-        };
+        let plan = Plan::of_call(&self.grid, &c.plan, i, target, ep.records().len() as u32);
         self.awaiting = Some((plan.clone(), i));
         Ok(plan)
     }
