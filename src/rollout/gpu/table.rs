@@ -1,45 +1,21 @@
-//! The per-call reach table: every cell a planning call's simulations can visit, and the
-//! open-addressing hash from cell id to table slot that the shader probes.
+//! A planning call's reach (every cell its simulations can visit) and the open-addressing
+//! hash from cell id to table slot that the shader probes.
 
 use std::collections::HashSet;
 
 use super::layout::{BLOCKED, EMPTY};
 use crate::env::{CellId, Grid};
 
-/// The cells within `depth` moves of `root`, root first, in breadth-first order.
+/// The cells within `depth` moves of `root`, root first, in breadth-first order: what a
+/// planning call's simulations can visit (the largest such set sizes a belief's table).
 pub fn reachable_cells(grid: &Grid, root: CellId, depth: u32) -> Vec<CellId> {
-    reach(grid, root, depth).cells
-}
-
-/// What a planning call's simulations can touch: the free cells within reach, and the
-/// blocked cells a move from one of them (with a move left) could try to enter.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct CallReach {
-    /// Free cells within `depth` moves of the root, root first, breadth-first.
-    pub cells: Vec<CellId>,
-    /// Blocked cells next to a cell fewer than `depth` moves from the root: the walls the
-    /// shader must recognise to turn such a move into "stay". Both sets lie within
-    /// `depth` moves of the root on the grid without obstacles, so together they never
-    /// outnumber that grid's reach, which sizes the table.
-    pub walls: Vec<CellId>,
-}
-
-/// The [`CallReach`] of `root` within `depth` moves.
-pub fn reach(grid: &Grid, root: CellId, depth: u32) -> CallReach {
     let mut seen = HashSet::from([root]);
     let mut order = vec![root];
-    let mut walls = Vec::new();
-    let mut wall_seen = HashSet::new();
     let mut frontier = vec![root];
     for _ in 0..depth {
         let mut next = Vec::new();
         for &c in &frontier {
             for a in 0..grid.num_actions() {
-                if let Some(t) = grid.target(c, a).filter(|&t| grid.is_blocked(t)) {
-                    if wall_seen.insert(t) {
-                        walls.push(t);
-                    }
-                }
                 let n = grid.transition(c, a);
                 if seen.insert(n) {
                     order.push(n);
@@ -49,10 +25,7 @@ pub fn reach(grid: &Grid, root: CellId, depth: u32) -> CallReach {
         }
         frontier = next;
     }
-    CallReach {
-        cells: order,
-        walls,
-    }
+    order
 }
 
 /// The shader's hash of a cell id (the same PCG hash as the rollout keys).
@@ -60,20 +33,9 @@ fn hash_slot(cell: CellId, mask: u32) -> u32 {
     super::super::rng::pcg_hash(cell) & mask
 }
 
-/// Linear-probing hash of `cells` (slot i holds `cells[i]`) and of `walls` (marked
-/// [`BLOCKED`]) with `capacity` entries, a power of two larger than both together;
-/// entries are [cell, slot], EMPTY when free.
-pub fn build_hash(cells: &[CellId], walls: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
-    let entries: Vec<(CellId, u32)> = cells
-        .iter()
-        .enumerate()
-        .map(|(slot, &c)| (c, slot as u32))
-        .collect();
-    hash_entries(&entries, walls, capacity)
-}
-
-/// [`build_hash`] of cells in the given slots (a persistent table's, see
-/// [`super::cells`]).
+/// Linear-probing hash of `entries` (cell, table slot) and of `walls` (marked
+/// [`BLOCKED`]) with `capacity` slots, a power of two larger than both together; slots
+/// are [cell, table slot], EMPTY when free.
 pub fn hash_entries(entries: &[(CellId, u32)], walls: &[CellId], capacity: u32) -> Vec<[u32; 2]> {
     debug_assert!(capacity.is_power_of_two() && entries.len() + walls.len() < capacity as usize);
     let mask = capacity - 1;
@@ -120,7 +82,8 @@ mod tests {
     #[test]
     fn hash_finds_every_cell_and_nothing_else() {
         let cells: Vec<u32> = (0..100).map(|i| i * 7 + 3).collect();
-        let hash = build_hash(&cells, &[], 256);
+        let entries: Vec<(u32, u32)> = cells.iter().zip(0..).map(|(&c, s)| (c, s)).collect();
+        let hash = hash_entries(&entries, &[], 256);
         let lookup = |cell: u32| {
             let mut h = hash_slot(cell, 255);
             loop {
